@@ -1,0 +1,55 @@
+"""drake_reach: reachability-based self-triggered scheduling and replanning of UAV
+operations, as a Drake systems-framework Diagram.
+
+The math (``Ellipsoid``, Minkowski-sum bounds, ``LinearModel``, ``reach_tube``,
+``next_check``, planning) is plain numpy / MathematicalProgram code; the Drake
+systems (plant, wind, sensor, cascade, player, scheduler) are thin LeafSystems over
+it. Names are imported lazily, so ``import drake_reach`` stays cheap and a user of
+the math alone never loads the systems framework.
+"""
+
+import importlib
+
+__version__ = "0.1.0"
+
+# Public name -> module that defines it.
+_EXPORTS = {
+    # Reachability core (issue: ellipsoidal reachability core).
+    "Ellipsoid": "ellipsoid",
+    "LinearModel": "linear_model",
+    "ReachTube": "reach_tube",
+    "reach_tube": "reach_tube",
+    "CheckDecision": "scheduling",
+    "next_check": "scheduling",
+    # Plant, wind, sensor, cascade.
+    "QuadrotorParameters": "quadrotor",
+    "QuadrotorPlant": "quadrotor",
+    # Replanning.
+    "plan_trajectory": "planning",
+    "OpenLoopPlan": "online_simulation",
+    "simulate_tracking": "online_simulation",
+    "replan": "online_simulation",
+    # Mission.
+    "Scenario": "scenario",
+    "load_scenario": "scenario",
+    "OpenLoopInputPlayer": "player",
+    "SelfTriggeredScheduler": "scheduler",
+    "MissionResult": "mission",
+    "build_mission_diagram": "mission",
+    "simulate": "mission",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'drake_reach' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
