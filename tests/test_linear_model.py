@@ -1,0 +1,65 @@
+import numpy as np
+import pytest
+
+from drake_reach.linear_model import LinearModel, expm
+
+
+def test_double_integrator_matrices():
+    model = LinearModel.double_integrator(drag=(0.1, 0.2))
+    np.testing.assert_array_equal(model.B, [[0, 0], [0, 0], [1, 0], [0, 1]])
+    np.testing.assert_array_equal(model.G, [[1, 0], [0, 1], [0.1, 0], [0, 0.2]])
+    np.testing.assert_array_equal(model.A[:2, 2:], np.eye(2))
+    np.testing.assert_array_equal(model.C, np.eye(4))
+
+
+def test_zoh_of_double_integrator_is_exact():
+    dt = 0.025
+    Ad, Bd, Gd = LinearModel.double_integrator(drag=(0.1, 0.2)).discretize(dt)
+    np.testing.assert_allclose(Ad, np.eye(4) + np.eye(4, k=2) * dt, atol=1e-15)
+    np.testing.assert_allclose(Bd, np.vstack([0.5 * dt**2 * np.eye(2), dt * np.eye(2)]), atol=1e-15)
+    np.testing.assert_allclose(
+        Gd, np.vstack([np.diag([dt + 0.05 * dt**2, dt + 0.1 * dt**2]), np.diag([0.1, 0.2]) * dt]),
+        atol=1e-15)
+
+
+def test_zoh_for_non_nilpotent_a_matches_fine_integration():
+    # A damped oscillator: A is not nilpotent, so a truncated series would be wrong.
+    model = LinearModel(A=[[0.0, 1.0], [-4.0, -0.3]], B=[[0.0], [1.0]], G=[[0.0], [0.5]],
+                        C=[[1.0, 0.0]])
+    dt = 0.7
+    Ad, Bd, Gd = model.discretize(dt)
+    # Reference: fine RK4 of x' = A x + B with x(0) = 0 gives Bd; of x' = A x, x(0) = e_i gives Ad.
+    def rk4(f, x, steps=20000):
+        h = dt / steps
+        for _ in range(steps):
+            k1 = f(x); k2 = f(x + h / 2 * k1); k3 = f(x + h / 2 * k2); k4 = f(x + h * k3)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return x
+    A = model.A
+    np.testing.assert_allclose(rk4(lambda x: A @ x, np.eye(2)), Ad, atol=1e-10)
+    np.testing.assert_allclose(rk4(lambda x: A @ x + model.B, np.zeros((2, 1))), Bd, atol=1e-10)
+    np.testing.assert_allclose(rk4(lambda x: A @ x + model.G, np.zeros((2, 1))), Gd, atol=1e-10)
+
+
+def test_expm_of_rotation():
+    angle = 40.0  # large norm: exercises scaling and squaring
+    result = expm(np.array([[0.0, -angle], [angle, 0.0]]))
+    np.testing.assert_allclose(result, [[np.cos(angle), -np.sin(angle)],
+                                        [np.sin(angle), np.cos(angle)]], atol=1e-11)
+
+
+def test_bad_model_and_step():
+    with pytest.raises(ValueError, match="A must be square"):
+        LinearModel(A=np.zeros((2, 3)), B=np.zeros((2, 1)), G=np.zeros((2, 1)), C=np.eye(2))
+    with pytest.raises(ValueError, match="B must have shape"):
+        LinearModel(A=np.zeros((2, 2)), B=np.zeros((3, 1)), G=np.zeros((2, 1)), C=np.eye(2))
+    with pytest.raises(ValueError, match="drag must be finite"):
+        LinearModel.double_integrator(drag=(np.nan, 0.0))
+    with pytest.raises(ValueError, match="dt must be > 0"):
+        LinearModel.double_integrator().discretize(0.0)
+
+
+def test_models_hash_by_value():
+    assert LinearModel.double_integrator((0.1, 0.1)) == LinearModel.double_integrator((0.1, 0.1))
+    assert len({LinearModel.double_integrator((0.1, 0.1)),
+                LinearModel.double_integrator((0.1, 0.1))}) == 1
