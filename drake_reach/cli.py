@@ -1,0 +1,285 @@
+"""The ``drake-reach`` command line: simulate a scenario, draw its mission Diagram,
+list the built-in scenarios.
+
+    drake-reach simulate SCENARIO --mode MODE [--seed N] [--json FILE] [--plot FILE]
+    drake-reach graph SCENARIO --out FILE [--mode MODE] [--max-depth D]
+    drake-reach scenarios
+
+The commands call the same public functions a script would (``load_scenario``,
+``drake_reach.mission.simulate``, ``build_mission_diagram``, ``render_diagram``).
+Bad input (a bad scenario, mode or output path, or a ``ValueError`` from the
+library) exits with status 2 and one ``drake-reach: error: ...`` line on stderr,
+and leaves no output files: outputs are written to temporary files beside their
+targets and moved into place only when all of them are complete. Any other
+exception is a bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+#: The mission modes (issue 5, section 3) and what each one does.
+MODES = {
+    "open-loop": "one initial check, no replanning (Table I, row 1)",
+    "safety": "self-triggered, t_{s+1} = t_c or T (Fig. 5(b))",
+    "safety-liveness": "self-triggered by eq. 6: min(t_c, t_d, T) (Fig. 5(c))",
+    "periodic": "closed loop, checks at schedule.rate (Fig. 5(d))",
+}
+
+#: Keys every ``MissionResult.summary()`` has (the ``--json`` contract).
+SUMMARY_KEYS = ("scenario", "mode", "seed", "checks", "check_times_s", "max_drift_m",
+                "min_clearance_m", "collided", "liveness_violations", "tube_escapes",
+                "forced_checks", "goal_reached", "mission_time_s", "compute_time_s")
+
+PLOT_SUFFIXES = (".png", ".svg", ".pdf")
+
+_PROGRAM = "drake-reach"
+
+
+class UsageError(ValueError):
+    """Bad command-line input: reported in one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    # argparse prints the whole usage block before its error; the contract is one
+    # stderr line, with a pointer to --help instead.
+    def error(self, message):
+        raise UsageError(f"{message} (see '{self.prog} --help')")
+
+
+def _load_mission():
+    """Imports ``drake_reach.mission`` (the systems framework) only when a command
+    needs it, so ``scenarios`` and ``--help`` stay fast."""
+    return importlib.import_module("drake_reach.mission")
+
+
+def _check_output(option: str, path: Path, suffixes=None):
+    """Fails before any work if ``path`` cannot be written, so a long simulation
+    does not end in an error."""
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        raise UsageError(f"{option} must end in {', '.join(suffixes)}, got {str(path)!r}")
+    if path.is_dir():
+        raise UsageError(f"{option} {str(path)!r} is a directory")
+    directory = path.parent
+    if not directory.is_dir():
+        raise UsageError(f"{option}: directory {str(directory)!r} does not exist")
+    if not os.access(directory, os.W_OK):
+        raise UsageError(f"{option}: directory {str(directory)!r} is not writable")
+
+
+class _StagedOutputs:
+    """Output files written to temporaries beside their targets (same suffix, so
+    writers that go by extension still work) and moved into place with
+    ``os.replace`` only if the whole command succeeds."""
+
+    def __init__(self):
+        self._pending: list[tuple[Path, Path]] = []
+
+    def path_for(self, target: Path) -> Path:
+        descriptor, temporary = tempfile.mkstemp(
+            dir=target.parent, prefix=f".{target.name}.", suffix=target.suffix)
+        os.close(descriptor)
+        self._pending.append((Path(temporary), target))
+        return Path(temporary)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, error, trace):
+        if kind is None:
+            for temporary, target in self._pending:
+                os.replace(temporary, target)
+        else:
+            for temporary, _ in self._pending:
+                temporary.unlink(missing_ok=True)
+        return False
+
+
+def _json_value(value):
+    """JSON has no NaN or infinity (min_clearance_m is inf without obstacles):
+    non-finite numbers are written as null; numpy values as plain numbers/lists."""
+    if hasattr(value, "tolist"):
+        value = value.tolist()
+    if isinstance(value, dict):
+        return {str(key): _json_value(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_value(item) for item in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _format(value) -> str:
+    if hasattr(value, "tolist"):
+        value = value.tolist()
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, (list, tuple)):
+        shown = ", ".join(_format(item) for item in value[:6])
+        return f"[{shown}{', ...' if len(value) > 6 else ''}] ({len(value)})"
+    return str(value)
+
+
+def format_summary(summary: dict) -> str:
+    """The one-screen text of a ``MissionResult.summary()``."""
+    lines = [f"{summary['scenario']}, mode {summary['mode']}, seed {summary['seed']}"]
+    rows = [("goal reached", "goal_reached"), ("mission time (s)", "mission_time_s"),
+            ("checks", "checks"), ("check times (s)", "check_times_s"),
+            ("forced checks", "forced_checks"), ("max drift (m)", "max_drift_m"),
+            ("liveness violations", "liveness_violations"),
+            ("min clearance (m)", "min_clearance_m"), ("collided", "collided"),
+            ("tube escapes", "tube_escapes"), ("compute time (s)", "compute_time_s")]
+    for label, key in rows:
+        lines.append(f"  {label:<21}{_format(summary[key])}")
+    return "\n".join(lines)
+
+
+def _summary_of(result) -> dict:
+    summary = dict(result.summary())
+    missing = [key for key in SUMMARY_KEYS if key not in summary]
+    if missing:
+        # A broken contract in the library, not bad input: keep the traceback.
+        raise RuntimeError(f"MissionResult.summary() lacks {', '.join(missing)}")
+    return summary
+
+
+def _plot(result, path: Path):
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    if hasattr(result, "plot"):
+        result.plot(path)
+    else:
+        importlib.import_module("drake_reach.plotting").plot_mission(result, path)
+
+
+def _simulate(arguments) -> int:
+    from drake_reach.scenario import load_scenario
+
+    scenario = load_scenario(arguments.scenario)
+    outputs = [(option, Path(path), suffixes) for option, path, suffixes in (
+        ("--json", arguments.json, None), ("--plot", arguments.plot, PLOT_SUFFIXES))
+        if path is not None]
+    for option, path, suffixes in outputs:
+        _check_output(option, path, suffixes)
+    if len(outputs) == 2 and outputs[0][1].resolve() == outputs[1][1].resolve():
+        raise UsageError("--json and --plot name the same file")
+    result = _load_mission().simulate(scenario, arguments.mode, arguments.seed)
+    summary = _summary_of(result)
+    with _StagedOutputs() as staged:
+        if arguments.json is not None:
+            staged.path_for(Path(arguments.json)).write_text(
+                json.dumps(_json_value(summary), indent=2, allow_nan=False) + "\n",
+                encoding="utf-8")
+        if arguments.plot is not None:
+            _plot(result, staged.path_for(Path(arguments.plot)))
+    print(format_summary(summary))
+    return 0
+
+
+def _graph(arguments) -> int:
+    from drake_reach.rendering import FORMATS, render_diagram
+    from drake_reach.scenario import load_scenario
+
+    scenario = load_scenario(arguments.scenario)
+    out = Path(arguments.out)
+    _check_output("--out", out, tuple(FORMATS))
+    if arguments.max_depth is not None and arguments.max_depth < 0:
+        raise UsageError(f"--max-depth must be >= 0, got {arguments.max_depth}")
+    diagram, _ = _load_mission().build_mission_diagram(scenario, arguments.mode, 0)
+    with _StagedOutputs() as staged:
+        render_diagram(diagram, staged.path_for(out), max_depth=arguments.max_depth)
+    print(f"wrote {out}")
+    return 0
+
+
+def _scenarios(arguments) -> int:
+    from drake_reach.scenario import builtin_scenarios, load_scenario
+
+    names = builtin_scenarios()
+    width = max(len(name) for name in names)
+    for name in names:
+        print(f"{name:<{width}}  {load_scenario(name).description}")
+    return 0
+
+
+def _seed(text: str) -> int:
+    try:
+        seed = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if seed < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {seed}")
+    return seed
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``drake-reach`` (one subcommand per command)."""
+    parser = _Parser(prog=_PROGRAM, description=(
+        "Reachability-based self-triggered scheduling and replanning of UAV "
+        "operations (a Drake Diagram)."))
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    scenario_help = "a built-in scenario name (see 'drake-reach scenarios') or a TOML file"
+    modes_text = "modes:\n" + "\n".join(f"  {mode:<17}{text}" for mode, text in MODES.items())
+
+    simulate = commands.add_parser(
+        "simulate", help="fly a scenario and print a summary",
+        description="Fly SCENARIO in one mode and print a one-screen summary.",
+        epilog=modes_text, formatter_class=argparse.RawDescriptionHelpFormatter)
+    simulate.add_argument("scenario", metavar="SCENARIO", help=scenario_help)
+    simulate.add_argument("--mode", required=True, choices=tuple(MODES), metavar="MODE",
+                          help=f"one of {', '.join(MODES)}")
+    simulate.add_argument("--seed", type=_seed, default=0, metavar="N",
+                          help="noise and wind seed (default: 0)")
+    simulate.add_argument("--json", metavar="FILE",
+                          help="write the summary as JSON (keys: " + ", ".join(SUMMARY_KEYS)
+                          + "; non-finite numbers as null)")
+    simulate.add_argument("--plot", metavar="FILE",
+                          help="draw path, plan, obstacles, checks and tubes (.png, .svg, .pdf)")
+    simulate.set_defaults(run=_simulate)
+
+    graph = commands.add_parser(
+        "graph", help="draw the mission Diagram",
+        description="Write the mission Diagram of SCENARIO as DOT, or render it to SVG/PNG.",
+        epilog=modes_text, formatter_class=argparse.RawDescriptionHelpFormatter)
+    graph.add_argument("scenario", metavar="SCENARIO", help=scenario_help)
+    graph.add_argument("--out", required=True, metavar="FILE",
+                       help="output file: .dot (always works), .svg or .png")
+    graph.add_argument("--mode", default="safety-liveness", choices=tuple(MODES), metavar="MODE",
+                       help="one of " + ", ".join(MODES) + " (default: safety-liveness)")
+    graph.add_argument("--max-depth", type=int, default=None, metavar="D",
+                       help="levels of nested Diagrams to expand (default: all)")
+    graph.set_defaults(run=_graph)
+
+    scenarios = commands.add_parser(
+        "scenarios", help="list the built-in scenarios",
+        description="List the built-in scenarios with their descriptions.")
+    scenarios.set_defaults(run=_scenarios)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Runs ``drake-reach`` with ``argv`` (default: ``sys.argv[1:]``); returns the
+    exit status (0, or 2 for bad input)."""
+    parser = build_parser()
+    try:
+        arguments = parser.parse_args(argv)
+        return arguments.run(arguments)
+    except SystemExit as exit_request:  # --help
+        return exit_request.code if isinstance(exit_request.code, int) else 0
+    except (ValueError, OSError) as error:
+        # tomllib.TOMLDecodeError is a ValueError; load_scenario names the file.
+        message = " ".join(str(error).split()) or type(error).__name__
+        print(f"{_PROGRAM}: error: {message}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,264 @@
+"""The drake-reach command line: exit codes, one-line errors, no partial outputs,
+the --json keys and the graph formats.
+
+The success paths run against a fake ``drake_reach.mission`` (monkeypatched
+``cli._load_mission``), so these tests check the CLI's plumbing only; the mission
+engine's own end-to-end tests live with it.
+"""
+
+import json
+import shutil
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drake_reach import cli
+
+ALL_KEYS = set(cli.SUMMARY_KEYS)
+
+
+class FakeResult:
+    def __init__(self, scenario, mode, seed, fail_plot=False):
+        self.scenario, self.mode, self.seed = scenario, mode, seed
+        self.fail_plot = fail_plot
+        self.plotted = []
+
+    def summary(self):
+        return {
+            "scenario": self.scenario.name, "mode": self.mode, "seed": self.seed,
+            "checks": 3, "check_times_s": np.array([0.0, 1.25, 2.5]),
+            "max_drift_m": np.float64(0.0723), "min_clearance_m": float("inf"),
+            "collided": np.bool_(False), "liveness_violations": 0,
+            "tube_escapes": np.int64(0), "forced_checks": 0, "goal_reached": True,
+            "mission_time_s": 12.5, "compute_time_s": 0.25, "extra_key": "kept",
+        }
+
+    def plot(self, path):
+        if self.fail_plot:
+            raise ValueError("cannot plot this result")
+        self.plotted.append(Path(path))
+        Path(path).write_bytes(b"fake plot")
+
+
+def small_diagram():
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, Gain
+
+    builder = DiagramBuilder()
+    source = builder.AddNamedSystem("wind_source", ConstantVectorSource([0.01, 0.01]))
+    gain = builder.AddNamedSystem("drag_gain", Gain(0.1, 2))
+    builder.Connect(source.get_output_port(), gain.get_input_port())
+    return builder.Build()
+
+
+@pytest.fixture
+def fake_mission(monkeypatch):
+    calls = types.SimpleNamespace(simulate=[], build=[], results=[], fail_plot=False)
+
+    def simulate(scenario, mode, seed):
+        calls.simulate.append((scenario.name, mode, seed))
+        result = FakeResult(scenario, mode, seed, fail_plot=calls.fail_plot)
+        calls.results.append(result)
+        return result
+
+    def build_mission_diagram(scenario, mode, seed):
+        calls.build.append((scenario.name, mode, seed))
+        return small_diagram(), {}
+
+    module = types.SimpleNamespace(simulate=simulate, build_mission_diagram=build_mission_diagram)
+    monkeypatch.setattr(cli, "_load_mission", lambda: module)
+    return calls
+
+
+def assert_one_line_error(capsys, *fragments):
+    captured = capsys.readouterr()
+    assert captured.err.startswith("drake-reach: error: "), captured.err
+    assert captured.err.count("\n") == 1, captured.err
+    assert "Traceback" not in captured.err
+    for fragment in fragments:
+        assert fragment in captured.err, captured.err
+    return captured
+
+
+def test_scenarios_lists_builtins_with_descriptions(capsys):
+    assert cli.main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == ["experiment", "line", "square"]
+    assert "Sec. VI" in lines[2] and "Fig. 3" in lines[1] and "Sec. VII" in lines[0]
+
+
+@pytest.mark.parametrize("argv, usage", [
+    (["--help"], "usage: drake-reach"),
+    (["simulate", "--help"], "usage: drake-reach simulate"),
+    (["graph", "--help"], "usage: drake-reach graph"),
+    (["scenarios", "--help"], "usage: drake-reach scenarios"),
+])
+def test_help_of_each_command_exits_zero(capsys, argv, usage):
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(usage)
+    if argv[0] == "simulate":
+        for mode in ("open-loop", "safety", "safety-liveness", "periodic"):
+            assert mode in out
+
+
+def test_simulate_prints_summary_and_writes_json(tmp_path, capsys, fake_mission):
+    out = tmp_path / "square.json"
+    assert cli.main(["simulate", "square", "--mode", "safety", "--seed", "7",
+                     "--json", str(out)]) == 0
+    assert fake_mission.simulate == [("square", "safety", 7)]
+    summary = json.loads(out.read_text())
+    assert ALL_KEYS <= set(summary)
+    assert summary["extra_key"] == "kept"
+    assert summary["check_times_s"] == [0.0, 1.25, 2.5]
+    assert summary["min_clearance_m"] is None  # inf has no JSON spelling
+    assert summary["collided"] is False and summary["tube_escapes"] == 0
+    assert summary["max_drift_m"] == 0.0723
+    text = capsys.readouterr().out
+    assert text.splitlines()[0] == "square, mode safety, seed 7"
+    assert "0.0723" in text and "goal reached" in text
+    assert len(text.splitlines()) <= 24
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["square.json"]
+
+
+def test_simulate_plot_goes_through_a_temporary_with_the_same_suffix(tmp_path, fake_mission):
+    plot = tmp_path / "square.png"
+    assert cli.main(["simulate", "square", "--mode", "periodic", "--plot", str(plot)]) == 0
+    (temporary,) = fake_mission.results[0].plotted
+    assert temporary.parent == tmp_path and temporary.suffix == ".png" and temporary != plot
+    assert plot.read_bytes() == b"fake plot"
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["square.png"]
+
+
+def test_failed_plot_leaves_no_json_either(tmp_path, capsys, fake_mission):
+    fake_mission.fail_plot = True
+    assert cli.main(["simulate", "square", "--mode", "safety", "--json",
+                     str(tmp_path / "s.json"), "--plot", str(tmp_path / "s.png")]) == 2
+    assert_one_line_error(capsys, "cannot plot this result")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_library_value_error_exits_2(tmp_path, capsys, monkeypatch):
+    def simulate(scenario, mode, seed):
+        raise ValueError("seed must be\nsmall")  # collapsed to one line
+    monkeypatch.setattr(cli, "_load_mission", lambda: types.SimpleNamespace(simulate=simulate))
+    assert cli.main(["simulate", "line", "--mode", "safety",
+                     "--json", str(tmp_path / "x.json")]) == 2
+    assert_one_line_error(capsys, "seed must be small")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_unexpected_exception_keeps_its_traceback(monkeypatch):
+    def simulate(scenario, mode, seed):
+        raise ZeroDivisionError("a bug")
+    monkeypatch.setattr(cli, "_load_mission", lambda: types.SimpleNamespace(simulate=simulate))
+    with pytest.raises(ZeroDivisionError):
+        cli.main(["simulate", "square", "--mode", "safety"])
+
+
+def test_summary_missing_a_contract_key_is_a_bug(monkeypatch, fake_mission):
+    monkeypatch.setattr(FakeResult, "summary", lambda self: {"scenario": "square"})
+    with pytest.raises(RuntimeError, match="lacks mode, seed"):
+        cli.main(["simulate", "square", "--mode", "safety"])
+
+
+def test_graph_writes_dot_svg_and_png(tmp_path, capsys, fake_mission):
+    for name in ("mission.dot", "mission.svg", "mission.png"):
+        assert cli.main(["graph", "square", "--out", str(tmp_path / name),
+                         "--mode", "open-loop", "--max-depth", "1"]) == 0
+    assert fake_mission.build == [("square", "open-loop", 0)] * 3
+    dot = (tmp_path / "mission.dot").read_text()
+    assert dot.lstrip().startswith("digraph") and "wind_source" in dot and "drag_gain" in dot
+    svg = (tmp_path / "mission.svg").read_text()
+    assert "<svg" in svg and "wind_source" in svg
+    assert (tmp_path / "mission.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(path.name for path in tmp_path.iterdir()) == [
+        "mission.dot", "mission.png", "mission.svg"]
+    assert capsys.readouterr().out.count("wrote ") == 3
+
+
+def test_graph_default_mode_is_safety_liveness(tmp_path, fake_mission):
+    assert cli.main(["graph", "line", "--out", str(tmp_path / "g.dot")]) == 0
+    assert fake_mission.build == [("line", "safety-liveness", 0)]
+
+
+BAD_TOML = """
+[mission]
+start = [0.0, 0.0]
+goals = [[2.0, 0.0]]
+altitude = 1.0
+max_speed = 1.0
+goal_tolerance = 0.05
+[uncertainty]
+sensor = [[1.0, 0.0], [0.0, -1.0]]
+input = 0.0025
+wind = [0.01, 0.01]
+[schedule]
+horizon = 2.0
+reach_sets = 20
+deviation = 0.25
+"""
+
+
+@pytest.mark.parametrize("make_argv, fragments", [
+    (lambda d: ["simulate", "squares", "--mode", "safety", "--json", f"{d}/o.json"],
+     ["unknown scenario 'squares'", "experiment, line, square"]),
+    (lambda d: ["simulate", f"{d}/absent.toml", "--mode", "safety", "--json", f"{d}/o.json"],
+     ["absent.toml does not exist"]),
+    (lambda d: ["simulate", f"{d}/broken.toml", "--mode", "safety", "--json", f"{d}/o.json"],
+     ["broken.toml: not valid TOML"]),
+    (lambda d: ["simulate", f"{d}/bad.toml", "--mode", "safety", "--json", f"{d}/o.json"],
+     ["bad.toml: uncertainty.sensor must be 4x4"]),
+    (lambda d: ["simulate", "square", "--mode", "fast", "--json", f"{d}/o.json"],
+     ["invalid choice: 'fast'"]),
+    (lambda d: ["simulate", "square", "--json", f"{d}/o.json"], ["--mode"]),
+    (lambda d: ["simulate", "square", "--mode", "safety", "--seed", "x"], ["--seed"]),
+    (lambda d: ["simulate", "square", "--mode", "safety", "--seed", "-3"], [">= 0"]),
+    (lambda d: ["simulate", "square", "--mode", "safety", "--json", f"{d}/no/o.json"],
+     ["--json", "does not exist"]),
+    (lambda d: ["simulate", "square", "--mode", "safety", "--json", f"{d}/file.txt/o.json"],
+     ["--json", "does not exist"]),
+    (lambda d: ["simulate", "square", "--mode", "safety", "--json", str(d)],
+     ["is a directory"]),
+    (lambda d: ["simulate", "square", "--mode", "safety", "--plot", f"{d}/p.jpg"],
+     ["--plot must end in .png, .svg, .pdf"]),
+    (lambda d: ["simulate", "square", "--mode", "safety", "--plot", f"{d}/p.png",
+                "--json", f"{d}/p.png"], ["same file"]),
+    (lambda d: ["graph", "square", "--out", f"{d}/g.pdf"], ["--out must end in .dot"]),
+    (lambda d: ["graph", "square", "--out", f"{d}/no/g.svg"], ["--out", "does not exist"]),
+    (lambda d: ["graph", "square"], ["--out"]),
+    (lambda d: ["graph", "square", "--out", f"{d}/g.dot", "--max-depth", "-1"],
+     ["--max-depth must be >= 0"]),
+    (lambda d: ["graph", "square", "--out", f"{d}/g.dot", "--mode", "closed"],
+     ["invalid choice"]),
+    (lambda d: ["fly", "square"], ["invalid choice: 'fly'"]),
+    (lambda d: [], ["required"]),
+])
+def test_bad_input_exits_2_with_one_line_and_no_files(tmp_path, capsys, fake_mission,
+                                                      make_argv, fragments):
+    (tmp_path / "broken.toml").write_text("[mission\n")
+    (tmp_path / "bad.toml").write_text(BAD_TOML)
+    (tmp_path / "file.txt").write_text("")
+    before = sorted(tmp_path.iterdir())
+    assert cli.main(make_argv(tmp_path)) == 2
+    captured = assert_one_line_error(capsys, *fragments)
+    assert captured.out == ""
+    assert sorted(tmp_path.iterdir()) == before
+    # Bad input is caught before the (slow) mission is simulated or built.
+    assert fake_mission.simulate == [] and fake_mission.build == []
+
+
+def test_installed_console_script_reports_bad_scenario_path(tmp_path):
+    script = shutil.which("drake-reach") or str(Path(sys.executable).parent / "drake-reach")
+    completed = subprocess.run(
+        [script, "simulate", str(tmp_path / "missing.toml"), "--mode", "safety",
+         "--json", str(tmp_path / "out.json")],
+        capture_output=True, text=True, timeout=120, check=False)
+    assert completed.returncode == 2
+    assert completed.stdout == ""
+    assert completed.stderr == f"drake-reach: error: scenario file {tmp_path}/missing.toml does not exist\n"
+    assert list(tmp_path.iterdir()) == []
