@@ -1,0 +1,264 @@
+"""The quadrotor of the paper, eq. 2, as a Drake system.
+
+The state is ``q = [x y z phi theta psi v_x v_y v_z omega_x omega_y omega_z]``:
+world-frame position and velocity, ZYX (roll-pitch-yaw) Euler angles and
+*body-frame* angular velocities, as in eq. 2. The input is the four squared rotor
+speeds ``omega_i^2``, mapped to the collective thrust and body moments
+``[F, M_x, M_y, M_z] = [u_1 .. u_4]`` by the mixing matrix of Sec. III-A:
+
+    F   = kappa_f (w1 + w2 + w3 + w4)
+    M_x = d kappa_f (w2 - w4)
+    M_y = d kappa_f (w3 - w1)
+    M_z = kappa_m (w1 - w2 + w3 - w4)        (w_i = omega_i^2)
+
+which is also the mixer of Drake's ``pydrake.examples.QuadrotorPlant``.
+
+Wind (docs/design.md, "Wind and drag") enters as the model's
+``G = [I; diag(k_x, k_y)]`` of eq. 3: a world-frame wind velocity ``w`` drifts the
+position, ``p_xy' = v_xy + w``, and adds a drag acceleration ``k o w`` to
+``v_xy'``. This is the paper's disturbance model, kept on the plant so that the
+plant and the tube's model treat the wind identically.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_reach.validation import as_finite_array, as_positive
+
+#: Gravitational acceleration in m/s^2 (the value of Drake's QuadrotorPlant).
+GRAVITY = 9.81
+
+#: Names of the 12 entries of the eq. 2 state q, in order.
+STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "v_x", "v_y", "v_z",
+               "omega_x", "omega_y", "omega_z")
+
+
+@dataclass(frozen=True)
+class QuadrotorParameters:
+    """Physical parameters of the quadrotor of eq. 2 and its mixer (Sec. III-A).
+
+    Args:
+        mass: m, in kg (> 0).
+        inertia: (I_xx, I_yy, I_zz), the diagonal of the body inertia in kg m^2
+            (each > 0).
+        arm_length: d, the distance from the centre of mass to a rotor axis, in m
+            (> 0).
+        thrust_coefficient: kappa_f, rotor thrust per squared rotor speed, in
+            N/(rad/s)^2 (> 0).
+        moment_coefficient: kappa_m, rotor drag moment per squared rotor speed, in
+            N m/(rad/s)^2 (>= 0).
+        max_rotor_speed: the rotor speed limit in rad/s (> 0); the squared rotor
+            speeds are saturated to ``[0, max_rotor_speed^2]``.
+
+    Raises:
+        ValueError: naming the field, when a value is not finite or out of range.
+    """
+
+    mass: float
+    inertia: tuple
+    arm_length: float
+    thrust_coefficient: float
+    moment_coefficient: float
+    max_rotor_speed: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "mass", as_positive("mass", self.mass))
+        inertia = as_finite_array("inertia", self.inertia, shape=(3,))
+        if np.any(inertia <= 0):
+            raise ValueError(f"inertia must be > 0 (I_xx, I_yy, I_zz), got {inertia.tolist()}")
+        object.__setattr__(self, "inertia", tuple(float(value) for value in inertia))
+        object.__setattr__(self, "arm_length", as_positive("arm_length", self.arm_length))
+        object.__setattr__(self, "thrust_coefficient",
+                           as_positive("thrust_coefficient", self.thrust_coefficient))
+        object.__setattr__(self, "moment_coefficient", as_positive(
+            "moment_coefficient", self.moment_coefficient, allow_zero=True))
+        object.__setattr__(self, "max_rotor_speed",
+                           as_positive("max_rotor_speed", self.max_rotor_speed))
+        if self.hover_rotor_speed_squared() > self.max_rotor_speed**2:
+            raise ValueError(
+                f"max_rotor_speed {self.max_rotor_speed:g} rad/s cannot hold the vehicle: "
+                f"hover needs {np.sqrt(self.hover_rotor_speed_squared()):g} rad/s")
+
+    @staticmethod
+    def hummingbird() -> "QuadrotorParameters":
+        """The AscTec Hummingbird the paper flew (Sec. VII).
+
+        The figures are those of RotorPy's Hummingbird model (S. Folk, J. Paulos,
+        V. Kumar, "RotorPy: A Python-based multirotor simulator with aerodynamics
+        for education and research", 2023; ``rotorpy/vehicles/hummingbird_params.py``
+        in github.com/spencerfolk/rotorpy): mass 0.5 kg, inertia
+        diag(3.65e-3, 3.68e-3, 7.03e-3) kg m^2, arm 0.17 m, kappa_f ("k_eta")
+        5.57e-6 N/(rad/s)^2, kappa_m ("k_m") 1.36e-7 N m/(rad/s)^2, and the rotor
+        speed limit ("rotor_speed_max") 1500 rad/s. That file cites an identification
+        thesis (digitalrepository.unm.edu, ece_etds article 1189) and IEEE 7991501,
+        and Forster's Crazyflie identification for the rotor coefficients. Its 5 ms
+        motor time constant is not modelled: eq. 2 takes omega_i^2 directly. RotorPy
+        mounts the rotors in an "x" layout; eq. 2 and Sec. III-A use a "+" layout
+        (rotors on the body axes), which is what this project flies with the same
+        arm length. Not re-identified here; see docs/vehicle.md.
+        """
+        return QuadrotorParameters(
+            mass=0.5, inertia=(3.65e-3, 3.68e-3, 7.03e-3), arm_length=0.17,
+            thrust_coefficient=5.57e-6, moment_coefficient=1.36e-7,
+            max_rotor_speed=1500.0)
+
+    def mixer(self) -> np.ndarray:
+        """The 4x4 matrix of Sec. III-A mapping ``omega_i^2`` to ``[F, M_x, M_y, M_z]``."""
+        kf, km, d = self.thrust_coefficient, self.moment_coefficient, self.arm_length
+        return np.array([[kf, kf, kf, kf],
+                         [0.0, d * kf, 0.0, -d * kf],
+                         [-d * kf, 0.0, d * kf, 0.0],
+                         [km, -km, km, -km]])
+
+    def hover_rotor_speed_squared(self) -> float:
+        """The trim ``omega_i^2`` (equal on all rotors) at which thrust balances weight."""
+        return self.mass * GRAVITY / (4.0 * self.thrust_coefficient)
+
+    def max_rotor_speed_squared(self) -> float:
+        """The saturation limit ``max_rotor_speed^2`` on each ``omega_i^2``."""
+        return self.max_rotor_speed**2
+
+
+def quadrotor_dynamics(state, rotor_speeds_squared, wind, parameters: QuadrotorParameters,
+                       drag=(0.0, 0.0), *, math=np):
+    """The right-hand side of eq. 2 plus the wind of eq. 3's G.
+
+    Written once for numpy floats and for ``pydrake.symbolic`` expressions (pass
+    ``math=pydrake.symbolic``), so the Drake system and the tests share it.
+
+    Args:
+        state: q, 12 entries (see ``STATE_NAMES``).
+        rotor_speeds_squared: omega_i^2, 4 entries; used as given (no saturation).
+        wind: world-frame wind velocity w = [w_x, w_y].
+        parameters: the vehicle.
+        drag: (k_x, k_y) in 1/s.
+        math: a module with sin, cos, tan (numpy or pydrake.symbolic).
+
+    Returns:
+        q' as a list of 12 entries.
+    """
+    x, y, z, phi, theta, psi, v_x, v_y, v_z, w_x, w_y, w_z = state
+    F, M_x, M_y, M_z = parameters.mixer() @ np.asarray(rotor_speeds_squared)
+    m = parameters.mass
+    I_xx, I_yy, I_zz = parameters.inertia
+    sin, cos, tan = math.sin, math.cos, math.tan
+    s_phi, c_phi, s_theta, c_theta = sin(phi), cos(phi), sin(theta), cos(theta)
+    s_psi, c_psi = sin(psi), cos(psi)
+    # Body z axis in the world frame for R = Rz(psi) Ry(theta) Rx(phi), eq. 2.
+    thrust_x = c_phi * c_psi * s_theta + s_phi * s_psi
+    thrust_y = c_phi * s_theta * s_psi - c_psi * s_phi
+    thrust_z = c_theta * c_phi
+    return [
+        v_x + wind[0],
+        v_y + wind[1],
+        v_z,
+        w_x + s_phi * tan(theta) * w_y + c_phi * tan(theta) * w_z,
+        c_phi * w_y - s_phi * w_z,
+        (s_phi * w_y + c_phi * w_z) / c_theta,
+        thrust_x * F / m + drag[0] * wind[0],
+        thrust_y * F / m + drag[1] * wind[1],
+        thrust_z * F / m - GRAVITY,
+        (I_yy - I_zz) / I_xx * w_y * w_z + M_x / I_xx,
+        (I_zz - I_xx) / I_yy * w_x * w_z + M_y / I_yy,
+        (I_xx - I_yy) / I_zz * w_x * w_y + M_z / I_zz,
+    ]
+
+
+def _make_quadrotor_plant_class():
+    # Deferred so that importing QuadrotorParameters loads no systems framework.
+    from pydrake import symbolic
+    from pydrake.systems.framework import Diagram, DiagramBuilder
+    from pydrake.systems.primitives import Multiplexer, SymbolicVectorSystem
+
+    class QuadrotorPlant(Diagram):
+        """The quadrotor of eq. 2 with the wind of eq. 3's G.
+
+        .. pydrake_system::
+
+            name: QuadrotorPlant
+            input_ports:
+            - rotor_speeds_squared
+            - wind
+            output_ports:
+            - state
+
+        ``rotor_speeds_squared`` (4) are the omega_i^2; the plant saturates them to
+        ``[0, max_rotor_speed^2]`` (rotors neither reverse nor exceed their limit;
+        the cascade clips before this and reports it). ``wind`` (2) is the
+        world-frame wind velocity w: ``p_xy' = v_xy + w`` and
+        ``v_xy' += diag(k) w`` exactly as ``G = [I; diag(k)]`` of eq. 3.
+        ``state`` (12) is q of eq. 2 with body-frame angular velocities; it does
+        not depend directly on the inputs.
+
+        The physics is one ``SymbolicVectorSystem`` (evaluated in C++, and
+        convertible to AutoDiff so ``Linearize`` works at hover) behind a
+        ``Multiplexer`` that joins the two input ports.
+
+        Args:
+            parameters: the vehicle (default: the Hummingbird).
+            drag: the drag parameters (k_x, k_y) of eq. 3 in 1/s.
+        """
+
+        def __init__(self, parameters: QuadrotorParameters | None = None,
+                     drag=(0.0, 0.0)):
+            super().__init__()
+            if parameters is None:
+                parameters = QuadrotorParameters.hummingbird()
+            if not isinstance(parameters, QuadrotorParameters):
+                raise ValueError(
+                    f"parameters must be a QuadrotorParameters, got {parameters!r}")
+            drag = as_finite_array("drag", drag, shape=(2,))
+            self.parameters = parameters
+            self.drag = tuple(float(k) for k in drag)
+
+            state = symbolic.MakeVectorContinuousVariable(12, "q")
+            rotor = symbolic.MakeVectorContinuousVariable(4, "w2")
+            wind = symbolic.MakeVectorContinuousVariable(2, "wind")
+            limit = parameters.max_rotor_speed_squared()
+            saturated = [symbolic.min(symbolic.max(value, 0.0), limit) for value in rotor]
+            dynamics = quadrotor_dynamics(state, saturated, wind, parameters, self.drag,
+                                          math=symbolic)
+            builder = DiagramBuilder()
+            body = builder.AddNamedSystem("eq2_dynamics", SymbolicVectorSystem(
+                state=state, input=np.concatenate([rotor, wind]),
+                dynamics=dynamics, output=state))
+            inputs = builder.AddNamedSystem("inputs", Multiplexer([4, 2]))
+            builder.Connect(inputs.get_output_port(), body.get_input_port())
+            builder.ExportInput(inputs.get_input_port(0), "rotor_speeds_squared")
+            builder.ExportInput(inputs.get_input_port(1), "wind")
+            builder.ExportOutput(body.get_output_port(), "state")
+            builder.BuildInto(self)
+            self.set_name("quadrotor")
+            self._body = body
+
+        def hover_state(self, position=(0.0, 0.0, 1.0)) -> np.ndarray:
+            """The equilibrium q at ``position`` (level, at rest, psi = 0)."""
+            state = np.zeros(12)
+            state[:3] = as_finite_array("position", position, shape=(3,))
+            return state
+
+        def get_mutable_state_vector(self, context):
+            """The plant's 12 continuous states in ``context`` (its own context)."""
+            return context.get_mutable_continuous_state_vector()
+
+        def SetState(self, context, state):
+            """Sets q (12) in the plant's own ``context`` (from ``GetMyContextFromRoot``)."""
+            context.SetContinuousState(as_finite_array("state", state, shape=(12,)))
+
+    return QuadrotorPlant
+
+
+_plant_class = None
+
+
+def __getattr__(name):
+    # QuadrotorPlant is built on first use (PEP 562) so the module imports cheaply.
+    global _plant_class
+    if name == "QuadrotorPlant":
+        if _plant_class is None:
+            _plant_class = _make_quadrotor_plant_class()
+        return _plant_class
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
