@@ -265,3 +265,15 @@ def test_missing_file_invalid_toml_and_unknown_name(tmp_path):
         load_scenario(broken)
     with pytest.raises(ValueError, match="unknown scenario 'squares'.*experiment, line, square"):
         load_scenario("squares")
+
+
+def test_schema_example_in_docs_parses():
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).parent.parent / "docs" / "scenarios.md").read_text()
+    (block,) = re.findall(r"```toml\n(.*?)```", text, re.S)
+    scenario = parse_scenario(tomllib.loads(block))
+    assert scenario.name == "square"
+    assert scenario.schedule.reach_sets == 200
+    assert scenario.obstacles.shape == (1, 3)
