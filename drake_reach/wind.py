@@ -1,0 +1,243 @@
+"""Bounded random sources: the wind d of eq. 3 and the actuator noise eta_u.
+
+Both are one mechanism, ``BoundedRandomSource``: at each multiple of a period it
+draws a sample uniformly from an ellipsoid ``E(c, Q)`` and moves its value toward
+the sample by an exact discrete first-order low-pass filter,
+
+    x_k = a x_{k-1} + (1 - a) s_k,    a = exp(-period / time_constant),
+
+holding ``x_k`` on ``[k period, (k+1) period)``. Every ``x_k`` is a convex
+combination of ``c`` (the value before the first sample) and the samples
+``s_0 .. s_k``, all of which lie in the convex set ``E(c, Q)``; so the output stays
+in ``E(c, Q)`` at every instant. That is the declared bound the tube's N_d (or the
+input shape for eta_u) must cover, returned by ``bound()``. The samples are drawn
+in ``E(c, (1 - 1e-9)^2 Q)`` so that floating-point rounding of the convex
+combination cannot carry the value out of ``E(c, Q)``.
+
+Samples are keyed on ``(seed, k)`` (``numpy.random.default_rng([seed, k])``), not
+drawn from a running generator: a run is reproducible from its seed alone, and a
+context that is cloned, re-initialized or advanced twice gives the same signal.
+
+Wind (``WindSource``): the constant mean wind d plus gusts, a Dryden-like
+low-pass-filtered random process. Actuator noise (``BoundedNoiseSource``): samples
+uniform in ``eps(0, N)`` held piecewise constant (no filter), for the mission to add
+to the commanded acceleration.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_reach.validation import as_finite_array, as_positive, as_shape_matrix
+
+#: Samples are drawn in the ellipsoid shrunk by this factor in radius (see above).
+_SAMPLE_RADIUS_FACTOR = 1.0 - 1e-9
+
+
+def _as_seed(seed) -> int:
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    return int(seed)
+
+
+def ellipsoid_factor(shape: np.ndarray) -> np.ndarray:
+    """A matrix ``L`` with ``L L^T = Q``, from the eigendecomposition (so singular
+    shapes are allowed); the ellipsoid ``E(0, Q)`` is the image of the unit ball."""
+    eigenvalues, vectors = np.linalg.eigh(shape)
+    return vectors * np.sqrt(np.maximum(eigenvalues, 0.0))
+
+
+def uniform_in_ellipsoid(factor: np.ndarray, rng: np.random.Generator,
+                         count: int | None = None) -> np.ndarray:
+    """Samples uniformly distributed in ``E(0, L L^T)`` (the paper's noise model,
+    Sec. III-D).
+
+    A direction uniform on the sphere (a normalized Gaussian) times a radius
+    ``U^(1/n)`` is uniform in the unit ball; the linear map ``L`` keeps uniformity.
+
+    Args:
+        factor: ``L`` (n, n) from ``ellipsoid_factor``.
+        rng: the generator to draw from.
+        count: None for one (n,) sample, else a (count, n) array.
+    """
+    n = factor.shape[0]
+    rows = 1 if count is None else count
+    direction = rng.standard_normal((rows, n))
+    norms = np.linalg.norm(direction, axis=1, keepdims=True)
+    # A zero Gaussian draw has probability zero; map it to the centre if it happens.
+    direction = np.divide(direction, norms, out=np.zeros_like(direction), where=norms > 0)
+    radius = rng.random((rows, 1)) ** (1.0 / n)
+    samples = (radius * direction) @ factor.T
+    return samples[0] if count is None else samples
+
+
+def _make_source_class():
+    # Deferred so that importing the sampling helpers loads no systems framework.
+    from pydrake.systems.framework import BasicVector, LeafSystem
+
+    class BoundedRandomSource(LeafSystem):
+        """A seeded random signal that provably stays in the ellipsoid ``E(c, Q)``.
+
+        .. pydrake_system::
+
+            name: BoundedRandomSource
+            output_ports:
+            - value
+
+        At ``t = k period`` (k = 0, 1, ...) draws ``s_k`` uniform in ``E(c, Q)`` and
+        sets ``x_k = a x_{k-1} + (1 - a) s_k`` (``x_{-1} = c``,
+        ``a = exp(-period / time_constant)``, ``a = 0`` without a time constant);
+        the output holds ``x_k`` until the next sample. See the module docstring
+        for why ``x`` never leaves ``E(c, Q)``.
+
+        Args:
+            shape: Q, the (n, n) shape matrix (a scalar s means s I, with
+                ``size``).
+            period: the sample period in s; prefer values exact in binary (1/32,
+                1/64) so the events do not jitter against others (drake#15021).
+            seed: integer >= 0; the signal is a function of (seed, k) only.
+            center: c (default 0).
+            time_constant: of the low-pass filter in s, or None for samples held
+                piecewise constant.
+            size: n, needed when ``shape`` is a scalar (default 2).
+            output_name: the output port's name.
+        """
+
+        def __init__(self, *, shape, period: float, seed: int, center=None,
+                     time_constant: float | None = None, size: int = 2,
+                     output_name: str = "value"):
+            super().__init__()
+            self._shape = as_shape_matrix("shape", shape, size if np.ndim(shape) == 0 else None)
+            n = self._shape.shape[0]
+            self._center = (np.zeros(n) if center is None
+                            else as_finite_array("center", center, shape=(n,)))
+            self._period = as_positive("period", period)
+            self._seed = _as_seed(seed)
+            if time_constant is None:
+                self._time_constant = None
+                self._decay = 0.0
+            else:
+                self._time_constant = as_positive("time_constant", time_constant)
+                self._decay = float(np.exp(-self._period / self._time_constant))
+            self._factor = ellipsoid_factor(self._shape) * _SAMPLE_RADIUS_FACTOR
+            self._state_index = self.DeclareDiscreteState(BasicVector(self._center))
+            self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=self._period, offset_sec=self._period, update=self._update)
+            # A state output port is evaluated in C++: no Python call per step.
+            self._output = self.DeclareStateOutputPort(output_name, self._state_index)
+
+        @property
+        def period(self) -> float:
+            return self._period
+
+        @property
+        def seed(self) -> int:
+            return self._seed
+
+        def bound(self):
+            """The set that contains the output at every instant: ``Ellipsoid(c, Q)``."""
+            from drake_reach.ellipsoid import Ellipsoid
+            return Ellipsoid(self._center, self._shape)
+
+        def bound_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+            """``(center, shape)`` of ``bound()`` as numpy arrays."""
+            return self._center.copy(), self._shape.copy()
+
+        def sample(self, index: int) -> np.ndarray:
+            """The k-th uniform sample s_k (a pure function of seed and k)."""
+            rng = np.random.default_rng([self._seed, int(index)])
+            return self._center + uniform_in_ellipsoid(self._factor, rng)
+
+        def values(self, count: int) -> np.ndarray:
+            """The held values x_0 .. x_{count-1} (count, n), without simulating."""
+            result = np.empty((count, self._center.size))
+            previous = self._center
+            for k in range(count):
+                previous = self._step(previous, k)
+                result[k] = previous
+            return result
+
+        def _step(self, previous: np.ndarray, index: int) -> np.ndarray:
+            return self._decay * previous + (1.0 - self._decay) * self.sample(index)
+
+        def _initialize(self, context, discrete_state):
+            discrete_state.set_value(self._state_index, self._step(self._center, 0))
+
+        def _update(self, context, discrete_state):
+            index = int(round(context.get_time() / self._period))
+            previous = context.get_discrete_state(self._state_index).value()
+            discrete_state.set_value(self._state_index, self._step(previous, index))
+
+    class WindSource(BoundedRandomSource):
+        """The wind d of eq. 3: a constant mean plus bounded low-pass-filtered gusts.
+
+        .. pydrake_system::
+
+            name: WindSource
+            output_ports:
+            - wind
+
+        ``wind`` (2) is the world-frame wind velocity in m/s, for the plant's
+        ``wind`` port. Gusts are a Dryden-like first-order low-pass filter (time
+        constant ``gust_time_constant``) of samples uniform in
+        ``E(mean, gust_shape)`` drawn every ``period``; the output stays in
+        ``bound() = E(mean, gust_shape)``. With ``gust_shape = 0`` the wind is the
+        constant ``mean``.
+
+        Args:
+            mean: the constant wind d (2,) in m/s.
+            gust_shape: the gust bound's shape matrix in (m/s)^2 (scalar s: s I).
+            seed: integer >= 0.
+            gust_time_constant: in s (default 0.5).
+            period: the gust sample period in s (default 1/8, exact in binary). The
+                filtered gusts use more of their bound when the period is not much
+                shorter than the time constant: their stationary variance is
+                (1 - a) / (1 + a) times that of the samples (0.12 at the defaults).
+        """
+
+        def __init__(self, *, mean=(0.0, 0.0), gust_shape=0.0, seed: int = 0,
+                     gust_time_constant: float = 0.5, period: float = 1.0 / 8.0):
+            super().__init__(shape=gust_shape, period=period, seed=seed,
+                             center=as_finite_array("mean", mean, shape=(2,)),
+                             time_constant=gust_time_constant, size=2,
+                             output_name="wind")
+            self.set_name("wind")
+
+    class BoundedNoiseSource(BoundedRandomSource):
+        """Noise uniform in ``eps(0, N)``, held piecewise constant (e.g. eta_u on the
+        acceleration command, Sec. III-D).
+
+        .. pydrake_system::
+
+            name: BoundedNoiseSource
+            output_ports:
+            - noise
+
+        Args:
+            shape: N, (size, size) or a scalar s for s I.
+            seed: integer >= 0.
+            period: the hold time in s (e.g. the controller step dt).
+            size: the dimension when ``shape`` is a scalar (default 2).
+        """
+
+        def __init__(self, *, shape, seed: int = 0, period: float, size: int = 2):
+            super().__init__(shape=shape, period=period, seed=seed, size=size,
+                             output_name="noise")
+            self.set_name("actuator_noise")
+
+    return {"BoundedRandomSource": BoundedRandomSource, "WindSource": WindSource,
+            "BoundedNoiseSource": BoundedNoiseSource}
+
+
+_classes = None
+
+
+def __getattr__(name):
+    # The LeafSystems are defined on first use (PEP 562) so the module imports cheaply.
+    global _classes
+    if name in ("BoundedRandomSource", "WindSource", "BoundedNoiseSource"):
+        if _classes is None:
+            _classes = _make_source_class()
+        return _classes[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
