@@ -1,0 +1,249 @@
+"""The online simulation of Sec. IV-B: the open-loop input sequence u(t_s : t_s + T).
+
+At a check t_s the vehicle runs the PD tracking law on the nominal model, "as if
+the quadrotor is tracking the trajectory perfectly", to turn the planned trajectory
+p_tau into inputs it then applies open loop:
+
+    u_k = abar_k + K_P (p_tau(t_k) - p_k) + K_D (v_tau(t_k) - v_k),
+    x_{k+1} = Ad x_k + Bd u_k,          t_k = t_s + k dt,  k = 0 .. N-1,
+
+on the nominal double integrator ``LinearModel.double_integrator(drag)``
+discretized with a zero-order hold at the controller step dt (``model.discretize``)
+and no wind: the planner does not know the wind (design.md, choice 2). Each u_k is
+held on ``[t_k, t_{k+1})``.
+
+The paper's law has no feedforward term; without it the nominal lags the plan by
+about ``|a_tau| / K_P`` (up to 13 cm on the square), and the reach tube would be
+centred on that lagging path. We add a feedforward by default so the nominal
+follows the plan to within the discretization error: ``abar_k = (v_tau(t_{k+1}) -
+v_tau(t_k)) / dt``, the mean of a_tau over the step, which a zero-order hold can
+apply exactly (a_tau(t_k) itself would lag by half a step of jerk). The resulting
+gap ``|p_k - p_tau(t_k)|`` is measured in ``tests/test_online_simulation.py``;
+``feedforward=False`` gives the paper's law.
+
+Because the law is linear, ``x_{k+1} = (Ad - Bd K) x_k + Bd (K r_k + a_k)`` with
+``K = [K_P I, K_D I]`` and ``r_k = [p_tau; v_tau](t_k)``, the whole sequence is one
+product with a stacked operator cached per (Ad, Bd, gains, N); the inputs are then
+the PD law evaluated on those states, so ``states[k+1] = Ad states[k] + Bd
+inputs[k]`` holds to rounding (about 1e-15 m), which is how the reach tube
+computes its centres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from drake_reach.linear_model import LinearModel
+from drake_reach.planning import (
+    DEFAULT_DETOUR_MARGIN, PlannedTrajectory, plan_trajectory)
+from drake_reach.validation import as_finite_array, as_positive
+
+#: Default PD gains (K_P in 1/s^2, K_D in 1/s): a critically damped error
+#: (natural frequency 2 rad/s), well inside the discrete stability region for the
+#: project's steps (dt <= 0.1 s).
+DEFAULT_GAINS = (4.0, 4.0)
+
+
+@dataclass(frozen=True, eq=False)
+class OpenLoopPlan:
+    """The result of one online simulation: u(t_s : t_s + T) and what it tracks.
+
+    Args:
+        times: (N+1,) t_k = t_s + k dt.
+        inputs: (N, 2) u_k, the acceleration held on [t_k, t_{k+1}).
+        states: (N+1, 4) nominal [x, y, v_x, v_y];
+            ``states[k+1] = Ad states[k] + Bd inputs[k]``.
+        planned_positions: (N+1, 2) p_tau(t_k).
+        planned_velocities: (N+1, 2) p_tau'(t_k).
+        planned_accelerations: (N+1, 2) p_tau''(t_k).
+        trajectory: the ``PlannedTrajectory`` p_tau.
+        plan_acceleration_bound: a bound on |p_tau''| over all time.
+        dt: the controller step, s.
+        gains: (K_P, K_D), each a (2,) array (per axis).
+        feedforward: whether u_k includes the feedforward abar_k.
+    """
+
+    times: np.ndarray
+    inputs: np.ndarray
+    states: np.ndarray
+    planned_positions: np.ndarray
+    planned_velocities: np.ndarray
+    planned_accelerations: np.ndarray
+    trajectory: PlannedTrajectory
+    plan_acceleration_bound: float
+    dt: float
+    gains: tuple
+    feedforward: bool
+
+    @property
+    def start_time(self) -> float:
+        return float(self.times[0])
+
+    @property
+    def end_time(self) -> float:
+        return float(self.times[-1])
+
+    @property
+    def horizon_steps(self) -> int:
+        return len(self.inputs)
+
+    @property
+    def nominal_positions(self) -> np.ndarray:
+        return self.states[:, :2]
+
+    @property
+    def tracking_error(self) -> float:
+        """max_k |p_k - p_tau(t_k)| of the nominal states, m."""
+        return float(np.linalg.norm(self.states[:, :2] - self.planned_positions,
+                                    axis=1).max())
+
+    def step_index(self, t: float) -> int:
+        """The k with t in [t_k, t_{k+1}) (times within 1e-9 dt of t_{k+1} count as
+        t_{k+1}); N-1 for t >= t_N, so the last input is held after the horizon."""
+        t = float(as_finite_array("t", t, shape=()))
+        position = (t - self.times[0]) / self.dt
+        if position < -1e-9:
+            raise ValueError(
+                f"t = {t:g} is before the plan's start time {self.times[0]:g}")
+        return min(int(np.floor(position + 1e-9)), len(self.inputs) - 1)
+
+    def input_at(self, t: float) -> np.ndarray:
+        """u(t): the input held at time t (see ``step_index``)."""
+        return self.inputs[self.step_index(t)].copy()
+
+
+def _gain_vectors(gains):
+    try:
+        proportional, derivative = gains
+    except (TypeError, ValueError):
+        raise ValueError(f"gains must be a pair (K_P, K_D), got {gains!r}") from None
+    result = []
+    for name, value in (("gains K_P", proportional), ("gains K_D", derivative)):
+        vector = np.broadcast_to(as_finite_array(name, value), (2,)).astype(float)
+        if np.any(vector <= 0):
+            raise ValueError(f"{name} must be > 0, got {vector}")
+        result.append(vector)
+    return tuple(result)
+
+
+@lru_cache(maxsize=64)
+def _operator(ad_bytes, bd_bytes, gain_bytes, steps):
+    """Stacked closed-loop operator: X = Phi x_0 + Gamma w, with w_k = K r_k + a_k.
+
+    Returns (K, Phi (N+1, 4, 4) flattened to (4(N+1), 4), Gamma (4(N+1), 2N)).
+    """
+    Ad = np.frombuffer(ad_bytes).reshape(4, 4)
+    Bd = np.frombuffer(bd_bytes).reshape(4, 2)
+    proportional, derivative = np.frombuffer(gain_bytes).reshape(2, 2)
+    K = np.hstack([np.diag(proportional), np.diag(derivative)])
+    closed = Ad - Bd @ K
+    powers = np.empty((steps + 1, 4, 4))
+    powers[0] = np.eye(4)
+    for k in range(steps):
+        powers[k + 1] = closed @ powers[k]
+    driven = powers[:steps] @ Bd          # M^i Bd, (N, 4, 2)
+    gamma = np.zeros((steps + 1, 4, steps, 2))
+    for k in range(1, steps + 1):
+        # Row block k: sum_{j<k} M^{k-1-j} Bd w_j.
+        gamma[k, :, :k, :] = driven[k - 1::-1].transpose(1, 0, 2)
+    phi = powers.reshape(4 * (steps + 1), 4)
+    gamma = gamma.reshape(4 * (steps + 1), 2 * steps)
+    for value in (K, phi, gamma):
+        value.setflags(write=False)
+    return K, phi, gamma
+
+
+def simulate_tracking(trajectory: PlannedTrajectory, initial_state, *, start_time: float,
+                      horizon_steps: int, dt: float, model: LinearModel | None = None,
+                      gains=DEFAULT_GAINS, feedforward: bool = True) -> OpenLoopPlan:
+    """Runs the PD online simulation of Sec. IV-B on the nominal model.
+
+    Args:
+        trajectory: the planned p_tau (``plan_trajectory``).
+        initial_state: (4,) measured [x, y, v_x, v_y] at t_s.
+        start_time: t_s, s.
+        horizon_steps: N >= 1 steps (T = N dt).
+        dt: the controller step > 0, s.
+        model: the nominal ``LinearModel`` (4 states, 2 inputs); default the
+            drag-free double integrator. Its wind input is not used.
+        gains: (K_P, K_D), scalars or per-axis (2,) arrays, > 0.
+        feedforward: include a_tau in the law (see the module docstring).
+    """
+    if not isinstance(trajectory, PlannedTrajectory):
+        raise ValueError(f"trajectory must be a PlannedTrajectory, got {trajectory!r}")
+    state = as_finite_array("initial_state", initial_state, shape=(4,))
+    start_time = float(as_finite_array("start_time", start_time, shape=()))
+    if isinstance(horizon_steps, bool) or int(horizon_steps) != horizon_steps or (
+            horizon_steps < 1):
+        raise ValueError(f"horizon_steps must be an integer >= 1, got {horizon_steps!r}")
+    steps = int(horizon_steps)
+    dt = as_positive("dt", dt)
+    model = LinearModel.double_integrator() if model is None else model
+    if model.num_states != 4 or model.num_inputs != 2:
+        raise ValueError(f"model must have 4 states and 2 inputs, got {model.num_states} "
+                         f"and {model.num_inputs}")
+    proportional, derivative = _gain_vectors(gains)
+    Ad, Bd, _ = model.discretize(dt)
+    K, phi, gamma = _operator(np.ascontiguousarray(Ad).tobytes(),
+                              np.ascontiguousarray(Bd).tobytes(),
+                              np.concatenate([proportional, derivative]).tobytes(), steps)
+    times = start_time + dt * np.arange(steps + 1)
+    positions, velocities, accelerations = trajectory.evaluate(times)
+    reference = np.hstack([positions, velocities])          # r_k, (N+1, 4)
+    drive = reference[:steps] @ K.T                          # K r_k
+    if feedforward:
+        # The step-average of a_tau, (v_tau(t_{k+1}) - v_tau(t_k)) / dt: held over
+        # the step it reproduces v_tau at the next sample exactly, where a_tau(t_k)
+        # would lag it by half a step of jerk.
+        drive = drive + np.diff(velocities, axis=0) / dt
+    states = (phi @ state + gamma @ drive.ravel()).reshape(steps + 1, 4)
+    inputs = drive - states[:steps] @ K.T
+    for value in (times, inputs, states, positions, velocities, accelerations):
+        value.setflags(write=False)
+    return OpenLoopPlan(
+        times=times, inputs=inputs, states=states, planned_positions=positions,
+        planned_velocities=velocities, planned_accelerations=accelerations,
+        trajectory=trajectory, plan_acceleration_bound=trajectory.max_acceleration,
+        dt=dt, gains=(proportional, derivative), feedforward=bool(feedforward))
+
+
+@lru_cache(maxsize=32)
+def _double_integrator(drag: tuple) -> LinearModel:
+    return LinearModel.double_integrator(drag)
+
+
+def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: int,
+           dt: float, max_speed: float, clearance: float, vehicle_radius: float = 0.0,
+           drag=(0.0, 0.0), gains=DEFAULT_GAINS, feedforward: bool = True,
+           detour_margin: float = DEFAULT_DETOUR_MARGIN) -> OpenLoopPlan:
+    """One replan (Algorithm 1, lines 13-14): plan_trajectory + simulate_tracking.
+
+    Args:
+        state: (4,) measured [x, y, v_x, v_y] at t_s.
+        goals: (m, 2) remaining goals in order (see ``planning.remaining_goals``).
+        obstacles: (n, 3) discs, (n, 2) points, or None.
+        start_time: t_s, s.
+        horizon_steps: N (T = N dt).
+        dt: controller step, s.
+        max_speed: v_max, m/s.
+        clearance: margin beyond radius + vehicle_radius, m.
+        vehicle_radius: m.
+        drag: (k_x, k_y) of the nominal model (no effect on Ad, Bd: it enters only
+            through the wind, which the planner does not know).
+        gains: (K_P, K_D).
+        feedforward: see ``simulate_tracking``.
+        detour_margin: see ``plan_trajectory``.
+    """
+    state = as_finite_array("state", state, shape=(4,))
+    drag = tuple(float(k) for k in as_finite_array("drag", drag, shape=(2,)))
+    trajectory = plan_trajectory(
+        state[:2], state[2:], goals, obstacles, max_speed=max_speed,
+        clearance=clearance, vehicle_radius=vehicle_radius, start_time=start_time,
+        detour_margin=detour_margin)
+    return simulate_tracking(trajectory, state, start_time=start_time,
+                             horizon_steps=horizon_steps, dt=dt,
+                             model=_double_integrator(drag), gains=gains,
+                             feedforward=feedforward)

@@ -1,0 +1,550 @@
+"""Obstacle-free minimum-acceleration trajectories (Sec. IV-B, V-B; the paper's [15]).
+
+At every check t_s the vehicle replans from its measured position ``y_p(t_s)`` and
+velocity to the remaining goals, in order. ``plan_trajectory`` does it in three
+steps, each of which keeps a guarantee that the tests check on a fine grid:
+
+1. **Route.** The polyline start -> goal_1 -> ... -> goal_m. A leg that passes
+   closer to a disc than its required distance ``R_j = radius_j + vehicle_radius +
+   clearance`` is replaced by the shortest path through a small visibility graph
+   whose nodes are the leg's ends and the vertices of an octagon circumscribing
+   each disc grown by ``detour_margin`` (the graph's edges keep at least
+   ``R_j + detour_margin / 2`` from every disc, less only next to an end point that
+   is itself closer). No path in that graph raises ``NoFeasibleTrajectoryError``.
+2. **Minimum-acceleration spline.** Through the route's points, with the measured
+   velocity at the start and zero velocity at the final goal, the cubic spline with
+   continuous position, velocity and acceleration: for fixed knot times it is the
+   unique minimizer of ``int |p''|^2 dt`` among C1 curves through the points with
+   those end velocities (the clamped cubic spline; ``tests/test_planning.py`` checks
+   it against the same problem solved as a ``MathematicalProgram`` QP).
+3. **Time scaling and clearance repair.** Knot times are stretched or shrunk per
+   segment until a certified speed bound (below) is at most ``v_max`` on every
+   segment; a segment whose certified distance to a disc is below ``R_j`` gets its
+   route leg split at the midpoint, which pulls the spline toward the (clear)
+   polyline, and step 2-3 repeat.
+
+Certificates (both hold at every instant, not only on the grid). Each cubic
+segment is cut into ``_PIECES`` pieces of length ``h``:
+
+- speed: on a piece the velocity is a quadratic Bezier curve with control points
+  ``v_j, v_j + a_j h / 2, v_{j+1}``; by the convex-hull property ``|v|`` is at most
+  the largest of their norms. ``max_speed`` is the largest over all pieces.
+- clearance: linear interpolation of a C2 curve between two samples errs by at most
+  ``h^2 / 8 max |p''|``; so the distance of ``p(t)`` to a disc center is at least the
+  distance to the chord between samples minus that. ``clearance_margin`` is the
+  smallest certified ``distance - R_j`` over all discs.
+- acceleration: ``p''`` is linear on each cubic segment, so ``max_acceleration`` is
+  the exact maximum of ``|p''|`` (at the knots).
+
+After the final goal the trajectory holds the final goal at zero velocity (hover):
+the Drake ``PiecewisePolynomial`` ends with a constant segment, so evaluating it at
+any time after ``end_time`` gives the final goal. If the measured speed ``|v_0|``
+already exceeds ``v_max`` (a perturbed measurement), the guaranteed bound is
+``max_speed = max(v_max, |v_0|)``: a trajectory that starts at ``v_0`` cannot do
+better at ``t_s``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.trajectories import PiecewisePolynomial
+
+from drake_reach.validation import as_finite_array, as_positive
+
+#: Pieces per cubic segment for the speed and clearance certificates.
+_PIECES = 24
+#: Duration of the constant (hover) segment appended after the final goal, in s; the
+#: Drake trajectory extrapolates that constant past its own end as well.
+HOVER_DURATION = 1.0
+#: Default ``detour_margin``: the octagon around a disc is grown by this much, m.
+DEFAULT_DETOUR_MARGIN = 0.05
+#: Route points closer than this (m) are merged: a spline knot needs a positive length.
+_MERGE_DISTANCE = 1e-9
+#: Shortest segment duration, s.
+_MIN_DURATION = 1e-3
+#: Time scaling aims for speed bounds in [_LOW, 1] * v_max on every segment.
+_LOW, _AIM = 0.85, 0.97
+_MAX_TIMING_ITERATIONS = 60
+_MAX_REPAIRS = 12
+_MAX_KNOTS = 200
+
+
+class NoFeasibleTrajectoryError(RuntimeError):
+    """No obstacle-free trajectory was found (the route graph has no path, or the
+    spline could not be made to keep the clearance)."""
+
+
+@dataclass(frozen=True, eq=False)
+class PlannedTrajectory:
+    """A minimum-acceleration trajectory p_tau(t) from the measured state through
+    the goals, with certified speed, acceleration and clearance bounds.
+
+    Args:
+        trajectory: Drake ``PiecewisePolynomial`` of the 2-D position (cubic
+            segments, then one constant hover segment); use it in a
+            ``TrajectorySource``. Past its last break it stays at the final goal.
+        goals: (m, 2) the goals, in order.
+        goal_times: (m,) the time p_tau passes each goal.
+        knot_times: (K+1,) the cubic segments' breaks (start_time ... end_time).
+        knot_positions: (K+1, 2) the route points: start, detour points, goals.
+        knot_velocities: (K+1, 2) p_tau' at the knots (v_0 first, 0 last).
+        coefficients: (K, 4, 2) ``p(t) = sum_i c_i (t - t_k)^i`` on segment k.
+        max_speed: a bound on |p_tau'| over all time (>= the true maximum).
+        max_acceleration: the maximum of |p_tau''| over all time.
+        speed_limit: the requested v_max.
+        obstacles: (n, 3) discs [x, y, radius].
+        required_distances: (n,) R_j = radius_j + vehicle_radius + clearance.
+        clearance_margin: certified min over t and j of |p_tau(t) - c_j| - R_j
+            (>= 0; ``inf`` without obstacles).
+    """
+
+    trajectory: PiecewisePolynomial
+    goals: np.ndarray
+    goal_times: np.ndarray
+    knot_times: np.ndarray
+    knot_positions: np.ndarray
+    knot_velocities: np.ndarray
+    coefficients: np.ndarray
+    max_speed: float
+    max_acceleration: float
+    speed_limit: float
+    obstacles: np.ndarray
+    required_distances: np.ndarray
+    clearance_margin: float
+
+    @property
+    def start_time(self) -> float:
+        return float(self.knot_times[0])
+
+    @property
+    def end_time(self) -> float:
+        """Arrival time at the final goal; the hover starts here."""
+        return float(self.knot_times[-1])
+
+    @property
+    def final_goal(self) -> np.ndarray:
+        return self.goals[-1]
+
+    def evaluate(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity and acceleration at ``times``, each (len(times), 2).
+
+        Equal to the Drake trajectory and its derivatives (to rounding) and much
+        cheaper than per-sample ``value(t)`` calls. Times after ``end_time`` give the
+        hover (final goal, zero velocity and acceleration); times before
+        ``start_time`` are clamped to it.
+        """
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        breaks = self.knot_times
+        segment = np.clip(np.searchsorted(breaks, times, side="right") - 1,
+                          0, len(breaks) - 2)
+        tau = np.clip(times - breaks[segment], 0.0, None)[:, None]
+        c = self.coefficients[segment]
+        position = c[:, 0] + tau * (c[:, 1] + tau * (c[:, 2] + tau * c[:, 3]))
+        velocity = c[:, 1] + tau * (2.0 * c[:, 2] + 3.0 * tau * c[:, 3])
+        acceleration = 2.0 * c[:, 2] + 6.0 * tau * c[:, 3]
+        hover = times >= breaks[-1]
+        if np.any(hover):
+            position[hover] = self.goals[-1]
+            velocity[hover] = 0.0
+            acceleration[hover] = 0.0
+        return position, velocity, acceleration
+
+
+def as_obstacles(obstacles) -> np.ndarray:
+    """Returns obstacles as (n, 3) discs ``[x, y, radius]``.
+
+    Args:
+        obstacles: None, an (n, 3) array of discs, or an (n, 2) array of points
+            (discs of radius 0).
+    """
+    if obstacles is None:
+        return np.zeros((0, 3))
+    array = np.asarray(obstacles, dtype=float) if not isinstance(
+        obstacles, np.ndarray) else obstacles
+    if array.size == 0:
+        return np.zeros((0, 3))
+    array = as_finite_array("obstacles", array, ndim=2)
+    if array.shape[1] == 2:
+        array = np.hstack([array, np.zeros((len(array), 1))])
+    elif array.shape[1] != 3:
+        raise ValueError(
+            f"obstacles must have shape (n, 3) discs [x, y, r] or (n, 2) points, "
+            f"got shape {array.shape}")
+    if np.any(array[:, 2] < 0):
+        raise ValueError(f"obstacles radii must be >= 0, got {array[:, 2]}")
+    return array
+
+
+def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
+                    max_speed: float, clearance: float, vehicle_radius: float = 0.0,
+                    start_time: float = 0.0,
+                    detour_margin: float = DEFAULT_DETOUR_MARGIN) -> PlannedTrajectory:
+    """Plans an obstacle-free minimum-acceleration trajectory (Sec. V-B).
+
+    See the module docstring for the method and its guarantees.
+
+    Args:
+        start_position: (2,) measured position y_p(t_s).
+        start_velocity: (2,) measured velocity.
+        goals: (m, 2) goals in order (a single (2,) goal is allowed); m >= 1.
+        obstacles: (n, 3) discs [x, y, r], (n, 2) points, or None.
+        max_speed: v_max > 0, m/s.
+        clearance: margin >= 0 beyond radius + vehicle_radius, m.
+        vehicle_radius: >= 0, m.
+        start_time: t_s, s.
+        detour_margin: > 0, how far beyond R_j the detour octagons lie, m.
+
+    Raises:
+        ValueError: a bad argument, or the start or a goal within its required
+            distance R_j of an obstacle.
+        NoFeasibleTrajectoryError: no obstacle-free route or spline was found.
+    """
+    start = as_finite_array("start_position", start_position, shape=(2,))
+    velocity = as_finite_array("start_velocity", start_velocity, shape=(2,))
+    goals = as_finite_array("goals", goals)
+    if goals.ndim == 1 and goals.shape == (2,):
+        goals = goals[None, :]
+    if goals.ndim != 2 or goals.shape[1] != 2:
+        raise ValueError(f"goals must have shape (m, 2), got shape {goals.shape}")
+    if len(goals) == 0:
+        raise ValueError("goals must hold at least one goal, got none (shape (0, 2))")
+    speed_limit = as_positive("max_speed", max_speed)
+    clearance = as_positive("clearance", clearance, allow_zero=True)
+    vehicle_radius = as_positive("vehicle_radius", vehicle_radius, allow_zero=True)
+    start_time = float(as_finite_array("start_time", start_time, shape=()))
+    detour_margin = as_positive("detour_margin", detour_margin)
+    discs = as_obstacles(obstacles)
+    required = discs[:, 2] + vehicle_radius + clearance
+    _check_outside("start_position", start[None, :], discs, required)
+    _check_outside("goals", goals, discs, required)
+
+    points, goal_index = _route(start, goals, discs, required, detour_margin)
+    speed_cap = max(speed_limit, float(np.linalg.norm(velocity)))
+    durations = None
+    for _ in range(_MAX_REPAIRS + 1):
+        durations, spline = _time_scaled_spline(points, velocity, speed_cap, durations)
+        violating = _clearance_violations(spline, discs, required)
+        if not np.any(violating):
+            break
+        if len(points) + np.count_nonzero(violating) > _MAX_KNOTS:
+            break
+        points, goal_index, durations = _split_legs(
+            points, goal_index, durations, violating)
+    else:
+        violating = _clearance_violations(spline, discs, required)
+    if np.any(violating):
+        raise NoFeasibleTrajectoryError(
+            f"could not keep the clearance R = radius + {vehicle_radius:g} + "
+            f"{clearance:g} m from every obstacle after {_MAX_REPAIRS} repairs "
+            f"({len(points)} knots); obstacles {discs.tolist()}")
+    return _assemble(spline, start_time, goals, goal_index, speed_limit, discs,
+                     required)
+
+
+def remaining_goals(goals, plan, time: float, measured_position,
+                    goal_tolerance: float) -> np.ndarray:
+    """The goals still to visit at a check (Sec. V-B and Algorithm 1, line 6).
+
+    Goals are retired in order. An intermediate goal is retired once the plan's
+    arrival time at it has passed (``goal_times[i] <= time``) or the measured
+    position is within ``lambda_g`` of it. The final goal is retired, and the
+    mission ends, only when it is the first remaining goal and the measurement is
+    within ``lambda_g`` of it (the paper's ``||y_p(t_s) - p_g|| <= lambda_g``); an
+    empty (0, 2) result means the mission is over.
+
+    Args:
+        goals: (m, 2) the goals ``plan`` was planned through.
+        plan: the ``PlannedTrajectory`` (or an object with ``.trajectory`` that is
+            one, such as an ``OpenLoopPlan``) planned through ``goals``.
+        time: the check time t_s.
+        measured_position: (2,) y_p(t_s).
+        goal_tolerance: lambda_g >= 0, m.
+    """
+    trajectory = plan if isinstance(plan, PlannedTrajectory) else getattr(
+        plan, "trajectory", None)
+    if not isinstance(trajectory, PlannedTrajectory):
+        raise ValueError(f"plan must be a PlannedTrajectory or OpenLoopPlan, got {plan!r}")
+    goals = as_finite_array("goals", goals, shape=(-1, 2))
+    if len(goals) != len(trajectory.goal_times):
+        raise ValueError(
+            f"goals has {len(goals)} goals but plan was planned through "
+            f"{len(trajectory.goal_times)}")
+    time = float(as_finite_array("time", time, shape=()))
+    position = as_finite_array("measured_position", measured_position, shape=(2,))
+    tolerance = as_positive("goal_tolerance", goal_tolerance, allow_zero=True)
+    retired = 0
+    last = len(goals) - 1
+    while retired <= last:
+        reached = np.linalg.norm(position - goals[retired]) <= tolerance
+        passed = retired < last and trajectory.goal_times[retired] <= time
+        if not (reached or passed):
+            break
+        retired += 1
+    return goals[retired:].copy()
+
+
+def _check_outside(name, points, discs, required):
+    if len(discs) == 0:
+        return
+    distance = np.linalg.norm(points[:, None, :] - discs[None, :, :2], axis=2)
+    inside = np.argwhere(distance < required[None, :])
+    if len(inside):
+        i, j = inside[0]
+        where = f"{name}[{i}] = {points[i].tolist()}" if name == "goals" else (
+            f"{name} {points[i].tolist()}")
+        raise ValueError(
+            f"{where} is inside obstacle {j} {discs[j].tolist()}: distance "
+            f"{distance[i, j]:.4g} m < required {required[j]:.4g} m "
+            f"(radius + vehicle_radius + clearance)")
+
+
+def _segment_distances(a, b, centers):
+    """Distances (E, n) from each center to each segment a[e] -> b[e]."""
+    direction = b - a
+    length_squared = np.einsum("ij,ij->i", direction, direction)
+    relative = centers[None, :, :] - a[:, None, :]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.einsum("enk,ek->en", relative, direction) / length_squared[:, None]
+    s = np.clip(np.nan_to_num(s), 0.0, 1.0)
+    closest = a[:, None, :] + s[:, :, None] * direction[:, None, :]
+    return np.linalg.norm(closest - centers[None, :, :], axis=2)
+
+
+def _route(start, goals, discs, required, margin):
+    """Route points (P, 2) and, per goal, the index of its route point."""
+    points = [start]
+    goal_index = []
+    for goal in goals:
+        previous = points[-1]
+        if np.linalg.norm(goal - previous) > _MERGE_DISTANCE:
+            points.extend(_detour(previous, goal, discs, required, margin))
+            points.append(goal)
+        goal_index.append(len(points) - 1)
+    return np.array(points), np.array(goal_index)
+
+
+def _edge_thresholds(ends_a, ends_b, discs, required, margin):
+    # An edge keeps R_j + margin/2, or less next to an end point that is itself
+    # closer than that (a measured start close to a disc), but always > R_j.
+    def spare(points):
+        d = np.linalg.norm(points[:, None, :] - discs[None, :, :2], axis=2)
+        return d - required[None, :]
+    slack = np.minimum(np.minimum(spare(ends_a), spare(ends_b)), margin)
+    return required[None, :] + 0.5 * np.maximum(slack, 0.0)
+
+
+def _detour(p, q, discs, required, margin):
+    """Intermediate route points from p to q around the discs (maybe none)."""
+    if len(discs) == 0:
+        return []
+    ends = (p[None, :], q[None, :])
+    if np.all(_segment_distances(*ends, discs[:, :2])
+              >= _edge_thresholds(*ends, discs, required, margin)):
+        return []
+    # Octagons circumscribing the grown discs, aligned with the leg so that a
+    # symmetric situation gives a symmetric detour.
+    heading = np.arctan2(q[1] - p[1], q[0] - p[0])
+    angles = heading + np.pi / 8 + np.arange(8) * np.pi / 4
+    radii = (required + margin) / np.cos(np.pi / 8)
+    vertices = (discs[:, None, :2] + radii[:, None, None]
+                * np.stack([np.cos(angles), np.sin(angles)], axis=1)[None]).reshape(-1, 2)
+    vertex_spare = np.linalg.norm(
+        vertices[:, None, :] - discs[None, :, :2], axis=2) - required[None, :]
+    vertices = vertices[np.all(vertex_spare > 0.5 * margin, axis=1)]
+    nodes = np.vstack([p, q, vertices])
+    count = len(nodes)
+    i, j = np.triu_indices(count, k=1)
+    free = np.all(_segment_distances(nodes[i], nodes[j], discs[:, :2])
+                  >= _edge_thresholds(nodes[i], nodes[j], discs, required, margin),
+                  axis=1)
+    weights = np.full((count, count), np.inf)
+    lengths = np.linalg.norm(nodes[i] - nodes[j], axis=1)
+    weights[i[free], j[free]] = lengths[free]
+    weights[j[free], i[free]] = lengths[free]
+    path = _shortest_path(weights, 0, 1)
+    if path is None:
+        raise NoFeasibleTrajectoryError(
+            f"no obstacle-free route from {p.tolist()} to {q.tolist()} around "
+            f"obstacles {discs.tolist()} (required distances {required.tolist()})")
+    return [nodes[k] for k in path[1:-1]]
+
+
+def _shortest_path(weights, source, target):
+    """Dijkstra on a dense weight matrix; returns the node list or None."""
+    count = len(weights)
+    distance = np.full(count, np.inf)
+    distance[source] = 0.0
+    previous = np.full(count, -1)
+    done = np.zeros(count, dtype=bool)
+    for _ in range(count):
+        candidates = np.where(done, np.inf, distance)
+        node = int(np.argmin(candidates))
+        if not np.isfinite(candidates[node]) or node == target:
+            break
+        done[node] = True
+        through = distance[node] + weights[node]
+        better = through < distance
+        distance[better] = through[better]
+        previous[better] = node
+    if not np.isfinite(distance[target]):
+        return None
+    path = [target]
+    while path[-1] != source:
+        path.append(int(previous[path[-1]]))
+    return path[::-1]
+
+
+@dataclass(frozen=True)
+class _Spline:
+    points: np.ndarray        # (K+1, 2)
+    durations: np.ndarray     # (K,)
+    velocities: np.ndarray    # (K+1, 2)
+    coefficients: np.ndarray  # (K, 4, 2)
+    speed_bounds: np.ndarray  # (K,)
+    acceleration_bounds: np.ndarray  # (K,)
+
+
+def _clamped_spline(points, durations, start_velocity):
+    """Knot velocities of the C2 cubic spline with v(0) = v_0 and v(end) = 0.
+
+    Continuity of p'' at interior knot i gives
+    ``V_{i-1}/T_{i-1} + 2 V_i (1/T_{i-1} + 1/T_i) + V_{i+1}/T_i
+    = 3 (D_{i-1}/T_{i-1}^2 + D_i/T_i^2)`` with D the chord of each segment.
+    """
+    count = len(durations)
+    velocities = np.zeros((count + 1, 2))
+    velocities[0] = start_velocity
+    if count == 1:
+        return velocities
+    chords = np.diff(points, axis=0)
+    inverse = 1.0 / durations
+    rhs = 3.0 * (chords[:-1] * inverse[:-1, None] ** 2 + chords[1:] * inverse[1:, None] ** 2)
+    rhs[0] -= inverse[0] * start_velocity
+    interior = count - 1
+    matrix = np.zeros((interior, interior))
+    matrix[np.arange(interior), np.arange(interior)] = 2.0 * (inverse[:-1] + inverse[1:])
+    off = inverse[1:-1]
+    matrix[np.arange(interior - 1), np.arange(1, interior)] = off
+    matrix[np.arange(1, interior), np.arange(interior - 1)] = off
+    velocities[1:-1] = np.linalg.solve(matrix, rhs)
+    return velocities
+
+
+def _hermite_coefficients(points, velocities, durations):
+    chords = np.diff(points, axis=0)
+    T = durations[:, None]
+    v0, v1 = velocities[:-1], velocities[1:]
+    c2 = (3.0 * chords / T - 2.0 * v0 - v1) / T
+    c3 = (-2.0 * chords / T + v0 + v1) / T**2
+    return np.stack([points[:-1], v0, c2, c3], axis=1)
+
+
+def _pieces(coefficients, durations):
+    """Samples on the certificate grid: tau (K, S+1), p, v, a (K, S+1, 2)."""
+    tau = durations[:, None] * np.linspace(0.0, 1.0, _PIECES + 1)[None, :]
+    c = coefficients[:, None]
+    t = tau[:, :, None]
+    position = c[:, :, 0] + t * (c[:, :, 1] + t * (c[:, :, 2] + t * c[:, :, 3]))
+    velocity = c[:, :, 1] + t * (2.0 * c[:, :, 2] + 3.0 * t * c[:, :, 3])
+    acceleration = 2.0 * c[:, :, 2] + 6.0 * t * c[:, :, 3]
+    return tau, position, velocity, acceleration
+
+
+def _make_spline(points, durations, start_velocity):
+    velocities = _clamped_spline(points, durations, start_velocity)
+    coefficients = _hermite_coefficients(points, velocities, durations)
+    _, _, velocity, acceleration = _pieces(coefficients, durations)
+    h = (durations / _PIECES)[:, None, None]
+    # Quadratic Bezier control points of v on each piece (convex-hull bound).
+    middle = velocity[:, :-1] + 0.5 * h * acceleration[:, :-1]
+    speed_bounds = np.maximum(np.linalg.norm(velocity, axis=2).max(axis=1),
+                              np.linalg.norm(middle, axis=2).max(axis=1))
+    start_acc = np.linalg.norm(acceleration[:, 0], axis=1)
+    end_acc = np.linalg.norm(acceleration[:, -1], axis=1)
+    return _Spline(points, durations, velocities, coefficients, speed_bounds,
+                   np.maximum(start_acc, end_acc))
+
+
+def _time_scaled_spline(points, start_velocity, speed_cap, durations=None):
+    """Stretches or shrinks each segment until its certified speed is <= speed_cap."""
+    if durations is None:
+        lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        durations = np.maximum(lengths / (0.8 * speed_cap), _MIN_DURATION)
+    best = None
+    for iteration in range(_MAX_TIMING_ITERATIONS):
+        spline = _make_spline(points, durations, start_velocity)
+        ratio = spline.speed_bounds / speed_cap
+        feasible = bool(np.all(ratio <= 1.0))
+        if feasible:
+            best = spline
+        adjust = (ratio > 1.0) | ((ratio < _LOW) & (iteration < _MAX_TIMING_ITERATIONS // 2))
+        if feasible and not np.any(adjust):
+            break
+        factor = np.where(adjust, np.clip(ratio / _AIM, 0.5, 3.0), 1.0)
+        durations = np.maximum(durations * factor, _MIN_DURATION)
+    if best is None:
+        raise NoFeasibleTrajectoryError(
+            f"time scaling did not bring the speed bound under {speed_cap:g} m/s "
+            f"(last bound {spline.speed_bounds.max():.4g} m/s)")
+    return best.durations, best
+
+
+def _certified_distance(spline, discs, required=None):
+    """(K, n) certified min over each segment of |p(t) - c_j| - R_j (or - 0)."""
+    _, position, _, _ = _pieces(spline.coefficients, spline.durations)
+    count = len(spline.durations)
+    a = position[:, :-1].reshape(-1, 2)
+    b = position[:, 1:].reshape(-1, 2)
+    distance = _segment_distances(a, b, discs[:, :2]).reshape(count, _PIECES, -1)
+    h = spline.durations / _PIECES
+    interpolation_error = spline.acceleration_bounds * h**2 / 8.0
+    certified = distance.min(axis=1) - interpolation_error[:, None]
+    return certified - (0.0 if required is None else required[None, :])
+
+
+def _clearance_violations(spline, discs, required):
+    """(K,) True where the certified distance to some disc is below R_j."""
+    if len(discs) == 0:
+        return np.zeros(len(spline.durations), dtype=bool)
+    return _certified_distance(spline, discs, required).min(axis=1) < 0.0
+
+
+def _split_legs(points, goal_index, durations, violating):
+    """Inserts the midpoint of every violating segment's chord."""
+    new_points = [points[0]]
+    new_durations = []
+    mapping = np.zeros(len(points), dtype=int)
+    for k in range(len(durations)):
+        if violating[k]:
+            new_points.append(0.5 * (points[k] + points[k + 1]))
+            new_durations.extend([0.5 * durations[k]] * 2)
+        else:
+            new_durations.append(durations[k])
+        new_points.append(points[k + 1])
+        mapping[k + 1] = len(new_points) - 1
+    return np.array(new_points), mapping[goal_index], np.array(new_durations)
+
+
+def _assemble(spline, start_time, goals, goal_index, speed_limit, discs, required):
+    knot_times = start_time + np.concatenate([[0.0], np.cumsum(spline.durations)])
+    breaks = np.append(knot_times, knot_times[-1] + HOVER_DURATION)
+    samples = np.vstack([spline.points, spline.points[-1]]).T
+    samples_dot = np.vstack([spline.velocities, np.zeros(2)]).T
+    trajectory = PiecewisePolynomial.CubicHermite(breaks, samples, samples_dot)
+    if len(discs):
+        margin = float(_certified_distance(spline, discs, required).min())
+    else:
+        margin = float("inf")
+    arrays = dict(goals=goals.copy(), goal_times=knot_times[goal_index],
+                  knot_times=knot_times, knot_positions=spline.points.copy(),
+                  knot_velocities=spline.velocities.copy(),
+                  coefficients=spline.coefficients.copy(),
+                  obstacles=discs.copy(), required_distances=required.copy())
+    for value in arrays.values():
+        value.setflags(write=False)
+    return PlannedTrajectory(
+        trajectory=trajectory, max_speed=float(spline.speed_bounds.max()),
+        max_acceleration=float(spline.acceleration_bounds.max()),
+        speed_limit=speed_limit, clearance_margin=margin, **arrays)
