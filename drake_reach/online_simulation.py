@@ -117,6 +117,10 @@ class OpenLoopPlan:
 
 def _gain_vectors(gains):
     try:
+        return _cached_gain_vectors(tuple(float(g) for g in gains))
+    except (TypeError, ValueError):
+        pass  # per-axis arrays (unhashable) or a bad value: check in full
+    try:
         proportional, derivative = gains
     except (TypeError, ValueError):
         raise ValueError(f"gains must be a pair (K_P, K_D), got {gains!r}") from None
@@ -129,31 +133,51 @@ def _gain_vectors(gains):
     return tuple(result)
 
 
+@lru_cache(maxsize=16)
+def _cached_gain_vectors(gains):
+    if len(gains) != 2 or not all(np.isfinite(gains)) or min(gains) <= 0:
+        raise ValueError
+    return tuple(np.full(2, g) for g in gains)
+
+
 @lru_cache(maxsize=64)
 def _operator(ad_bytes, bd_bytes, gain_bytes, steps):
     """Stacked closed-loop operator: X = Phi x_0 + Gamma w, with w_k = K r_k + a_k.
 
-    Returns (K, Phi (N+1, 4, 4) flattened to (4(N+1), 4), Gamma (4(N+1), 2N)).
+    When Ad, Bd and the gains act on x and y alike (the double integrator) the
+    operator is built for one axis, state [p, v], and applied to both axes as two
+    columns, which is four times cheaper. Returns (K (2, 4), axis_wise, Phi, Gamma)
+    with Phi (2(N+1), 2) and Gamma (2(N+1), N) per axis, or Phi (4(N+1), 4) and
+    Gamma (4(N+1), 2N) for the full state.
     """
     Ad = np.frombuffer(ad_bytes).reshape(4, 4)
     Bd = np.frombuffer(bd_bytes).reshape(4, 2)
     proportional, derivative = np.frombuffer(gain_bytes).reshape(2, 2)
     K = np.hstack([np.diag(proportional), np.diag(derivative)])
     closed = Ad - Bd @ K
-    powers = np.empty((steps + 1, 4, 4))
-    powers[0] = np.eye(4)
+    x_axis, y_axis = [0, 2], [1, 3]
+    axis_wise = (np.array_equal(closed[np.ix_(x_axis, x_axis)], closed[np.ix_(y_axis, y_axis)])
+                 and not closed[np.ix_(x_axis, y_axis)].any()
+                 and not closed[np.ix_(y_axis, x_axis)].any()
+                 and np.array_equal(Bd[x_axis, 0], Bd[y_axis, 1])
+                 and not Bd[x_axis, 1].any() and not Bd[y_axis, 0].any())
+    if axis_wise:
+        closed, Bd = closed[np.ix_(x_axis, x_axis)], Bd[x_axis, :1]
+    n, m = Bd.shape
+    powers = np.empty((steps + 1, n, n))
+    powers[0] = np.eye(n)
     for k in range(steps):
         powers[k + 1] = closed @ powers[k]
-    driven = powers[:steps] @ Bd          # M^i Bd, (N, 4, 2)
-    gamma = np.zeros((steps + 1, 4, steps, 2))
+    driven = powers[:steps] @ Bd          # M^i Bd, (N, n, m)
+    gamma = np.zeros((steps + 1, n, steps, m))
     for k in range(1, steps + 1):
         # Row block k: sum_{j<k} M^{k-1-j} Bd w_j.
         gamma[k, :, :k, :] = driven[k - 1::-1].transpose(1, 0, 2)
-    phi = powers.reshape(4 * (steps + 1), 4)
-    gamma = gamma.reshape(4 * (steps + 1), 2 * steps)
+    phi = powers.reshape(n * (steps + 1), n)
+    gamma = gamma.reshape(n * (steps + 1), m * steps)
     for value in (K, phi, gamma):
         value.setflags(write=False)
-    return K, phi, gamma
+    return K, axis_wise, phi, gamma
 
 
 def simulate_tracking(trajectory: PlannedTrajectory, initial_state, *, start_time: float,
@@ -181,13 +205,13 @@ def simulate_tracking(trajectory: PlannedTrajectory, initial_state, *, start_tim
         raise ValueError(f"horizon_steps must be an integer >= 1, got {horizon_steps!r}")
     steps = int(horizon_steps)
     dt = as_positive("dt", dt)
-    model = LinearModel.double_integrator() if model is None else model
+    model = _double_integrator((0.0, 0.0)) if model is None else model
     if model.num_states != 4 or model.num_inputs != 2:
         raise ValueError(f"model must have 4 states and 2 inputs, got {model.num_states} "
                          f"and {model.num_inputs}")
     proportional, derivative = _gain_vectors(gains)
     Ad, Bd, _ = model.discretize(dt)
-    K, phi, gamma = _operator(np.ascontiguousarray(Ad).tobytes(),
+    K, axis_wise, phi, gamma = _operator(np.ascontiguousarray(Ad).tobytes(),
                               np.ascontiguousarray(Bd).tobytes(),
                               np.concatenate([proportional, derivative]).tobytes(), steps)
     times = start_time + dt * np.arange(steps + 1)
@@ -199,7 +223,12 @@ def simulate_tracking(trajectory: PlannedTrajectory, initial_state, *, start_tim
         # the step it reproduces v_tau at the next sample exactly, where a_tau(t_k)
         # would lag it by half a step of jerk.
         drive = drive + np.diff(velocities, axis=0) / dt
-    states = (phi @ state + gamma @ drive.ravel()).reshape(steps + 1, 4)
+    if axis_wise:
+        # Columns are the axes; rows alternate p, v per step.
+        columns = phi @ state.reshape(2, 2) + gamma @ drive
+        states = columns.reshape(steps + 1, 2, 2).reshape(steps + 1, 4)
+    else:
+        states = (phi @ state + gamma @ drive.ravel()).reshape(steps + 1, 4)
     inputs = drive - states[:steps] @ K.T
     for value in (times, inputs, states, positions, velocities, accelerations):
         value.setflags(write=False)

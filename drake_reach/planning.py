@@ -47,6 +47,7 @@ better at ``t_s``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
@@ -137,19 +138,16 @@ class PlannedTrajectory:
         """
         times = np.atleast_1d(np.asarray(times, dtype=float))
         breaks = self.knot_times
-        segment = np.clip(np.searchsorted(breaks, times, side="right") - 1,
-                          0, len(breaks) - 2)
-        tau = np.clip(times - breaks[segment], 0.0, None)[:, None]
-        c = self.coefficients[segment]
-        position = c[:, 0] + tau * (c[:, 1] + tau * (c[:, 2] + tau * c[:, 3]))
-        velocity = c[:, 1] + tau * (2.0 * c[:, 2] + 3.0 * tau * c[:, 3])
-        acceleration = 2.0 * c[:, 2] + 6.0 * tau * c[:, 3]
+        segment = np.searchsorted(breaks, times, side="right") - 1
+        np.clip(segment, 0, len(breaks) - 2, out=segment)
+        tau = np.maximum(times - breaks[segment], 0.0)
+        values = np.einsum("ndi,nic->dnc", _derivative_basis(tau),
+                           self.coefficients[segment])
         hover = times >= breaks[-1]
-        if np.any(hover):
-            position[hover] = self.goals[-1]
-            velocity[hover] = 0.0
-            acceleration[hover] = 0.0
-        return position, velocity, acceleration
+        if hover.any():
+            values[0, hover] = self.goals[-1]
+            values[1:, hover] = 0.0
+        return values[0], values[1], values[2]
 
 
 def as_obstacles(obstacles) -> np.ndarray:
@@ -223,24 +221,20 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     points, goal_index = _route(start, goals, discs, required, detour_margin)
     speed_cap = max(speed_limit, float(np.linalg.norm(velocity)))
     durations = None
-    for _ in range(_MAX_REPAIRS + 1):
+    for repair in range(_MAX_REPAIRS + 1):
         durations, spline = _time_scaled_spline(points, velocity, speed_cap, durations)
-        violating = _clearance_violations(spline, discs, required)
+        certified = _certified_distance(spline, discs, required)
+        violating = np.any(certified < 0.0, axis=1)
         if not np.any(violating):
+            return _assemble(spline, certified, start_time, goals, goal_index,
+                             speed_limit, discs, required)
+        if repair == _MAX_REPAIRS or len(points) + np.count_nonzero(violating) > _MAX_KNOTS:
             break
-        if len(points) + np.count_nonzero(violating) > _MAX_KNOTS:
-            break
-        points, goal_index, durations = _split_legs(
-            points, goal_index, durations, violating)
-    else:
-        violating = _clearance_violations(spline, discs, required)
-    if np.any(violating):
-        raise NoFeasibleTrajectoryError(
-            f"could not keep the clearance R = radius + {vehicle_radius:g} + "
-            f"{clearance:g} m from every obstacle after {_MAX_REPAIRS} repairs "
-            f"({len(points)} knots); obstacles {discs.tolist()}")
-    return _assemble(spline, start_time, goals, goal_index, speed_limit, discs,
-                     required)
+        points, goal_index, durations = _split_legs(points, goal_index, durations, violating)
+    raise NoFeasibleTrajectoryError(
+        f"could not keep the clearance R = radius + {vehicle_radius:g} + {clearance:g} m "
+        f"from every obstacle (certified margin {certified.min():.3g} m after "
+        f"{repair} repairs, {len(points)} knots); obstacles {discs.tolist()}")
 
 
 def remaining_goals(goals, plan, time: float, measured_position,
@@ -303,97 +297,113 @@ def _check_outside(name, points, discs, required):
 def _segment_distances(a, b, centers):
     """Distances (E, n) from each center to each segment a[e] -> b[e]."""
     direction = b - a
-    length_squared = np.einsum("ij,ij->i", direction, direction)
+    length_squared = np.maximum(np.einsum("ij,ij->i", direction, direction), 1e-300)
     relative = centers[None, :, :] - a[:, None, :]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.einsum("enk,ek->en", relative, direction) / length_squared[:, None]
-    s = np.clip(np.nan_to_num(s), 0.0, 1.0)
-    closest = a[:, None, :] + s[:, :, None] * direction[:, None, :]
-    return np.linalg.norm(closest - centers[None, :, :], axis=2)
+    s = np.einsum("enk,ek->en", relative, direction) / length_squared[:, None]
+    np.clip(s, 0.0, 1.0, out=s)
+    offset = relative - s[:, :, None] * direction[:, None, :]
+    return np.sqrt(np.einsum("enk,enk->en", offset, offset))
+
+
+def _spare(points, discs, required):
+    """(P, n) distance of each point to each disc center minus R_j."""
+    offset = points[:, None, :] - discs[None, :, :2]
+    return np.sqrt(np.einsum("pnk,pnk->pn", offset, offset)) - required[None, :]
+
+
+def _edge_thresholds(spare_a, spare_b, required, margin):
+    # An edge keeps R_j + margin/2, or less next to an end point that is itself
+    # closer than that (a measured start close to a disc), but always > R_j.
+    slack = np.minimum(np.minimum(spare_a, spare_b), margin)
+    return required[None, :] + 0.5 * np.maximum(slack, 0.0)
 
 
 def _route(start, goals, discs, required, margin):
     """Route points (P, 2) and, per goal, the index of its route point."""
+    ends = np.vstack([start, goals])
+    lengths = np.linalg.norm(np.diff(ends, axis=0), axis=1)
+    blocked = np.zeros(len(goals), dtype=bool)
+    if len(discs):
+        spare = _spare(ends, discs, required)
+        clear = _segment_distances(ends[:-1], ends[1:], discs[:, :2]) >= _edge_thresholds(
+            spare[:-1], spare[1:], required, margin)
+        blocked = ~np.all(clear, axis=1)
     points = [start]
     goal_index = []
-    for goal in goals:
-        previous = points[-1]
-        if np.linalg.norm(goal - previous) > _MERGE_DISTANCE:
-            points.extend(_detour(previous, goal, discs, required, margin))
+    for leg, goal in enumerate(goals):
+        if lengths[leg] > _MERGE_DISTANCE:
+            if blocked[leg]:
+                points.extend(_detour(points[-1], goal, discs, required, margin))
             points.append(goal)
         goal_index.append(len(points) - 1)
     return np.array(points), np.array(goal_index)
 
 
-def _edge_thresholds(ends_a, ends_b, discs, required, margin):
-    # An edge keeps R_j + margin/2, or less next to an end point that is itself
-    # closer than that (a measured start close to a disc), but always > R_j.
-    def spare(points):
-        d = np.linalg.norm(points[:, None, :] - discs[None, :, :2], axis=2)
-        return d - required[None, :]
-    slack = np.minimum(np.minimum(spare(ends_a), spare(ends_b)), margin)
-    return required[None, :] + 0.5 * np.maximum(slack, 0.0)
+@lru_cache(maxsize=32)
+def _octagon_graph(disc_bytes, required_bytes, margin):
+    """The route graph's fixed part, cached (obstacles rarely change between checks).
 
-
-def _detour(p, q, discs, required, margin):
-    """Intermediate route points from p to q around the discs (maybe none)."""
-    if len(discs) == 0:
-        return []
-    ends = (p[None, :], q[None, :])
-    if np.all(_segment_distances(*ends, discs[:, :2])
-              >= _edge_thresholds(*ends, discs, required, margin)):
-        return []
-    # Octagons circumscribing the grown discs, aligned with the leg so that a
-    # symmetric situation gives a symmetric detour.
-    heading = np.arctan2(q[1] - p[1], q[0] - p[0])
-    angles = heading + np.pi / 8 + np.arange(8) * np.pi / 4
+    Returns the vertices (V, 2) of the octagons around the grown discs that keep
+    margin/2 from every disc, their spare distances (V, n), the all-pairs shortest
+    free-path lengths between vertices (V, V) (inf if none) and the next vertex on
+    each such path (V, V) (Floyd-Warshall).
+    """
+    discs = np.frombuffer(disc_bytes).reshape(-1, 3)
+    required = np.frombuffer(required_bytes)
+    # Flat sides facing +-x and +-y, so axis-aligned legs get symmetric detours.
+    angles = np.pi / 8 + np.arange(8) * np.pi / 4
     radii = (required + margin) / np.cos(np.pi / 8)
     vertices = (discs[:, None, :2] + radii[:, None, None]
                 * np.stack([np.cos(angles), np.sin(angles)], axis=1)[None]).reshape(-1, 2)
-    vertex_spare = np.linalg.norm(
-        vertices[:, None, :] - discs[None, :, :2], axis=2) - required[None, :]
-    vertices = vertices[np.all(vertex_spare > 0.5 * margin, axis=1)]
-    nodes = np.vstack([p, q, vertices])
-    count = len(nodes)
-    i, j = np.triu_indices(count, k=1)
-    free = np.all(_segment_distances(nodes[i], nodes[j], discs[:, :2])
-                  >= _edge_thresholds(nodes[i], nodes[j], discs, required, margin),
-                  axis=1)
-    weights = np.full((count, count), np.inf)
-    lengths = np.linalg.norm(nodes[i] - nodes[j], axis=1)
-    weights[i[free], j[free]] = lengths[free]
-    weights[j[free], i[free]] = lengths[free]
-    path = _shortest_path(weights, 0, 1)
-    if path is None:
+    spare = _spare(vertices, discs, required)
+    keep = np.all(spare > 0.5 * margin, axis=1)
+    vertices, spare = vertices[keep], spare[keep]
+    count = len(vertices)
+    distance = np.full((count, count), np.inf)
+    np.fill_diagonal(distance, 0.0)
+    if count > 1:
+        i, j = np.triu_indices(count, k=1)
+        free = np.all(_segment_distances(vertices[i], vertices[j], discs[:, :2])
+                      >= _edge_thresholds(spare[i], spare[j], required, margin), axis=1)
+        lengths = np.linalg.norm(vertices[i] - vertices[j], axis=1)
+        distance[i[free], j[free]] = lengths[free]
+        distance[j[free], i[free]] = lengths[free]
+    following = np.tile(np.arange(count), (count, 1))
+    for k in range(count):
+        through = distance[:, k:k + 1] + distance[k:k + 1, :]
+        better = through < distance
+        distance = np.where(better, through, distance)
+        following = np.where(better, following[:, k:k + 1], following)
+    for value in (vertices, spare, distance, following):
+        value.setflags(write=False)
+    return vertices, spare, distance, following
+
+
+def _detour(p, q, discs, required, margin):
+    """Intermediate route points of the shortest free path from p to q through
+    the octagon vertices (the straight leg p -> q is known to be blocked)."""
+    vertices, vertex_spare, distance, following = _octagon_graph(
+        discs.tobytes(), required.tobytes(), float(margin))
+    count = len(vertices)
+    reach = []
+    for end in (p, q):
+        ends = np.broadcast_to(end, (count, 2))
+        end_spare = np.broadcast_to(_spare(end[None, :], discs, required),
+                                    (count, len(discs)))
+        free = np.all(_segment_distances(ends, vertices, discs[:, :2])
+                      >= _edge_thresholds(end_spare, vertex_spare, required, margin), axis=1)
+        reach.append(np.where(free, np.linalg.norm(vertices - end, axis=1), np.inf))
+    total = reach[0][:, None] + distance + reach[1][None, :]
+    best = int(np.argmin(total)) if count else 0
+    if count == 0 or not np.isfinite(total.flat[best]):
         raise NoFeasibleTrajectoryError(
             f"no obstacle-free route from {p.tolist()} to {q.tolist()} around "
             f"obstacles {discs.tolist()} (required distances {required.tolist()})")
-    return [nodes[k] for k in path[1:-1]]
-
-
-def _shortest_path(weights, source, target):
-    """Dijkstra on a dense weight matrix; returns the node list or None."""
-    count = len(weights)
-    distance = np.full(count, np.inf)
-    distance[source] = 0.0
-    previous = np.full(count, -1)
-    done = np.zeros(count, dtype=bool)
-    for _ in range(count):
-        candidates = np.where(done, np.inf, distance)
-        node = int(np.argmin(candidates))
-        if not np.isfinite(candidates[node]) or node == target:
-            break
-        done[node] = True
-        through = distance[node] + weights[node]
-        better = through < distance
-        distance[better] = through[better]
-        previous[better] = node
-    if not np.isfinite(distance[target]):
-        return None
-    path = [target]
-    while path[-1] != source:
-        path.append(int(previous[path[-1]]))
-    return path[::-1]
+    first, last = divmod(best, count)
+    path = [first]
+    while path[-1] != last:
+        path.append(int(following[path[-1], last]))
+    return [vertices[k] for k in path]
 
 
 @dataclass(frozen=True)
@@ -402,6 +412,7 @@ class _Spline:
     durations: np.ndarray     # (K,)
     velocities: np.ndarray    # (K+1, 2)
     coefficients: np.ndarray  # (K, 4, 2)
+    samples: np.ndarray       # (K, S+1, 2) positions on the certificate grid
     speed_bounds: np.ndarray  # (K,)
     acceleration_bounds: np.ndarray  # (K,)
 
@@ -424,10 +435,10 @@ def _clamped_spline(points, durations, start_velocity):
     rhs[0] -= inverse[0] * start_velocity
     interior = count - 1
     matrix = np.zeros((interior, interior))
-    matrix[np.arange(interior), np.arange(interior)] = 2.0 * (inverse[:-1] + inverse[1:])
-    off = inverse[1:-1]
-    matrix[np.arange(interior - 1), np.arange(1, interior)] = off
-    matrix[np.arange(1, interior), np.arange(interior - 1)] = off
+    index = np.arange(interior)
+    matrix[index, index] = 2.0 * (inverse[:-1] + inverse[1:])
+    matrix[index[:-1], index[1:]] = inverse[1:-1]
+    matrix[index[1:], index[:-1]] = inverse[1:-1]
     velocities[1:-1] = np.linalg.solve(matrix, rhs)
     return velocities
 
@@ -441,30 +452,42 @@ def _hermite_coefficients(points, velocities, durations):
     return np.stack([points[:-1], v0, c2, c3], axis=1)
 
 
-def _pieces(coefficients, durations):
-    """Samples on the certificate grid: tau (K, S+1), p, v, a (K, S+1, 2)."""
-    tau = durations[:, None] * np.linspace(0.0, 1.0, _PIECES + 1)[None, :]
-    c = coefficients[:, None]
-    t = tau[:, :, None]
-    position = c[:, :, 0] + t * (c[:, :, 1] + t * (c[:, :, 2] + t * c[:, :, 3]))
-    velocity = c[:, :, 1] + t * (2.0 * c[:, :, 2] + 3.0 * t * c[:, :, 3])
-    acceleration = 2.0 * c[:, :, 2] + 6.0 * t * c[:, :, 3]
-    return tau, position, velocity, acceleration
+def _derivative_basis(tau):
+    """(n, 3, 4): rows [1, t, t^2, t^3], its first and second derivatives."""
+    basis = np.zeros(tau.shape + (3, 4))
+    basis[..., 0, 0] = 1.0
+    basis[..., 0, 1] = basis[..., 1, 2] = tau
+    basis[..., 0, 2] = tau * tau
+    basis[..., 0, 3] = basis[..., 0, 2] * tau
+    basis[..., 1, 1] = 1.0
+    basis[..., 1, 2] = 2.0 * tau
+    basis[..., 1, 3] = 3.0 * basis[..., 0, 2]
+    basis[..., 2, 2] = 2.0
+    basis[..., 2, 3] = 6.0 * tau
+    basis[..., 1, 2] = 2.0 * tau
+    return basis
+
+
+_UNIT_GRID = np.linspace(0.0, 1.0, _PIECES + 1)
 
 
 def _make_spline(points, durations, start_velocity):
     velocities = _clamped_spline(points, durations, start_velocity)
     coefficients = _hermite_coefficients(points, velocities, durations)
-    _, _, velocity, acceleration = _pieces(coefficients, durations)
+    tau = durations[:, None] * _UNIT_GRID[None, :]
+    # (K, S+1, 3, 2): position, velocity, acceleration on the certificate grid.
+    values = np.einsum("ksdi,kic->ksdc", _derivative_basis(tau), coefficients)
+    velocity, acceleration = values[:, :, 1], values[:, :, 2]
     h = (durations / _PIECES)[:, None, None]
     # Quadratic Bezier control points of v on each piece (convex-hull bound).
     middle = velocity[:, :-1] + 0.5 * h * acceleration[:, :-1]
-    speed_bounds = np.maximum(np.linalg.norm(velocity, axis=2).max(axis=1),
-                              np.linalg.norm(middle, axis=2).max(axis=1))
-    start_acc = np.linalg.norm(acceleration[:, 0], axis=1)
-    end_acc = np.linalg.norm(acceleration[:, -1], axis=1)
-    return _Spline(points, durations, velocities, coefficients, speed_bounds,
-                   np.maximum(start_acc, end_acc))
+    speed_bounds = np.sqrt(np.maximum(
+        np.einsum("ksc,ksc->ks", velocity, velocity).max(axis=1),
+        np.einsum("ksc,ksc->ks", middle, middle).max(axis=1)))
+    ends = acceleration[:, [0, -1]]
+    acceleration_bounds = np.sqrt(np.einsum("kec,kec->ke", ends, ends).max(axis=1))
+    return _Spline(points, durations, velocities, coefficients, values[:, :, 0],
+                   speed_bounds, acceleration_bounds)
 
 
 def _time_scaled_spline(points, start_velocity, speed_cap, durations=None):
@@ -491,24 +514,17 @@ def _time_scaled_spline(points, start_velocity, speed_cap, durations=None):
     return best.durations, best
 
 
-def _certified_distance(spline, discs, required=None):
-    """(K, n) certified min over each segment of |p(t) - c_j| - R_j (or - 0)."""
-    _, position, _, _ = _pieces(spline.coefficients, spline.durations)
+def _certified_distance(spline, discs, required):
+    """(K, n) certified min over each segment of |p(t) - c_j| - R_j."""
     count = len(spline.durations)
-    a = position[:, :-1].reshape(-1, 2)
-    b = position[:, 1:].reshape(-1, 2)
+    if len(discs) == 0:
+        return np.zeros((count, 0))
+    a = spline.samples[:, :-1].reshape(-1, 2)
+    b = spline.samples[:, 1:].reshape(-1, 2)
     distance = _segment_distances(a, b, discs[:, :2]).reshape(count, _PIECES, -1)
     h = spline.durations / _PIECES
     interpolation_error = spline.acceleration_bounds * h**2 / 8.0
-    certified = distance.min(axis=1) - interpolation_error[:, None]
-    return certified - (0.0 if required is None else required[None, :])
-
-
-def _clearance_violations(spline, discs, required):
-    """(K,) True where the certified distance to some disc is below R_j."""
-    if len(discs) == 0:
-        return np.zeros(len(spline.durations), dtype=bool)
-    return _certified_distance(spline, discs, required).min(axis=1) < 0.0
+    return distance.min(axis=1) - interpolation_error[:, None] - required[None, :]
 
 
 def _split_legs(points, goal_index, durations, violating):
@@ -527,16 +543,14 @@ def _split_legs(points, goal_index, durations, violating):
     return np.array(new_points), mapping[goal_index], np.array(new_durations)
 
 
-def _assemble(spline, start_time, goals, goal_index, speed_limit, discs, required):
+def _assemble(spline, certified, start_time, goals, goal_index, speed_limit, discs,
+              required):
     knot_times = start_time + np.concatenate([[0.0], np.cumsum(spline.durations)])
     breaks = np.append(knot_times, knot_times[-1] + HOVER_DURATION)
     samples = np.vstack([spline.points, spline.points[-1]]).T
     samples_dot = np.vstack([spline.velocities, np.zeros(2)]).T
     trajectory = PiecewisePolynomial.CubicHermite(breaks, samples, samples_dot)
-    if len(discs):
-        margin = float(_certified_distance(spline, discs, required).min())
-    else:
-        margin = float("inf")
+    margin = float(certified.min()) if certified.size else float("inf")
     arrays = dict(goals=goals.copy(), goal_times=knot_times[goal_index],
                   knot_times=knot_times, knot_positions=spline.points.copy(),
                   knot_velocities=spline.velocities.copy(),
