@@ -141,7 +141,14 @@ def quadrotor_dynamics(state, rotor_speeds_squared, wind, parameters: QuadrotorP
         q' as a list of 12 entries.
     """
     x, y, z, phi, theta, psi, v_x, v_y, v_z, w_x, w_y, w_z = state
-    F, M_x, M_y, M_z = parameters.mixer() @ np.asarray(rotor_speeds_squared)
+    # The mixer of Sec. III-A written out (a float @ object matmul warns in numpy).
+    w1, w2, w3, w4 = rotor_speeds_squared
+    kf, km, d = parameters.thrust_coefficient, parameters.moment_coefficient, \
+        parameters.arm_length
+    F = kf * (w1 + w2 + w3 + w4)
+    M_x = d * kf * (w2 - w4)
+    M_y = d * kf * (w3 - w1)
+    M_z = km * (w1 - w2 + w3 - w4)
     m = parameters.mass
     I_xx, I_yy, I_zz = parameters.inertia
     sin, cos, tan = math.sin, math.cos, math.tan
