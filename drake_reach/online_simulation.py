@@ -247,7 +247,7 @@ def _double_integrator(drag: tuple) -> LinearModel:
 def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: int,
            dt: float, max_speed: float, clearance: float, vehicle_radius: float = 0.0,
            drag=(0.0, 0.0), gains=DEFAULT_GAINS, feedforward: bool = True,
-           detour_margin: float = DEFAULT_DETOUR_MARGIN) -> OpenLoopPlan:
+           detour_margin: float = DEFAULT_DETOUR_MARGIN, previous=None) -> OpenLoopPlan:
     """One replan (Algorithm 1, lines 13-14): plan_trajectory + simulate_tracking.
 
     Args:
@@ -265,14 +265,56 @@ def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: in
         gains: (K_P, K_D).
         feedforward: see ``simulate_tracking``.
         detour_margin: see ``plan_trajectory``.
+        previous: the plan in force (``OpenLoopPlan`` or ``PlannedTrajectory``) to
+            continue, or None; see ``plan_trajectory``.
     """
     state = as_finite_array("state", state, shape=(4,))
     drag = tuple(float(k) for k in as_finite_array("drag", drag, shape=(2,)))
     trajectory = plan_trajectory(
         state[:2], state[2:], goals, obstacles, max_speed=max_speed,
         clearance=clearance, vehicle_radius=vehicle_radius, start_time=start_time,
-        detour_margin=detour_margin)
+        detour_margin=detour_margin, previous=previous)
     return simulate_tracking(trajectory, state, start_time=start_time,
                              horizon_steps=horizon_steps, dt=dt,
                              model=_double_integrator(drag), gains=gains,
                              feedforward=feedforward)
+
+
+def simulate_tracking_loop(trajectory: PlannedTrajectory, initial_state, *,
+                           start_time: float, horizon_steps: int, dt: float,
+                           model: LinearModel | None = None, gains=DEFAULT_GAINS,
+                           feedforward: bool = True) -> OpenLoopPlan:
+    """The same online simulation as ``simulate_tracking``, written as the plain
+    per-step loop of the paper with per-sample Drake ``value(t)`` calls.
+
+    A readable reference for tests and the baseline of ``analysis/bench_replan.py``;
+    it agrees with ``simulate_tracking`` to rounding.
+    """
+    state = as_finite_array("initial_state", initial_state, shape=(4,))
+    steps, dt = int(horizon_steps), as_positive("dt", dt)
+    model = _double_integrator((0.0, 0.0)) if model is None else model
+    proportional, derivative = _gain_vectors(gains)
+    Ad, Bd, _ = model.discretize(dt)
+    position_of = trajectory.trajectory
+    velocity_of = position_of.derivative(1)
+    acceleration_of = position_of.derivative(2)
+    times = start_time + dt * np.arange(steps + 1)
+    positions = np.array([position_of.value(t).ravel() for t in times])
+    velocities = np.array([velocity_of.value(t).ravel() for t in times])
+    accelerations = np.array([acceleration_of.value(t).ravel() for t in times])
+    states = np.empty((steps + 1, 4))
+    inputs = np.empty((steps, 2))
+    states[0] = state
+    for k in range(steps):
+        x = states[k]
+        u = (proportional * (positions[k] - x[:2])
+             + derivative * (velocities[k] - x[2:]))
+        if feedforward:
+            u = u + (velocities[k + 1] - velocities[k]) / dt
+        inputs[k] = u
+        states[k + 1] = Ad @ x + Bd @ u
+    return OpenLoopPlan(
+        times=times, inputs=inputs, states=states, planned_positions=positions,
+        planned_velocities=velocities, planned_accelerations=accelerations,
+        trajectory=trajectory, plan_acceleration_bound=trajectory.max_acceleration,
+        dt=dt, gains=(proportional, derivative), feedforward=bool(feedforward))

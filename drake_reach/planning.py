@@ -88,6 +88,7 @@ class PlannedTrajectory:
             ``TrajectorySource``. Past its last break it stays at the final goal.
         goals: (m, 2) the goals, in order.
         goal_times: (m,) the time p_tau passes each goal.
+        goal_knots: (m,) the knot index of each goal.
         knot_times: (K+1,) the cubic segments' breaks (start_time ... end_time).
         knot_positions: (K+1, 2) the route points: start, detour points, goals.
         knot_velocities: (K+1, 2) p_tau' at the knots (v_0 first, 0 last).
@@ -104,6 +105,7 @@ class PlannedTrajectory:
     trajectory: PiecewisePolynomial
     goals: np.ndarray
     goal_times: np.ndarray
+    goal_knots: np.ndarray
     knot_times: np.ndarray
     knot_positions: np.ndarray
     knot_velocities: np.ndarray
@@ -141,13 +143,23 @@ class PlannedTrajectory:
         segment = np.searchsorted(breaks, times, side="right") - 1
         np.clip(segment, 0, len(breaks) - 2, out=segment)
         tau = np.maximum(times - breaks[segment], 0.0)
-        values = np.einsum("ndi,nic->dnc", _derivative_basis(tau),
-                           self.coefficients[segment])
+        values = _polynomial_values(self.coefficients[segment], tau[:, None])
         hover = times >= breaks[-1]
         if hover.any():
             values[0, hover] = self.goals[-1]
             values[1:, hover] = 0.0
         return values[0], values[1], values[2]
+
+
+def _polynomial_values(c, tau):
+    """(3, ..., 2) position, velocity, acceleration of cubics with coefficients
+    ``c[..., i, :]`` at local times ``tau`` (broadcast against ``c[..., 0, :]``)."""
+    c0, c1, c2, c3 = c[..., 0, :], c[..., 1, :], c[..., 2, :], c[..., 3, :]
+    values = np.empty((3,) + np.broadcast_shapes(c0.shape, tau.shape))
+    values[0] = c0 + tau * (c1 + tau * (c2 + tau * c3))
+    values[1] = c1 + tau * (2.0 * c2 + 3.0 * tau * c3)
+    values[2] = 2.0 * c2 + 6.0 * tau * c3
+    return values
 
 
 def as_obstacles(obstacles) -> np.ndarray:
@@ -178,7 +190,8 @@ def as_obstacles(obstacles) -> np.ndarray:
 def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
                     max_speed: float, clearance: float, vehicle_radius: float = 0.0,
                     start_time: float = 0.0,
-                    detour_margin: float = DEFAULT_DETOUR_MARGIN) -> PlannedTrajectory:
+                    detour_margin: float = DEFAULT_DETOUR_MARGIN,
+                    previous=None) -> PlannedTrajectory:
     """Plans an obstacle-free minimum-acceleration trajectory (Sec. V-B).
 
     See the module docstring for the method and its guarantees.
@@ -193,6 +206,14 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
         vehicle_radius: >= 0, m.
         start_time: t_s, s.
         detour_margin: > 0, how far beyond R_j the detour octagons lie, m.
+        previous: the plan in force (a ``PlannedTrajectory`` or ``OpenLoopPlan``),
+            or None. When its remaining route still fits (same obstacles, the goals
+            are its last goals, every leg from the new start is clear), the new
+            plan keeps that route and its knot times as the starting point of the
+            time scaling, which then only stretches. A replan from a state on the
+            old plan then reproduces its remainder (the old spline restricted to
+            [t_s, end] is the clamped spline of the new problem with those times),
+            and from a nearby state it continues it smoothly.
 
     Raises:
         ValueError: a bad argument, or the start or a goal within its required
@@ -218,11 +239,17 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     _check_outside("start_position", start[None, :], discs, required)
     _check_outside("goals", goals, discs, required)
 
-    points, goal_index = _route(start, goals, discs, required, detour_margin)
+    continued = _continued_route(previous, start, start_time, goals, discs, required,
+                                 detour_margin)
+    if continued is None:
+        points, goal_index = _route(start, goals, discs, required, detour_margin)
+        durations = None
+    else:
+        points, goal_index, durations = continued
     speed_cap = max(speed_limit, float(np.linalg.norm(velocity)))
-    durations = None
     for repair in range(_MAX_REPAIRS + 1):
-        durations, spline = _time_scaled_spline(points, velocity, speed_cap, durations)
+        durations, spline = _time_scaled_spline(points, velocity, speed_cap, durations,
+                                                shrink=continued is None)
         certified = _certified_distance(spline, discs, required)
         violating = np.any(certified < 0.0, axis=1)
         if not np.any(violating):
@@ -277,6 +304,44 @@ def remaining_goals(goals, plan, time: float, measured_position,
             break
         retired += 1
     return goals[retired:].copy()
+
+
+def _continued_route(previous, start, start_time, goals, discs, required, margin):
+    """(points, goal_index, durations) continuing ``previous`` from the new start at
+    ``start_time``, or None when it does not fit (see ``plan_trajectory``)."""
+    if previous is not None and not isinstance(previous, PlannedTrajectory):
+        previous = getattr(previous, "trajectory", None)
+        if not isinstance(previous, PlannedTrajectory):
+            raise ValueError("previous must be a PlannedTrajectory, an OpenLoopPlan or None")
+    if previous is None:
+        return None
+    old_goals, count = previous.goals, len(goals)
+    if (count > len(old_goals) or not np.array_equal(old_goals[len(old_goals) - count:], goals)
+            or not np.array_equal(previous.obstacles, discs)
+            or not np.array_equal(previous.required_distances, required)):
+        return None
+    times = previous.knot_times
+    first = int(np.searchsorted(times, start_time, side="right"))
+    goal_knots = previous.goal_knots[len(old_goals) - count:]
+    if first >= len(times) or goal_knots[0] < first:
+        return None
+    points = np.vstack([start, previous.knot_positions[first:]])
+    durations = np.diff(np.concatenate([[start_time], times[first:]]))
+    goal_index = goal_knots - first + 1
+    if durations[0] < _MIN_DURATION or np.linalg.norm(points[1] - start) <= _MERGE_DISTANCE:
+        # The start is at the next knot: merge it into the start.
+        if len(durations) == 1:
+            return None
+        points = np.delete(points, 1, axis=0)
+        durations = np.concatenate([[durations[0] + durations[1]], durations[2:]])
+        goal_index = np.maximum(goal_index - 1, 0)
+    if len(discs):
+        spare = _spare(points, discs, required)
+        clear = _segment_distances(points[:-1], points[1:], discs[:, :2]) >= _edge_thresholds(
+            spare[:-1], spare[1:], required, margin)
+        if not np.all(clear):
+            return None
+    return points, goal_index, np.maximum(durations, _MIN_DURATION)
 
 
 def _check_outside(name, points, discs, required):
@@ -452,22 +517,6 @@ def _hermite_coefficients(points, velocities, durations):
     return np.stack([points[:-1], v0, c2, c3], axis=1)
 
 
-def _derivative_basis(tau):
-    """(n, 3, 4): rows [1, t, t^2, t^3], its first and second derivatives."""
-    basis = np.zeros(tau.shape + (3, 4))
-    basis[..., 0, 0] = 1.0
-    basis[..., 0, 1] = basis[..., 1, 2] = tau
-    basis[..., 0, 2] = tau * tau
-    basis[..., 0, 3] = basis[..., 0, 2] * tau
-    basis[..., 1, 1] = 1.0
-    basis[..., 1, 2] = 2.0 * tau
-    basis[..., 1, 3] = 3.0 * basis[..., 0, 2]
-    basis[..., 2, 2] = 2.0
-    basis[..., 2, 3] = 6.0 * tau
-    basis[..., 1, 2] = 2.0 * tau
-    return basis
-
-
 _UNIT_GRID = np.linspace(0.0, 1.0, _PIECES + 1)
 
 
@@ -475,9 +524,9 @@ def _make_spline(points, durations, start_velocity):
     velocities = _clamped_spline(points, durations, start_velocity)
     coefficients = _hermite_coefficients(points, velocities, durations)
     tau = durations[:, None] * _UNIT_GRID[None, :]
-    # (K, S+1, 3, 2): position, velocity, acceleration on the certificate grid.
-    values = np.einsum("ksdi,kic->ksdc", _derivative_basis(tau), coefficients)
-    velocity, acceleration = values[:, :, 1], values[:, :, 2]
+    # Position, velocity, acceleration (K, S+1, 2) on the certificate grid.
+    position, velocity, acceleration = _polynomial_values(
+        coefficients[:, None], tau[:, :, None])
     h = (durations / _PIECES)[:, None, None]
     # Quadratic Bezier control points of v on each piece (convex-hull bound).
     middle = velocity[:, :-1] + 0.5 * h * acceleration[:, :-1]
@@ -486,12 +535,13 @@ def _make_spline(points, durations, start_velocity):
         np.einsum("ksc,ksc->ks", middle, middle).max(axis=1)))
     ends = acceleration[:, [0, -1]]
     acceleration_bounds = np.sqrt(np.einsum("kec,kec->ke", ends, ends).max(axis=1))
-    return _Spline(points, durations, velocities, coefficients, values[:, :, 0],
+    return _Spline(points, durations, velocities, coefficients, position,
                    speed_bounds, acceleration_bounds)
 
 
-def _time_scaled_spline(points, start_velocity, speed_cap, durations=None):
-    """Stretches or shrinks each segment until its certified speed is <= speed_cap."""
+def _time_scaled_spline(points, start_velocity, speed_cap, durations=None, shrink=True):
+    """Stretches (and, with ``shrink``, shrinks) each segment until its certified
+    speed is <= speed_cap and, when shrinking, >= _LOW speed_cap."""
     if durations is None:
         lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
         durations = np.maximum(lengths / (0.8 * speed_cap), _MIN_DURATION)
@@ -502,7 +552,8 @@ def _time_scaled_spline(points, start_velocity, speed_cap, durations=None):
         feasible = bool(np.all(ratio <= 1.0))
         if feasible:
             best = spline
-        adjust = (ratio > 1.0) | ((ratio < _LOW) & (iteration < _MAX_TIMING_ITERATIONS // 2))
+        adjust = (ratio > 1.0) | ((ratio < _LOW) & shrink
+                                  & (iteration < _MAX_TIMING_ITERATIONS // 2))
         if feasible and not np.any(adjust):
             break
         factor = np.where(adjust, np.clip(ratio / _AIM, 0.5, 3.0), 1.0)
@@ -552,6 +603,7 @@ def _assemble(spline, certified, start_time, goals, goal_index, speed_limit, dis
     trajectory = PiecewisePolynomial.CubicHermite(breaks, samples, samples_dot)
     margin = float(certified.min()) if certified.size else float("inf")
     arrays = dict(goals=goals.copy(), goal_times=knot_times[goal_index],
+                  goal_knots=np.asarray(goal_index, dtype=int),
                   knot_times=knot_times, knot_positions=spline.points.copy(),
                   knot_velocities=spline.velocities.copy(),
                   coefficients=spline.coefficients.copy(),
