@@ -280,31 +280,72 @@ def _make_pid_cascade_class():
     return PidCascade
 
 
+def square_path(side: float = 2.0, *, smooth_ends: bool = True):
+    """The square as a Drake cubic spline in unit time per side (0 <= s <= 4).
+
+    ``PiecewisePolynomial.CubicWithContinuousSecondDerivatives`` through the corners
+    (0,0), (side,0), (side,side), (0,side), (0,0), at rest at both ends. A clamped
+    cubic spline starts and ends with a nonzero acceleration (a step from hover);
+    with ``smooth_ends`` one extra knot on the first and on the last side (at
+    s = 0.5 and 3.5) is placed, by solving the 4x4 linear system the end
+    accelerations are in those knots, so that the acceleration is also zero at both
+    ends.
+    """
+    from pydrake.trajectories import PiecewisePolynomial
+
+    corners = side * np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]], dtype=float).T
+    rest = np.zeros((2, 1))
+    if not smooth_ends:
+        return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+            np.arange(5.0), corners, rest, rest)
+    breaks = np.array([0.0, 0.5, 1.0, 2.0, 3.0, 3.5, 4.0])
+
+    def spline(extra):
+        samples = np.column_stack([corners[:, 0], extra[:2], corners[:, 1:4],
+                                   extra[2:], corners[:, 4]])
+        return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+            breaks, samples, rest, rest)
+
+    def end_accelerations(extra):
+        acceleration = spline(extra).derivative(2)
+        return np.concatenate([acceleration.value(0.0).ravel(),
+                               acceleration.value(4.0).ravel()])
+
+    # The end accelerations are affine in the extra knots: solve for zero.
+    guess = np.concatenate([0.5 * (corners[:, 0] + corners[:, 1]),
+                            0.5 * (corners[:, 3] + corners[:, 4])])
+    base = end_accelerations(guess)
+    jacobian = np.column_stack([end_accelerations(guess + unit) - base
+                                for unit in np.eye(4)])
+    return spline(guess - np.linalg.solve(jacobian, base))
+
+
 def square_manoeuvre_commands(dt: float = 1.0 / 40.0, *, side: float = 2.0,
                               max_speed: float = 0.75, hold: float = 1.0,
-                              jump_size: float = 0.0, jump_interval=(0.5, 2.5),
-                              seed: int = 0) -> np.ndarray:
+                              smooth_ends: bool = True, jump_size: float = 0.0,
+                              jump_interval=(0.5, 2.5), seed: int = 0) -> np.ndarray:
     """Acceleration commands u_k of the square manoeuvre, ZOH-sampled at ``dt``.
 
     The reference manoeuvre on which N_a is measured (``analysis/cascade_error.py``):
-    a cubic spline with continuous second derivatives (Drake's
-    ``PiecewisePolynomial.CubicWithContinuousSecondDerivatives``, at rest at both
-    ends) through the corners (0,0), (side,0), (side,side), (0,side), (0,0), with
-    equal segment times scaled so that the peak speed is ``max_speed``; then
-    ``hold`` seconds of zero command. ``u_k`` is the spline's acceleration at
-    ``k dt``.
+    ``square_path`` (from (0,0) round the square of side ``side`` back to (0,0),
+    at rest at both ends) with equal side times scaled so that the peak speed is
+    ``max_speed``; then ``hold`` seconds of zero command. ``u_k`` is the path's
+    acceleration at ``k dt``.
 
     With ``jump_size > 0`` a piecewise-constant offset of magnitude
-    ``jump_size / 2`` is added whose direction flips (rotated by a random angle in
-    [-pi/4, pi/4]) at random steps ``jump_interval`` seconds apart: steps of the
-    command between ``0.92 jump_size`` and ``jump_size``, like the difference
-    between an old plan's acceleration and a new plan's first one at a replan.
+    ``jump_size / 2`` is added from a first random time on; its direction flips
+    (rotated by a random angle in [-pi/4, pi/4]) at random steps
+    ``jump_interval`` seconds apart: command steps between ``0.92 jump_size`` and
+    ``jump_size``, like the difference between an old plan's acceleration and a
+    new plan's first one at a replan.
 
     Args:
         dt: the controller step in s.
         side: the square's side in m.
-        max_speed: the spline's peak speed in m/s.
-        hold: seconds of zero command after the spline.
+        max_speed: the path's peak speed in m/s.
+        hold: seconds of zero command after the path.
+        smooth_ends: zero acceleration at both ends (else the clamped spline's
+            take-off and stop steps).
         jump_size: the largest command step added, in m/s^2 (0: none).
         jump_interval: (shortest, longest) time between jumps in s.
         seed: for the jump times and directions.
@@ -312,31 +353,27 @@ def square_manoeuvre_commands(dt: float = 1.0 / 40.0, *, side: float = 2.0,
     Returns:
         (N, 2) commands in m/s^2.
     """
-    from pydrake.trajectories import PiecewisePolynomial
-
     dt = as_positive("dt", dt)
     side = as_positive("side", side)
     max_speed = as_positive("max_speed", max_speed)
     hold = as_positive("hold", hold, allow_zero=True)
     jump_size = as_positive("jump_size", jump_size, allow_zero=True)
-    corners = side * np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]], dtype=float).T
-    unit = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
-        np.arange(5.0), corners, np.zeros((2, 1)), np.zeros((2, 1)))
+    unit = square_path(side, smooth_ends=smooth_ends)
     velocity = unit.derivative(1)
     peak = max(np.linalg.norm(velocity.value(t)) for t in np.linspace(0, 4, 4001))
-    scale = peak / max_speed  # seconds per unit-time segment
+    scale = peak / max_speed  # seconds per unit of the path parameter
     acceleration = unit.derivative(2)
-    duration = 4.0 * scale
-    steps = int(np.ceil(duration / dt))
+    steps = int(np.ceil(4.0 * scale / dt))
     times = np.arange(steps) * dt
-    commands = np.array([acceleration.value(t / scale).ravel() / scale**2 for t in times])
+    commands = np.array([acceleration.value(min(t / scale, 4.0)).ravel() / scale**2
+                         for t in times])
     commands = np.vstack([commands, np.zeros((int(round(hold / dt)), 2))])
     if jump_size > 0:
         shortest, longest = (as_positive("jump_interval", value) for value in jump_interval)
         rng = np.random.default_rng(seed)
         offset = np.zeros((len(commands), 2))
         angle = rng.uniform(0.0, 2.0 * np.pi)
-        step = 0
+        step = int(round(rng.uniform(shortest, longest) / dt))
         while step < len(commands):
             offset[step:] = 0.5 * jump_size * np.array([np.cos(angle), np.sin(angle)])
             angle += np.pi + rng.uniform(-np.pi / 4, np.pi / 4)
