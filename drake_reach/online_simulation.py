@@ -38,7 +38,7 @@ import numpy as np
 
 from drake_reach.linear_model import LinearModel
 from drake_reach.planning import (
-    DEFAULT_DETOUR_MARGIN, PlannedTrajectory, plan_trajectory)
+    DEFAULT_ACCELERATION_LIMIT, DEFAULT_DETOUR_MARGIN, PlannedTrajectory, plan_trajectory)
 from drake_reach.validation import as_finite_array, as_positive
 
 #: Default PD gains (K_P in 1/s^2, K_D in 1/s): a critically damped error
@@ -247,7 +247,9 @@ def _double_integrator(drag: tuple) -> LinearModel:
 def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: int,
            dt: float, max_speed: float, clearance: float, vehicle_radius: float = 0.0,
            drag=(0.0, 0.0), gains=DEFAULT_GAINS, feedforward: bool = True,
-           detour_margin: float = DEFAULT_DETOUR_MARGIN, previous=None) -> OpenLoopPlan:
+           detour_margin: float = DEFAULT_DETOUR_MARGIN,
+           acceleration_limit: float = DEFAULT_ACCELERATION_LIMIT,
+           previous=None) -> OpenLoopPlan:
     """One replan (Algorithm 1, lines 13-14): plan_trajectory + simulate_tracking.
 
     Args:
@@ -264,7 +266,7 @@ def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: in
             through the wind, which the planner does not know).
         gains: (K_P, K_D).
         feedforward: see ``simulate_tracking``.
-        detour_margin: see ``plan_trajectory``.
+        detour_margin, acceleration_limit: see ``plan_trajectory``.
         previous: the plan in force (``OpenLoopPlan`` or ``PlannedTrajectory``) to
             continue, or None; see ``plan_trajectory``.
     """
@@ -273,7 +275,8 @@ def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: in
     trajectory = plan_trajectory(
         state[:2], state[2:], goals, obstacles, max_speed=max_speed,
         clearance=clearance, vehicle_radius=vehicle_radius, start_time=start_time,
-        detour_margin=detour_margin, previous=previous)
+        detour_margin=detour_margin, acceleration_limit=acceleration_limit,
+        previous=previous)
     return simulate_tracking(trajectory, state, start_time=start_time,
                              horizon_steps=horizon_steps, dt=dt,
                              model=_double_integrator(drag), gains=gains,

@@ -59,6 +59,8 @@ _PIECES = 24
 #: Duration of the constant (hover) segment appended after the final goal, in s; the
 #: Drake trajectory extrapolates that constant past its own end as well.
 HOVER_DURATION = 1.0
+#: Default ``acceleration_limit``, m/s^2: about 12 degrees of tilt for a quadrotor.
+DEFAULT_ACCELERATION_LIMIT = 2.0
 #: Default ``detour_margin``: the octagon around a disc is grown by this much, m.
 DEFAULT_DETOUR_MARGIN = 0.05
 #: Route points closer than this (m) are merged: a spline knot needs a positive length.
@@ -191,6 +193,7 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
                     max_speed: float, clearance: float, vehicle_radius: float = 0.0,
                     start_time: float = 0.0,
                     detour_margin: float = DEFAULT_DETOUR_MARGIN,
+                    acceleration_limit: float = DEFAULT_ACCELERATION_LIMIT,
                     previous=None) -> PlannedTrajectory:
     """Plans an obstacle-free minimum-acceleration trajectory (Sec. V-B).
 
@@ -206,6 +209,10 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
         vehicle_radius: >= 0, m.
         start_time: t_s, s.
         detour_margin: > 0, how far beyond R_j the detour octagons lie, m.
+        acceleration_limit: > 0, m/s^2: the time scaling also stretches segments
+            until ``max_acceleration`` is at most this. The paper states no limit;
+            without one a short segment that starts at the measured velocity could
+            be shrunk to an arbitrarily fast turn.
         previous: the plan in force (a ``PlannedTrajectory`` or ``OpenLoopPlan``),
             or None. When its remaining route still fits (same obstacles, the goals
             are its last goals, every leg from the new start is clear), the new
@@ -234,6 +241,7 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     vehicle_radius = as_positive("vehicle_radius", vehicle_radius, allow_zero=True)
     start_time = float(as_finite_array("start_time", start_time, shape=()))
     detour_margin = as_positive("detour_margin", detour_margin)
+    acceleration_limit = as_positive("acceleration_limit", acceleration_limit)
     discs = as_obstacles(obstacles)
     required = discs[:, 2] + vehicle_radius + clearance
     _check_outside("start_position", start[None, :], discs, required)
@@ -242,13 +250,15 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     continued = _continued_route(previous, start, start_time, goals, discs, required,
                                  detour_margin)
     if continued is None:
-        points, goal_index = _route(start, goals, discs, required, detour_margin)
+        points, goal_index = _route(start, velocity, goals, discs, required,
+                                    detour_margin)
         durations = None
     else:
         points, goal_index, durations = continued
     speed_cap = max(speed_limit, float(np.linalg.norm(velocity)))
     for repair in range(_MAX_REPAIRS + 1):
-        durations, spline = _time_scaled_spline(points, velocity, speed_cap, durations,
+        durations, spline = _time_scaled_spline(points, velocity, speed_cap,
+                                                acceleration_limit, durations,
                                                 shrink=continued is None)
         certified = _certified_distance(spline, discs, required)
         violating = np.any(certified < 0.0, axis=1)
@@ -383,7 +393,7 @@ def _edge_thresholds(spare_a, spare_b, required, margin):
     return required[None, :] + 0.5 * np.maximum(slack, 0.0)
 
 
-def _route(start, goals, discs, required, margin):
+def _route(start, velocity, goals, discs, required, margin):
     """Route points (P, 2) and, per goal, the index of its route point."""
     ends = np.vstack([start, goals])
     lengths = np.linalg.norm(np.diff(ends, axis=0), axis=1)
@@ -396,11 +406,18 @@ def _route(start, goals, discs, required, margin):
     points = [start]
     goal_index = []
     for leg, goal in enumerate(goals):
-        if lengths[leg] > _MERGE_DISTANCE:
+        # A goal at the previous point is merged with it, except a first goal at a
+        # moving start: the vehicle must loop back to it.
+        moving = len(points) == 1 and np.any(velocity != 0.0)
+        if lengths[leg] > _MERGE_DISTANCE or moving:
             if blocked[leg]:
                 points.extend(_detour(points[-1], goal, discs, required, margin))
             points.append(goal)
         goal_index.append(len(points) - 1)
+    if len(points) == 1:
+        # At rest on the only goal: one constant segment, then the hover.
+        points.append(start)
+        goal_index = [1] * len(goals)
     return np.array(points), np.array(goal_index)
 
 
@@ -539,16 +556,20 @@ def _make_spline(points, durations, start_velocity):
                    speed_bounds, acceleration_bounds)
 
 
-def _time_scaled_spline(points, start_velocity, speed_cap, durations=None, shrink=True):
+def _time_scaled_spline(points, start_velocity, speed_cap, acceleration_limit,
+                        durations=None, shrink=True):
     """Stretches (and, with ``shrink``, shrinks) each segment until its certified
-    speed is <= speed_cap and, when shrinking, >= _LOW speed_cap."""
+    speed is <= speed_cap and its acceleration <= acceleration_limit, and, when
+    shrinking, one of them is near its limit (>= _LOW of it, in time-scale terms:
+    speed scales as 1/T and acceleration as 1/T^2)."""
     if durations is None:
         lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
         durations = np.maximum(lengths / (0.8 * speed_cap), _MIN_DURATION)
     best = None
     for iteration in range(_MAX_TIMING_ITERATIONS):
         spline = _make_spline(points, durations, start_velocity)
-        ratio = spline.speed_bounds / speed_cap
+        ratio = np.maximum(spline.speed_bounds / speed_cap,
+                           np.sqrt(spline.acceleration_bounds / acceleration_limit))
         feasible = bool(np.all(ratio <= 1.0))
         if feasible:
             best = spline
@@ -560,8 +581,10 @@ def _time_scaled_spline(points, start_velocity, speed_cap, durations=None, shrin
         durations = np.maximum(durations * factor, _MIN_DURATION)
     if best is None:
         raise NoFeasibleTrajectoryError(
-            f"time scaling did not bring the speed bound under {speed_cap:g} m/s "
-            f"(last bound {spline.speed_bounds.max():.4g} m/s)")
+            f"time scaling did not bring the speed bound under {speed_cap:g} m/s and "
+            f"the acceleration under {acceleration_limit:g} m/s^2 (last bounds "
+            f"{spline.speed_bounds.max():.4g} m/s, {spline.acceleration_bounds.max():.4g} "
+            f"m/s^2)")
     return best.durations, best
 
 
