@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pydrake.examples import QuadrotorPlant as DrakeQuadrotorPlant
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Linearize, LogVectorOutput, \
     Sine
@@ -151,8 +151,8 @@ def test_cross_check_against_drake_quadrotor_plant():
     diagram = builder.Build()
 
     simulator = Simulator(diagram)
-    integrator = simulator.get_mutable_integrator()
-    integrator.set_target_accuracy(1e-12)
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta5",
+                                         accuracy=1e-12, max_step_size=0.01), simulator)
     context = simulator.get_mutable_context()
     phi, theta, psi = 0.1, -0.2, 0.3
     body_rates = np.array([0.5, -0.4, 0.3])
