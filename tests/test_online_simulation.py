@@ -17,8 +17,12 @@ SQUARE = dict(horizon_steps=200, dt=1 / 40, max_speed=0.75, clearance=0.1,
 EXPERIMENT = dict(horizon_steps=20, dt=0.1, max_speed=0.5, clearance=0.1,
                   vehicle_radius=0.05, drag=(0.1, 0.1))
 
-#: The stated bound on |p_k - p_tau(t_k)| of the nominal states (with feedforward).
+#: The stated bound on |p_k - p_tau(t_k)| of the nominal states (with feedforward)
+#: over the scenarios' horizons (dt = 1/40 s and 0.1 s) ...
 TRACKING_BOUND = 1e-4
+#: ... and over a whole flight at dt = 0.1 s, through the arrival at the final goal
+#: where a_tau jumps to the hover's zero.
+WHOLE_FLIGHT_TRACKING_BOUND = 5e-4
 
 
 @pytest.fixture(scope="module")
@@ -92,6 +96,14 @@ def test_nominal_tracks_the_plan(name, request):
                                 feedforward=False)
     assert lagging.tracking_error > 100 * plan.tracking_error
     assert lagging.tracking_error > 0.01
+
+
+def test_nominal_tracks_the_plan_over_a_whole_flight(experiment):
+    plan = simulate_tracking(experiment.trajectory, experiment.states[0], start_time=0.0,
+                             horizon_steps=120, dt=0.1)
+    assert plan.times[-1] > experiment.trajectory.end_time + 1.0
+    assert plan.tracking_error <= WHOLE_FLIGHT_TRACKING_BOUND
+    np.testing.assert_allclose(plan.states[-1, :2], [0.4, 1.75], atol=WHOLE_FLIGHT_TRACKING_BOUND)
 
 
 def test_inputs_are_the_pd_law_of_the_plain_loop(square):

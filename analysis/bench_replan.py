@@ -1,0 +1,174 @@
+"""Benchmarks one replan (issue 4, Sec. 6) and reports the plans' certified numbers.
+
+One replan is ``plan_trajectory`` (route, minimum-acceleration spline, time
+scaling, clearance certificate, Drake ``PiecewisePolynomial``) plus the PD online
+simulation over a 200-step horizon (``simulate_tracking``). The baseline is the
+same planner followed by ``simulate_tracking_loop``: the plain per-step Python loop
+with per-sample Drake ``value(t)`` calls. Both run in the same process, interleaved,
+and the medians over RUNS runs are compared.
+
+Cases: the square (Sec. VI) from rest and from a perturbed mid-flight state
+(warm-started from the plan in force and fresh), and the experiment (Sec. VII).
+
+Run: ``python analysis/bench_replan.py`` (about 10 s); writes
+``analysis/results/bench_replan.md``.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import platform
+import time
+
+import numpy as np
+
+from drake_reach import planning
+from drake_reach.online_simulation import replan, simulate_tracking_loop
+from drake_reach.planning import plan_trajectory, remaining_goals
+
+RUNS = 200
+STEPS = 200
+RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "bench_replan.md"
+
+SQUARE = dict(goals=np.array([[2.0, 0.0], [2.0, 2.0], [0.0, 2.0], [0.0, 0.0]]),
+              obstacles=np.array([[0.50, 2.15, 0.0], [2.10, 1.00, 0.0]]),
+              options=dict(dt=1 / 40, max_speed=0.75, clearance=0.1, vehicle_radius=0.05,
+                           drag=(0.1, 0.1)))
+EXPERIMENT = dict(goals=np.array([[0.4, 1.75]]), obstacles=np.array([[0.4, 0.0, 0.2]]),
+                  options=dict(dt=0.1, max_speed=0.5, clearance=0.1, vehicle_radius=0.05,
+                               drag=(0.1, 0.1)))
+
+
+def fast_replan(state, case, start_time, previous=None, steps=STEPS):
+    return replan(state, case["goals_now"], case["obstacles"], start_time=start_time,
+                  horizon_steps=steps, previous=previous, **case["options"])
+
+
+def baseline_replan(state, case, start_time, previous=None, steps=STEPS):
+    options = dict(case["options"])
+    dt = options.pop("dt")
+    options.pop("drag")
+    trajectory = plan_trajectory(state[:2], state[2:], case["goals_now"], case["obstacles"],
+                                 start_time=start_time, previous=previous, **options)
+    return simulate_tracking_loop(trajectory, state, start_time=start_time,
+                                  horizon_steps=steps, dt=dt)
+
+
+def median_times(functions, runs=RUNS):
+    """Median wall time (s) of each function, calls interleaved to share the noise."""
+    samples = [[] for _ in functions]
+    for _ in range(runs):
+        for index, function in enumerate(functions):
+            start = time.perf_counter()
+            function()
+            samples[index].append(time.perf_counter() - start)
+    return [(float(np.median(s)), float(np.percentile(s, 90))) for s in samples]
+
+
+def cold_plan_time(state, case, start_time, runs=RUNS):
+    """Median of plan_trajectory with the route-graph cache cleared before each call."""
+    options = {k: v for k, v in case["options"].items() if k not in ("dt", "drag")}
+    samples = []
+    for _ in range(runs):
+        planning._octagon_graph.cache_clear()
+        start = time.perf_counter()
+        plan_trajectory(state[:2], state[2:], case["goals_now"], case["obstacles"],
+                        start_time=start_time, **options)
+        samples.append(time.perf_counter() - start)
+    return float(np.median(samples))
+
+
+def cases():
+    square_rest = dict(SQUARE, goals_now=SQUARE["goals"])
+    first = fast_replan(np.zeros(4), square_rest, 0.0)
+    step = 120
+    t = float(first.times[step])
+    perturbed = first.states[step] + np.array([0.01, -0.01, 0.01, 0.01])
+    square_mid = dict(SQUARE, goals_now=remaining_goals(SQUARE["goals"], first, t,
+                                                        perturbed[:2], 0.05))
+    experiment = dict(EXPERIMENT, goals_now=EXPERIMENT["goals"])
+    start = np.array([0.4, -1.75, 0.0, 0.0])
+    return [
+        ("square, from rest", square_rest, np.zeros(4), 0.0, None),
+        ("square, t = 3 s perturbed, warm start", square_mid, perturbed, t, first),
+        ("square, t = 3 s perturbed, fresh", square_mid, perturbed, t, None),
+        ("experiment, from rest", experiment, start, 0.0, None),
+    ]
+
+
+def main():
+    rows, facts = [], []
+    for name, case, state, t, previous in cases():
+        fast = fast_replan(state, case, t, previous)
+        slow = baseline_replan(state, case, t, previous)
+        assert np.abs(fast.inputs - slow.inputs).max() < 1e-10
+        options = {k: v for k, v in case["options"].items() if k not in ("dt", "drag")}
+        (fast_time, fast_p90), (slow_time, _), (plan_time, _) = median_times([
+            lambda: fast_replan(state, case, t, previous),
+            lambda: baseline_replan(state, case, t, previous),
+            lambda: plan_trajectory(state[:2], state[2:], case["goals_now"],
+                                    case["obstacles"], start_time=t, previous=previous,
+                                    **options),
+        ])
+        cold = cold_plan_time(state, case, t) if previous is None else float("nan")
+        rows.append((name, fast_time, fast_p90, slow_time, plan_time, cold))
+        trajectory = fast.trajectory
+        positions = trajectory.evaluate(np.arange(t, trajectory.end_time + 1.0, 1e-3))[0]
+        sampled = (np.linalg.norm(positions[:, None] - trajectory.obstacles[None, :, :2], axis=2)
+                   - trajectory.required_distances).min(axis=0)
+        facts.append((name, trajectory, fast, sampled))
+
+    lines = [
+        "# One replan: planner + 200-step PD online simulation (issue 4)",
+        "",
+        f"`python analysis/bench_replan.py`; {RUNS} runs per case, interleaved, medians; "
+        f"Python {platform.python_version()}, {platform.machine()}. Other engineers' jobs "
+        "share this 2-core machine, so expect noise of tens of percent.",
+        "",
+        "| case | replan median (ms) | replan p90 (ms) | baseline median (ms) | ratio "
+        "| planner alone (ms) | planner, cold route cache (ms) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, fast_time, fast_p90, slow_time, plan_time, cold in rows:
+        cold_text = "—" if np.isnan(cold) else f"{cold * 1e3:.3f}"
+        lines.append(f"| {name} | {fast_time * 1e3:.3f} | {fast_p90 * 1e3:.3f} | "
+                     f"{slow_time * 1e3:.3f} | {slow_time / fast_time:.1f} | "
+                     f"{plan_time * 1e3:.3f} | {cold_text} |")
+    lines += [
+        "",
+        "Baseline: the same planner, then `simulate_tracking_loop` (a per-step Python "
+        "loop with per-sample `PiecewisePolynomial.value(t)` calls). The ratio is "
+        "baseline / replan. \"Cold route cache\" clears the cached octagon graph "
+        "before every call (the obstacles changed); the warm-start row does not build "
+        "a route.",
+        "",
+        "## Plans",
+        "",
+        "| case | knots | arrival (s) | max speed bound (m/s) | max |p''| (m/s^2) | "
+        "certified clearance margin (m) | sampled margin, per obstacle (m) | "
+        "max |p_k - p_tau(t_k)| (m) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, trajectory, plan, sampled in facts:
+        lines.append(
+            f"| {name} | {len(trajectory.knot_times)} | {trajectory.end_time:.3f} | "
+            f"{trajectory.max_speed:.4f} (limit {trajectory.speed_limit:g}) | "
+            f"{trajectory.max_acceleration:.4f} | {trajectory.clearance_margin:.4f} | "
+            f"{', '.join(f'{m:.4f}' for m in sampled)} | {plan.tracking_error:.2e} |")
+    lines += [
+        "",
+        "Margins are `|p_tau(t) - c_j| - R_j` with `R_j = radius_j + vehicle_radius + "
+        "clearance` (0.05 m vehicle, 0.1 m clearance: R = 0.15 m for the square's point "
+        "obstacles, 0.35 m for the experiment's 0.2 m disc). The certified margin is the "
+        "planner's proven lower bound over all t; the sampled one is the minimum on a "
+        "1 ms grid. The tracking column is the nominal (PD with feedforward, no wind) "
+        "against the plan at the controller samples.",
+        "",
+    ]
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
