@@ -99,7 +99,8 @@ class PlannedTrajectory:
         max_acceleration: the maximum of |p_tau''| over all time.
         speed_limit: the requested v_max.
         obstacles: (n, 3) discs [x, y, radius].
-        required_distances: (n,) R_j = radius_j + vehicle_radius + clearance.
+        required_distances: (n,) R_j = radius_j + vehicle_radius + clearance
+            (less for a disc whose clearance margin the start was inside).
         clearance_margin: certified min over t and j of |p_tau(t) - c_j| - R_j
             (>= 0; ``inf`` without obstacles).
     """
@@ -223,8 +224,11 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
             and from a nearby state it continues it smoothly.
 
     Raises:
-        ValueError: a bad argument, or the start or a goal within its required
-            distance R_j of an obstacle.
+        ValueError: a bad argument, the start inside an obstacle (closer than
+            radius + vehicle_radius), or a goal closer than R_j. A start inside
+            only the clearance margin is allowed: that disc's required distance
+            becomes ``radius + vehicle_radius + (distance - radius -
+            vehicle_radius) / 2`` (see ``required_distances``).
         NoFeasibleTrajectoryError: no obstacle-free route or spline was found.
     """
     start = as_finite_array("start_position", start_position, shape=(2,))
@@ -243,9 +247,17 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     detour_margin = as_positive("detour_margin", detour_margin)
     acceleration_limit = as_positive("acceleration_limit", acceleration_limit)
     discs = as_obstacles(obstacles)
-    required = discs[:, 2] + vehicle_radius + clearance
-    _check_outside("start_position", start[None, :], discs, required)
-    _check_outside("goals", goals, discs, required)
+    body = discs[:, 2] + vehicle_radius
+    _check_outside("start_position", start[None, :], discs, body, "radius + vehicle_radius")
+    required = body + clearance
+    if len(discs):
+        # A measured start that drifted into the clearance margin (but not into the
+        # obstacle) is planned with that disc's margin halved to what the start has.
+        start_distance = np.linalg.norm(discs[:, :2] - start, axis=1)
+        required = np.where(start_distance < required,
+                            body + 0.5 * (start_distance - body), required)
+    _check_outside("goals", goals, discs, required,
+                   "radius + vehicle_radius + clearance")
 
     continued = _continued_route(previous, start, start_time, goals, discs, required,
                                  detour_margin)
@@ -354,7 +366,7 @@ def _continued_route(previous, start, start_time, goals, discs, required, margin
     return points, goal_index, np.maximum(durations, _MIN_DURATION)
 
 
-def _check_outside(name, points, discs, required):
+def _check_outside(name, points, discs, required, meaning):
     if len(discs) == 0:
         return
     distance = np.linalg.norm(points[:, None, :] - discs[None, :, :2], axis=2)
@@ -365,8 +377,7 @@ def _check_outside(name, points, discs, required):
             f"{name} {points[i].tolist()}")
         raise ValueError(
             f"{where} is inside obstacle {j} {discs[j].tolist()}: distance "
-            f"{distance[i, j]:.4g} m < required {required[j]:.4g} m "
-            f"(radius + vehicle_radius + clearance)")
+            f"{distance[i, j]:.4g} m < required {required[j]:.4g} m ({meaning})")
 
 
 def _segment_distances(a, b, centers):

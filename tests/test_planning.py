@@ -239,7 +239,7 @@ def test_no_route_raises():
 
 @pytest.mark.parametrize("arguments, message", [
     (dict(goals=[[0.4, 0.1]]), r"goals\[0\] = \[0.4, 0.1\] is inside obstacle 0"),
-    (dict(start=(0.4, 0.3)), r"start_position \[0.4, 0.3\] is inside obstacle 0"),
+    (dict(start=(0.4, 0.24)), r"start_position \[0.4, 0.24\] is inside obstacle 0"),
     (dict(goals=np.zeros((0, 2))), "goals must hold at least one goal"),
     (dict(max_speed=0.0), "max_speed must be > 0, got 0"),
     (dict(max_speed=-1.0), "max_speed must be > 0, got -1"),
@@ -265,6 +265,16 @@ def test_goal_inside_only_the_clearance_margin_is_rejected():
     # 0.3 m from the center: outside radius + vehicle (0.25) but inside + clearance.
     with pytest.raises(ValueError, match="required 0.35"):
         plan(dict(EXPERIMENT, goals=[[0.7, 0.0]]))
+
+
+def test_start_inside_the_clearance_margin_plans_with_half_of_it():
+    # 0.29 m from the center: outside radius + vehicle (0.25), inside R (0.35), and
+    # moving toward the disc.
+    trajectory = plan(dict(EXPERIMENT, start=(0.4, -0.29)), velocity=(0.0, 0.2))
+    assert trajectory.required_distances[0] == pytest.approx(0.27)
+    positions = trajectory.evaluate(fine_grid(trajectory))[0]
+    assert distances_minus_required(trajectory, positions).min() >= 0.0
+    np.testing.assert_allclose(positions[-1], [0.4, 1.75], atol=1e-12)
 
 
 def test_single_goal_as_a_pair_and_points_as_discs():
