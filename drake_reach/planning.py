@@ -39,9 +39,10 @@ segment is cut into ``_PIECES`` pieces of length ``h``:
 After the final goal the trajectory holds the final goal at zero velocity (hover):
 the Drake ``PiecewisePolynomial`` ends with a constant segment, so evaluating it at
 any time after ``end_time`` gives the final goal. If the measured speed ``|v_0|``
-already exceeds ``v_max`` (a perturbed measurement), the guaranteed bound is
-``max_speed = max(v_max, |v_0|)``: a trajectory that starts at ``v_0`` cannot do
-better at ``t_s``.
+already exceeds ``v_max`` (a perturbed measurement), the time scaling aims for
+``1.02 |v_0|`` instead (a trajectory that starts at ``v_0`` cannot do better at
+``t_s``, and one that turns at once briefly speeds up); ``max_speed`` is then the
+certified bound, between ``|v_0|`` and ``1.02 |v_0|``.
 """
 
 from __future__ import annotations
@@ -267,7 +268,10 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
         durations = None
     else:
         points, goal_index, durations = continued
-    speed_cap = max(speed_limit, float(np.linalg.norm(velocity)))
+    measured_speed = float(np.linalg.norm(velocity))
+    # A start faster than v_max: its speed cannot drop at once, and a turning start
+    # briefly speeds up, so the cap gets 2 % of slack above |v_0|.
+    speed_cap = speed_limit if measured_speed <= speed_limit else 1.02 * measured_speed
     for repair in range(_MAX_REPAIRS + 1):
         durations, spline = _time_scaled_spline(points, velocity, speed_cap,
                                                 acceleration_limit, durations,
@@ -283,7 +287,9 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     raise NoFeasibleTrajectoryError(
         f"could not keep the clearance R = radius + {vehicle_radius:g} + {clearance:g} m "
         f"from every obstacle (certified margin {certified.min():.3g} m after "
-        f"{repair} repairs, {len(points)} knots); obstacles {discs.tolist()}")
+        f"{repair} repairs, {len(points)} knots; a start close to an obstacle and "
+        f"moving toward it may have no room to turn at acceleration_limit "
+        f"{acceleration_limit:g} m/s^2); obstacles {discs.tolist()}")
 
 
 def remaining_goals(goals, plan, time: float, measured_position,

@@ -198,12 +198,15 @@ def test_spline_is_the_minimum_acceleration_qp_solution(name, request):
 
 
 def test_measured_speed_above_the_limit_bounds_the_plan():
-    # A perturbed measurement faster than v_max: the bound is |v_0| and holds.
-    trajectory = plan(EXPERIMENT, velocity=(0.0, 0.6))
-    assert trajectory.max_speed == pytest.approx(0.6, abs=1e-12)
-    speed = np.linalg.norm(trajectory.evaluate(fine_grid(trajectory))[1], axis=1)
-    assert speed.max() <= trajectory.max_speed
-    assert speed[-1] == 0.0
+    # A perturbed measurement faster than v_max: the bound is |v_0| (decelerating
+    # start) or at most 2 % above it (turning start), and it holds.
+    for velocity in ((0.0, 0.6), (0.6, 0.0), (-0.3, -0.55)):
+        trajectory = plan(EXPERIMENT, velocity=velocity)
+        measured = np.linalg.norm(velocity)
+        assert measured <= trajectory.max_speed <= 1.02 * measured
+        speed = np.linalg.norm(trajectory.evaluate(fine_grid(trajectory))[1], axis=1)
+        assert speed.max() <= trajectory.max_speed
+        assert speed[-1] == 0.0
 
 
 def test_random_scenes_keep_their_certificates():
