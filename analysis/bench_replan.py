@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 from drake_reach import planning
-from drake_reach.online_simulation import replan, simulate_tracking_loop
+from drake_reach.online_simulation import replan, simulate_tracking, simulate_tracking_loop
 from drake_reach.planning import plan_trajectory, remaining_goals
 
 RUNS = 200
@@ -118,6 +118,13 @@ def main():
                    - trajectory.required_distances).min(axis=0)
         facts.append((name, trajectory, fast, sampled))
 
+    # The online simulation alone (the part the vectorization speeds up).
+    _, trajectory, plan, _ = facts[0]
+    simulation = dict(start_time=0.0, horizon_steps=STEPS, dt=plan.dt)
+    (vector_time, _), (loop_time, _) = median_times([
+        lambda: simulate_tracking(trajectory, plan.states[0], **simulation),
+        lambda: simulate_tracking_loop(trajectory, plan.states[0], **simulation),
+    ])
     lines = [
         "# One replan: planner + 200-step PD online simulation (issue 4)",
         "",
@@ -141,6 +148,10 @@ def main():
         "baseline / replan. \"Cold route cache\" clears the cached octagon graph "
         "before every call (the obstacles changed); the warm-start row does not build "
         "a route.",
+        "",
+        f"The {STEPS}-step online simulation alone (square plan): "
+        f"`simulate_tracking` {vector_time * 1e3:.3f} ms, `simulate_tracking_loop` "
+        f"{loop_time * 1e3:.3f} ms, ratio {loop_time / vector_time:.1f}.",
         "",
         "## Plans",
         "",

@@ -5,8 +5,8 @@ velocity to the remaining goals, in order. ``plan_trajectory`` does it in three
 steps, each of which keeps a guarantee that the tests check on a fine grid:
 
 1. **Route.** The polyline start -> goal_1 -> ... -> goal_m. A leg that passes
-   closer to a disc than its required distance ``R_j = radius_j + vehicle_radius +
-   clearance`` is replaced by the shortest path through a small visibility graph
+   closer to a disc than ``R_j + detour_margin / 2``, with the required distance
+   ``R_j = radius_j + vehicle_radius + clearance``, is replaced by the shortest path through a small visibility graph
    whose nodes are the leg's ends and the vertices of an octagon circumscribing
    each disc grown by ``detour_margin`` (the graph's edges keep at least
    ``R_j + detour_margin / 2`` from every disc, less only next to an end point that
@@ -18,12 +18,14 @@ steps, each of which keeps a guarantee that the tests check on a fine grid:
    those end velocities (the clamped cubic spline; ``tests/test_planning.py`` checks
    it against the same problem solved as a ``MathematicalProgram`` QP).
 3. **Time scaling and clearance repair.** Knot times are stretched or shrunk per
-   segment until a certified speed bound (below) is at most ``v_max`` on every
-   segment; a segment whose certified distance to a disc is below ``R_j`` gets its
+   segment until a certified speed bound (below) is at most ``v_max`` and the
+   acceleration at most ``acceleration_limit`` on every segment; a segment whose certified distance to a disc is below ``R_j`` gets its
    route leg split at the midpoint, which pulls the spline toward the (clear)
-   polyline, and step 2-3 repeat.
+   polyline, and steps 2-3 repeat. With ``previous`` (the plan in force) the
+   remaining route and knot times of that plan are the starting point, so a
+   replan continues it.
 
-Certificates (both hold at every instant, not only on the grid). Each cubic
+Certificates (all three hold at every instant, not only on the grid). Each cubic
 segment is cut into ``_PIECES`` pieces of length ``h``:
 
 - speed: on a piece the velocity is a quadratic Bezier curve with control points
