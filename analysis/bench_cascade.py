@@ -42,20 +42,18 @@ def run(commands, scheme, accuracy, wind=False, repeats=REPEATS):
                               wind_source=source, log_period=None)
         totals.append(time.perf_counter() - start)
         walls.append(flight.wall_time)
-    return flight, float(np.median(walls)), float(np.median(totals))
+    return flight, float(np.median(walls)), float(np.median(totals)), float(np.min(walls))
 
 
 def main():
     commands = square_manoeuvre_commands(DT, jump_size=0.3, seed=0)[:int(DURATION / DT)]
-    reference, reference_wall, _ = run(commands, *REFERENCE, repeats=1)
+    reference, reference_wall, _, _ = run(commands, *REFERENCE, repeats=1)
     reference_e = np.linalg.norm(reference.step_errors(), axis=1).max()
-    wind_reference, _, _ = run(commands, *REFERENCE, wind=True, repeats=1)
+    wind_reference, _, _, _ = run(commands, *REFERENCE, wind=True, repeats=1)
     rows = []
     for scheme, accuracy in CANDIDATES:
-        flight, wall, total = run(commands, scheme, accuracy)
-        rows.append((scheme, accuracy, "no", flight, wall, total))
-    flight, wall, total = run(commands, *DEFAULT, wind=True)
-    rows.append((*DEFAULT, "WindSource", flight, wall, total))
+        rows.append((scheme, accuracy, "no", *run(commands, scheme, accuracy)))
+    rows.append((*DEFAULT, "WindSource", *run(commands, *DEFAULT, wind=True)))
 
     lines = [
         "# Benchmark: plant + cascade, 20 s of the square manoeuvre",
@@ -71,11 +69,12 @@ def main():
         "wind: mean (0.3, -0.2) m/s, gusts in E(mean, 0.04 I), seed 1). sup|e| of the reference: "
         f"{reference_e:.5f} m/s^2.",
         "",
-        "| integrator | accuracy | wind | real-time factor | AdvanceTo s | total s | steps | "
+        "| integrator | accuracy | wind | real-time factor (median) | best of runs | "
+        "AdvanceTo s | total s | steps | "
         "derivative evals | max pos. err. m | max attitude err. rad | max err. of e m/s^2 |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for scheme, accuracy, wind, flight, wall, total in rows:
+    for scheme, accuracy, wind, flight, wall, total, best in rows:
         truth = wind_reference if wind != "no" else reference
         position = np.abs(flight.step_states[:, :3] - truth.step_states[:, :3]).max()
         attitude = np.abs(flight.step_states[:, 3:6] - truth.step_states[:, 3:6]).max()
@@ -83,22 +82,28 @@ def main():
         mark = " (default)" if (scheme, accuracy) == DEFAULT and wind == "no" else ""
         lines.append(
             f"| {scheme}{mark} | {accuracy:g} | {wind} | {DURATION / wall:.0f}x | "
+            f"{DURATION / best:.0f}x | "
             f"{wall:.3f} | {total:.3f} | {flight.steps} | {flight.derivative_evaluations} | "
             f"{position:.1e} | {attitude:.1e} | {e_error:.1e} |")
     default = next(row for row in rows if (row[0], row[1]) == DEFAULT and row[2] == "no")
     default_e = np.abs(default[3].step_errors() - reference.step_errors()).max()
+    default_position = np.abs(default[3].step_states[:, :3]
+                              - reference.step_states[:, :3]).max()
     lines += [
         "",
         "## Choice",
         "",
         f"Default: **{DEFAULT[0]} (error-controlled RK3) at accuracy {DEFAULT[1]:g}**, max step",
-        f"dt = 1/40 s: **{DURATION / default[4]:.0f}x real time** (target >= 50x). It is accurate",
+        f"dt = 1/40 s: **{DURATION / default[4]:.0f}x real time** (median; best "
+        f"{DURATION / default[6]:.0f}x; target >= 50x).",
+        "Other engineers' jobs share this 2-core machine, so the factor varies between",
+        "runs (one run while writing this gave 99x for the default). It is accurate",
         f"enough: its e(t) differs from the reference by {default_e:.1e} m/s^2, under 0.1% of the",
         "measured sup|e| (cascade_error.md) and far below the margin put on N_a; positions",
-        "differ by well under a millimetre. The loop is mildly stiff (attitude poles at",
+        f"differ by {default_position:.1e} m. The loop is mildly stiff (attitude poles at",
         "-20 rad/s), well inside RK3's stability region at the steps error control picks,",
-        "so an implicit scheme only adds cost. RK5 at the same accuracy is as good here",
-        "(slightly faster and more accurate); RK3 is kept because it is Drake's",
+        "so an implicit scheme only adds cost. RK5 at the same accuracy is comparable",
+        "(see its row); RK3 is kept because it is Drake's",
         "`SimulatorConfig` default, which the mission diagram is likely to run with.",
         "RK2 is faster but its e error is of the",
         "order of the smooth lag itself. The WindSource row adds its Python discrete",

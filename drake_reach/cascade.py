@@ -284,25 +284,26 @@ def square_path(side: float = 2.0, *, smooth_ends: bool = True):
     """The square as a Drake cubic spline in unit time per side (0 <= s <= 4).
 
     ``PiecewisePolynomial.CubicWithContinuousSecondDerivatives`` through the corners
-    (0,0), (side,0), (side,side), (0,side), (0,0), at rest at both ends. A clamped
-    cubic spline starts and ends with a nonzero acceleration (a step from hover);
-    with ``smooth_ends`` one extra knot on the first and on the last side (at
-    s = 0.5 and 3.5) is placed, by solving the 4x4 linear system the end
-    accelerations are in those knots, so that the acceleration is also zero at both
-    ends.
+    (0,0), (side,0), (side,side), (0,side), (0,0) at s = 0, 1, 2, 3, 4, at rest at
+    both ends, with knots at the middles of the sides too (s = 0.5, 1.5, ...). A
+    clamped cubic spline starts and ends with a nonzero acceleration (a step from
+    hover); with ``smooth_ends`` the knots at s = 0.5 and 3.5 are moved off the
+    first and last sides, by solving the 4x4 linear system the end accelerations
+    are in those knots, so that the acceleration is also zero at both ends.
     """
     from pydrake.trajectories import PiecewisePolynomial
 
     corners = side * np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]], dtype=float).T
     rest = np.zeros((2, 1))
-    if not smooth_ends:
-        return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
-            np.arange(5.0), corners, rest, rest)
-    breaks = np.array([0.0, 0.5, 1.0, 2.0, 3.0, 3.5, 4.0])
+    # Knots at the corners and at the middle of each side keep the path near the
+    # sides; the midpoints of the first and last sides are the free knots.
+    breaks = np.arange(0.0, 4.01, 0.5)
+    middles = 0.5 * (corners[:, :4] + corners[:, 1:])
 
     def spline(extra):
-        samples = np.column_stack([corners[:, 0], extra[:2], corners[:, 1:4],
-                                   extra[2:], corners[:, 4]])
+        samples = np.column_stack([corners[:, 0], extra[:2], corners[:, 1], middles[:, 1],
+                                   corners[:, 2], middles[:, 2], corners[:, 3], extra[2:],
+                                   corners[:, 4]])
         return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
             breaks, samples, rest, rest)
 
@@ -311,9 +312,10 @@ def square_path(side: float = 2.0, *, smooth_ends: bool = True):
         return np.concatenate([acceleration.value(0.0).ravel(),
                                acceleration.value(4.0).ravel()])
 
+    guess = np.concatenate([middles[:, 0], middles[:, 3]])
+    if not smooth_ends:
+        return spline(guess)
     # The end accelerations are affine in the extra knots: solve for zero.
-    guess = np.concatenate([0.5 * (corners[:, 0] + corners[:, 1]),
-                            0.5 * (corners[:, 3] + corners[:, 4])])
     base = end_accelerations(guess)
     jacobian = np.column_stack([end_accelerations(guess + unit) - base
                                 for unit in np.eye(4)])

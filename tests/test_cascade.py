@@ -114,15 +114,16 @@ def test_square_manoeuvre_profile():
 
 def test_cascade_tracks_the_square_within_the_recommended_actuator_bound():
     """The measured e(t) = a_xy_true - u over the square manoeuvre (analysis/
-    cascade_error.py): 0.0355 m/s^2 smooth, so N_a = 0.002 I (radius 0.0447)."""
+    cascade_error.py): 0.0472 m/s^2 on the smooth square, inside the recommended
+    N_a = 0.0035 I for step-free commands (radius 0.0592)."""
     flight = fly_commands(square_manoeuvre_commands(DT), DT, log_period=1.0 / 256)
     dense = np.linalg.norm(flight.acceleration_errors(), axis=1)
     after_steps = np.linalg.norm(flight.step_errors(), axis=1)
     sup = max(dense.max(), after_steps.max())
-    assert 0.03 < sup < np.sqrt(0.002)
+    assert 0.04 < sup < np.sqrt(0.0035)
     # And the vehicle flew the square: it passed near every corner at the set height.
     for corner in [(2, 0), (2, 2), (0, 2)]:
-        assert np.min(np.linalg.norm(flight.states[:, :2] - corner, axis=1)) < 0.3
+        assert np.min(np.linalg.norm(flight.states[:, :2] - corner, axis=1)) < 0.25
     assert np.max(np.abs(flight.states[:, 2] - 1.0)) < 1e-9
     assert count_saturated_samples(flight.rotor_saturation) == 0
 
