@@ -155,9 +155,9 @@ def main():
         "",
         "## Plans",
         "",
-        "| case | knots | arrival (s) | max speed bound (m/s) | max |p''| (m/s^2) | "
+        "| case | knots | arrival (s) | max speed bound (m/s) | max \\|p''\\| (m/s^2) | "
         "certified clearance margin (m) | sampled margin, per obstacle (m) | "
-        "max |p_k - p_tau(t_k)| (m) |",
+        "max \\|p_k - p_tau(t_k)\\| (m) |",
         "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for name, trajectory, plan, sampled in facts:
