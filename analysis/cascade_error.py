@@ -171,8 +171,9 @@ def main():
         f"{MARGIN * smooth:.4f} m/s^2).",
         "",
         "Pointwise, N_a is set by the largest command step: a tube with input radius r",
-        f"grows its position radius like r t^2 / 2 ({0.5 * MARGIN * worst * HORIZON**2:.1f} m after "
-        f"{HORIZON:g} s for r = {MARGIN * worst:.3f}), while",
+        "grows its position radius like r t^2 / 2 "
+        f"({0.5 * MARGIN * worst * HORIZON**2:.1f} m after {HORIZON:g} s for "
+        f"r = {MARGIN * worst:.3f}), while",
         "the true position error stayed below the sup pos. err. column. Missions whose",
         "commands step by more (a plan starting at a nonzero acceleration from rest,",
         "larger replan jumps) need N_a >= (largest step + smooth lag)^2 I, which the",

@@ -2,17 +2,19 @@
 x-y under ZOH acceleration commands, in wind.
 
 Builds plant + cascade + wind + a commanded acceleration profile (the smooth
-square manoeuvre plus a 0.3 m/s^2 command doublet at t = 5 s, like the command
-steps at replans), simulates 20 s, plots the path, x, y, z, the attitudes and the
-acceleration error e(t) = a_xy_true - u - k o w, and renders the Diagram's graph. Run: ``python diagrams/cascade_step.py``; writes
-``diagrams/output/cascade_step.svg`` (graph) and ``cascade_step.png`` (plot).
+square manoeuvre plus a command doublet at t = 5 s: +-0.3 m/s^2 for 0.25 s each,
+command steps like those at replans), simulates 20 s, plots the path, x, y, z,
+the attitudes and the acceleration error e(t) = a_xy_true - u - k o w, and renders
+the Diagram's graph.
+Run: ``python diagrams/cascade_step.py``; writes ``diagrams/output/cascade_step.svg``
+(graph) and ``cascade_step.png`` (plot).
 """
 
 import pathlib
 
 import numpy as np
 
-from drake_reach.cascade import fly_commands, build_cascade_diagram, \
+from drake_reach.cascade import build_cascade_diagram, fly_commands, \
     square_manoeuvre_commands
 from drake_reach.rendering import render_diagram
 from drake_reach.wind import WindSource

@@ -18,6 +18,11 @@ inner channel is the double integrator ``y'' = b u`` with ``b`` read off the
 omega_x' and so on), and its PID gains place the closed-loop poles of that channel
 at ``-omega_n`` (PD: ``s^2 + 2 zeta omega_n s + omega_n^2``; PID:
 ``(s + omega_n)^3``).
+
+The module also flies the cascade for its characterization: ``square_manoeuvre_commands``
+(the reference manoeuvre), ``build_cascade_diagram`` and ``fly_commands`` (plant +
+cascade + ZOH commands + wind, returning a ``CascadeFlight`` whose
+``acceleration_errors`` is e(t) = a_xy_true - u - k o w).
 """
 
 from __future__ import annotations
@@ -31,8 +36,8 @@ from drake_reach.validation import as_finite_array, as_positive
 
 #: Smallest cos(phi) cos(theta) the thrust law divides by, and smallest vertical
 #: component of the desired specific thrust (as a fraction of g): keeps the
-#: nonlinear maps finite far from hover; never active near the square's 0.03 rad
-#: tilts.
+#: nonlinear maps finite far from hover; never active at the square's tilts
+#: (below 0.1 rad).
 _MIN_TILT_COSINE = 0.5
 _MIN_VERTICAL_FRACTION = 0.2
 
@@ -277,6 +282,7 @@ def _make_pid_cascade_class():
                             plant.GetInputPort("rotor_speeds_squared"))
             return cascade
 
+    PidCascade.__qualname__ = "PidCascade"  # a clean name in GetGraphvizString
     return PidCascade
 
 
@@ -469,7 +475,7 @@ def build_cascade_diagram(commands, dt: float, *, parameters: QuadrotorParameter
         parameters, altitude, gains: of the plant and cascade.
         drag: (k_x, k_y) of the plant.
         wind_source: a system with a 2-vector output (e.g. ``WindSource``), or None
-            for no wind.
+            for no wind; it is added to the Diagram, so pass a fresh one per call.
         log_period: the dense loggers' period, or None for no dense logs.
 
     Returns:
@@ -539,7 +545,7 @@ def fly_commands(commands, dt: float = 1.0 / 40.0, *,
     """
     import time as _time
 
-    from pydrake.systems.analysis import Simulator, SimulatorConfig, ApplySimulatorConfig
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 
     parameters = QuadrotorParameters.hummingbird() if parameters is None else parameters
     commands = as_finite_array("commands", commands, shape=(-1, 2))
@@ -568,6 +574,8 @@ def fly_commands(commands, dt: float = 1.0 / 40.0, *,
     step_times, step_states = data("step_log_state")
     _, step_rotors = data("step_log_rotor_speeds_squared")
     count = min(len(commands), len(step_times))
+    if not np.allclose(step_times[:count], np.arange(count) * dt, rtol=0, atol=1e-9):
+        raise RuntimeError("the step logger did not sample at the command step times")
     if log_period is not None:
         times, states = data("log_state")
         dense = {name: data(f"log_{name}")[1] for name in

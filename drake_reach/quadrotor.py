@@ -255,6 +255,7 @@ def _make_quadrotor_plant_class():
             """Sets q (12) in the plant's own ``context`` (from ``GetMyContextFromRoot``)."""
             context.SetContinuousState(as_finite_array("state", state, shape=(12,)))
 
+    QuadrotorPlant.__qualname__ = "QuadrotorPlant"  # a clean name in GetGraphvizString
     return QuadrotorPlant
 
 

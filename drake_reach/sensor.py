@@ -116,6 +116,7 @@ def _make_sensor_class():
             discrete_state.set_value(
                 self._held, self._measure(context) + self.periodic_noise(index))
 
+    EllipsoidalSensor.__qualname__ = "EllipsoidalSensor"  # a clean name in GetGraphvizString
     return EllipsoidalSensor
 
 

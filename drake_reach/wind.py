@@ -226,6 +226,8 @@ def _make_source_class():
                              output_name="noise")
             self.set_name("actuator_noise")
 
+    for source_class in (BoundedRandomSource, WindSource, BoundedNoiseSource):
+        source_class.__qualname__ = source_class.__name__  # clean GetGraphvizString
     return {"BoundedRandomSource": BoundedRandomSource, "WindSource": WindSource,
             "BoundedNoiseSource": BoundedNoiseSource}
 
