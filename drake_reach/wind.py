@@ -122,8 +122,12 @@ def _make_source_class():
             self._factor = ellipsoid_factor(self._shape) * _SAMPLE_RADIUS_FACTOR
             self._state_index = self.DeclareDiscreteState(BasicVector(self._center))
             self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+            # Offset 0, like every periodic event of the mission diagram: ticks at
+            # exactly k * period, so sources and player sharing one period tick at
+            # the same instants rather than one ulp apart (which makes tiny steps,
+            # drake#15021, and breaks witness isolation next to a tick).
             self.DeclarePeriodicDiscreteUpdateEvent(
-                period_sec=self._period, offset_sec=self._period, update=self._update)
+                period_sec=self._period, offset_sec=0.0, update=self._update)
             # A state output port is evaluated in C++: no Python call per step.
             self._output = self.DeclareStateOutputPort(output_name, self._state_index)
 
@@ -166,7 +170,9 @@ def _make_source_class():
 
         def _update(self, context, discrete_state):
             index = int(round(context.get_time() / self._period))
-            previous = context.get_discrete_state(self._state_index).value()
+            # The tick at t = 0 repeats the initialization's sample 0.
+            previous = (self._center if index == 0
+                        else context.get_discrete_state(self._state_index).value())
             discrete_state.set_value(self._state_index, self._step(previous, index))
 
     class WindSource(BoundedRandomSource):
