@@ -157,7 +157,7 @@ def _solve_secular(lam, weighted, sign, largest=None, top=None):
             denominator = x[:, None] - lam
         denominator = np.where(weighted > 0, denominator, 1.0)
         f = np.sum(weighted / denominator**2, axis=-1)
-        derivative = -2.0 * sign * np.sum(weighted / denominator**3, axis=-1)
+        derivative = -2.0 * np.sum(weighted / denominator**3, axis=-1)  # f is decreasing
         f = np.maximum(f, np.finfo(float).tiny)
         root_f = np.sqrt(f)
         g = 1.0 - 1.0 / root_f

@@ -73,10 +73,6 @@ POSITION_WEIGHT_FLOOR = 1e-6
 #: Configurations kept in the shape cache (least recently used dropped first).
 CACHE_SIZE = 32
 
-# Above this many steps, center propagation uses the step-by-step recursion instead
-# of one matrix product (the block-Toeplitz matrix would grow as N^2).
-_MATRIX_PROPAGATION_MAX_STEPS = 512
-
 POSITION = (0, 1)
 VELOCITY = (2, 3)
 
@@ -172,7 +168,7 @@ class _PositionData:
     """Per-shape precomputation for next_check: eigendecompositions of the 2x2
     position blocks and the largest semi-axis (a cheap radius)."""
 
-    __slots__ = ("eigenvalues", "eigenvectors", "radius", "blocks")
+    __slots__ = ("eigenvalues", "eigenvectors", "radius", "blocks", "quadratic")
 
     def __init__(self, blocks):
         values, vectors = np.linalg.eigh(blocks)
@@ -181,15 +177,16 @@ class _PositionData:
         self.eigenvalues = values
         self.eigenvectors = vectors
         self.radius = np.sqrt(values[:, -1])
-        for array in (values, vectors, self.radius):
+        # [q11, 2 q12, q22]: l^T Q l = quadratic . [l1^2, l1 l2, l2^2].
+        self.quadratic = np.stack(
+            [blocks[:, 0, 0], 2.0 * blocks[:, 0, 1], blocks[:, 1, 1]], axis=1)
+        for array in (values, vectors, self.radius, self.quadratic):
             array.setflags(write=False)
 
     def prefix(self, count):
         result = _PositionData.__new__(_PositionData)
-        result.blocks = self.blocks[:count]
-        result.eigenvalues = self.eigenvalues[:count]
-        result.eigenvectors = self.eigenvectors[:count]
-        result.radius = self.radius[:count]
+        for name in _PositionData.__slots__:
+            setattr(result, name, getattr(self, name)[:count])
         return result
 
 
@@ -330,46 +327,64 @@ def _symmetric(matrix):
 
 
 class _Propagation:
-    """Center propagation for (model, dt, N) as one matrix product:
-    ``c = Phi0 c_0 + H u + Hg d_c`` stacked over k (block lower-triangular H)."""
+    """Center propagation ``c_{k+1} = Ad c_k + Bd u_k + Gd d_c`` for (model, dt, N)
+    without a Python loop over steps: a two-level block scan.
+
+    The steps are split into blocks of b (about sqrt(N)). Within a block the
+    states reached from a zero start are one product with the block's lower
+    triangular Toeplitz matrix (blocks ``Ad^(i-j) Bd``); the block start states
+    are one product with a second Toeplitz matrix in ``Ad^b``; then
+    ``c = Ad^(i+1) start + local``. This equals the recursion up to rounding
+    (the terms are summed in a different order; about 1e-15 relative here).
+    """
 
     def __init__(self, model, dt, steps):
         Ad, Bd, Gd = model.discretize(dt)
         n, m, w = model.num_states, model.num_inputs, model.num_disturbances
-        self.Ad, self.Bd, self.Gd = Ad, Bd, Gd
+        self.n, self.m = n, m
         self.steps = steps
-        self.matrix = steps <= _MATRIX_PROPAGATION_MAX_STEPS
-        if not self.matrix:
-            return
-        powers = np.empty((steps + 1, n, n))
-        powers[0] = np.eye(n)
-        for k in range(steps):
-            powers[k + 1] = Ad @ powers[k]
-        self.Phi0 = powers.reshape((steps + 1) * n, n)
-        H = np.zeros(((steps + 1) * n, steps * m))
-        Hg = np.zeros(((steps + 1) * n, w))
-        # Block (k, j) = Ad^(k-1-j) Bd: row k+1 is Ad (row k) + [.., Bd at column k].
-        for k in range(steps):
-            rows = slice((k + 1) * n, (k + 2) * n)
-            previous = slice(k * n, (k + 1) * n)
-            H[rows, :k * m] = Ad @ H[previous, :k * m]
-            H[rows, k * m:(k + 1) * m] = Bd
-            Hg[rows] = Ad @ Hg[previous] + Gd
-        self.H = H
-        self.Hg = Hg
+        b = max(1, int(math.ceil(math.sqrt(steps))))
+        blocks = -(-steps // b)
+        self.b, self.blocks = b, blocks
+        powers = [np.eye(n)]
+        for _ in range(max(b, 1)):
+            powers.append(Ad @ powers[-1])
+        # Local Toeplitz: row block i (state after i+1 steps) = sum_j<=i Ad^(i-j) Bd u_j.
+        local = np.zeros((b * n, b * m))
+        local_drift = np.zeros((b * n, w))
+        for i in range(b):
+            for j in range(i + 1):
+                local[i * n:(i + 1) * n, j * m:(j + 1) * m] = powers[i - j] @ Bd
+            local_drift[i * n:(i + 1) * n] = sum(powers[k] for k in range(i + 1)) @ Gd
+        self.local_transposed = np.ascontiguousarray(local.T)
+        self.local_drift = local_drift
+        # State after i+1 steps of a block from its start: Ad^(i+1), stacked (b n, n).
+        self.within = np.vstack(powers[1:b + 1])
+        # Block starts: s_0 = c_0, s_{i+1} = Ad^b s_i + e_i (e_i: the local end state).
+        jump = powers[b]
+        jumps = [np.eye(n)]
+        for _ in range(blocks):
+            jumps.append(jump @ jumps[-1])
+        self.start_from_initial = np.vstack(jumps[:blocks])  # (blocks n, n)
+        carry = np.zeros((blocks * n, blocks * n))
+        for i in range(blocks):
+            for j in range(i):
+                carry[i * n:(i + 1) * n, j * n:(j + 1) * n] = jumps[i - 1 - j]
+        self.carry = carry
 
     def centers(self, initial_center, inputs, disturbance_center):
-        n = self.Ad.shape[0]
-        if self.matrix:
-            stacked = self.Phi0 @ initial_center + self.H @ inputs.ravel()
-            if disturbance_center is not None:
-                stacked += self.Hg @ disturbance_center
-            return stacked.reshape(self.steps + 1, n)
+        n, m, b, blocks = self.n, self.m, self.b, self.blocks
+        padded = np.zeros((blocks * b, m))
+        padded[:self.steps] = inputs
+        local = padded.reshape(blocks, b * m) @ self.local_transposed  # (blocks, b n)
+        if disturbance_center is not None:
+            local += self.local_drift @ disturbance_center
+        ends = local[:, (b - 1) * n:]
+        starts = self.start_from_initial @ initial_center + self.carry @ ends.ravel()
+        states = starts.reshape(blocks, n) @ self.within.T + local  # (blocks, b n)
         centers = np.empty((self.steps + 1, n))
         centers[0] = initial_center
-        drift = self.Gd @ disturbance_center if disturbance_center is not None else 0.0
-        for k in range(self.steps):
-            centers[k + 1] = self.Ad @ centers[k] + self.Bd @ inputs[k] + drift
+        centers[1:] = states.reshape(blocks * b, n)[:self.steps]
         return centers
 
 
@@ -411,9 +426,23 @@ def clear_cache():
 def _input_shape(value, size):
     if isinstance(value, np.ndarray) and value.dtype == float and value.shape == (size, size):
         key = value.tobytes()
-        return _validated_input_shapes.get(
-            key, lambda: _read_only(as_shape_matrix("input_shape", value, size)))
-    return as_shape_matrix("input_shape", value, size)
+    elif isinstance(value, (float, int)) and not isinstance(value, bool):
+        key = struct.pack("<d", value)
+    else:
+        return as_shape_matrix("input_shape", value, size)
+    return _validated_input_shapes.get(
+        (key, size), lambda: _read_only(as_shape_matrix("input_shape", value, size)))
+
+
+def _fast_array(value):
+    """value as a float ndarray without copying, or None if that is not possible
+    (the caller then runs the full check, which raises the right ValueError)."""
+    if isinstance(value, np.ndarray) and value.dtype == float:
+        return value
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return None
 
 
 def _read_only(array):
@@ -448,12 +477,17 @@ def reach_tube(model: LinearModel, initial: Ellipsoid, inputs, dt: float, input_
     n, m, w = model.num_states, model.num_inputs, model.num_disturbances
     if not isinstance(initial, Ellipsoid) or initial.dim != n:
         raise ValueError(f"initial must be an Ellipsoid of dimension {n}, got {initial!r}")
-    inputs = as_finite_array("inputs", inputs, shape=(-1, m))
+    inputs = _fast_array(inputs)
+    if inputs is None or inputs.ndim != 2 or inputs.shape[1] != m or not np.isfinite(
+            inputs).all():
+        inputs = as_finite_array("inputs", inputs, shape=(-1, m))
     steps = inputs.shape[0]
     if steps < 1:
         raise ValueError(f"inputs must hold at least one step, got shape {inputs.shape}")
-    dt = as_positive("dt", dt)
-    start_time = float(as_finite_array("start_time", start_time, shape=()))
+    if not (isinstance(dt, float) and math.isfinite(dt) and dt > 0):
+        dt = as_positive("dt", dt)
+    if not (isinstance(start_time, (float, int)) and math.isfinite(start_time)):
+        start_time = float(as_finite_array("start_time", start_time, shape=()))
     input_shape = _input_shape(input_shape, m)
     if disturbance is not None and (not isinstance(disturbance, Ellipsoid)
                                     or disturbance.dim != w):

@@ -32,6 +32,7 @@ deviation from above; only steps that fail these go to the exact tests.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,11 +43,12 @@ from drake_reach.validation import as_finite_array, as_positive
 
 REASONS = ("collision", "deviation", "horizon")
 
-# Exact tests run on the first candidates in chunks of this many (then all the
-# rest): only the first unsafe step matters.
-_CHUNK = 16
+# The exact tiers handle this many candidates one at a time in Python floats (far
+# cheaper than numpy for a few), in step order, before batching the rest.
+_SCALAR_CANDIDATES = 6
+_SCALAR_ITERATIONS = 60
 
-# Relative slack added to exact bounds, for the rounding of the secular solves.
+# Relative slack added to the bounds, for the rounding of their evaluation.
 _ROUNDING = 1e-12
 
 
@@ -75,19 +77,37 @@ class CheckDecision:
     forced: bool = False
 
 
+def _as_plan(plan, count):
+    if isinstance(plan, np.ndarray) and plan.dtype == float and plan.shape == (count, 2) and (
+            np.isfinite(plan).all()):
+        return plan
+    return as_finite_array("plan", plan, shape=(count, 2))
+
+
 def _as_obstacles(obstacles):
-    array = as_finite_array("obstacles", obstacles)
-    if array.ndim == 1 and array.size == 0:
+    array = obstacles
+    if not (isinstance(array, np.ndarray) and array.dtype == float and array.ndim == 2
+            and np.isfinite(array).all()):
+        array = as_finite_array("obstacles", obstacles)
+    if array.size == 0:
         return np.zeros((0, 2)), np.zeros(0)
     if array.ndim != 2 or array.shape[1] not in (2, 3):
         raise ValueError(
             f"obstacles must have shape (n, 2) (points) or (n, 3) (discs [x, y, radius]), "
             f"got {array.shape}")
     if array.shape[1] == 3:
-        if np.any(array[:, 2] < 0):
-            raise ValueError(f"obstacles radii must be >= 0, got {array[:, 2]}")
-        return array[:, :2], array[:, 2]
+        radii = array[:, 2]
+        if (radii < 0).any():
+            raise ValueError(f"obstacles radii must be >= 0, got {radii}")
+        return array[:, :2], radii
     return array, np.zeros(array.shape[0])
+
+
+def _as_nonnegative(name, value, allow_zero):
+    if isinstance(value, (float, int)) and not isinstance(value, bool) and math.isfinite(
+            value) and (value > 0 or (allow_zero and value == 0)):
+        return float(value)
+    return as_positive(name, value, allow_zero=allow_zero)
 
 
 def next_check(tube: ReachTube, plan, obstacles, deviation_bound, vehicle_radius=0.0,
@@ -111,23 +131,24 @@ def next_check(tube: ReachTube, plan, obstacles, deviation_bound, vehicle_radius
     """
     if not isinstance(tube, ReachTube):
         raise ValueError(f"tube must be a ReachTube, got {tube!r}")
-    count = tube.times.shape[0]
-    plan = as_finite_array("plan", plan, shape=(count, 2))
-    centers, radii = _as_obstacles(obstacles)
-    deviation_bound = as_positive("deviation_bound", deviation_bound)
-    vehicle_radius = as_positive("vehicle_radius", vehicle_radius, allow_zero=True)
+    times = tube.times
+    count = times.shape[0]
+    plan = _as_plan(plan, count)
+    obstacle_centers, radii = _as_obstacles(obstacles)
+    deviation_bound = _as_nonnegative("deviation_bound", deviation_bound, False)
+    vehicle_radius = _as_nonnegative("vehicle_radius", vehicle_radius, True)
     if not isinstance(liveness, (bool, np.bool_)):
         raise ValueError(f"liveness must be a bool, got {liveness!r}")
     plan_slack = 0.0
     if plan_acceleration_bound is not None:
-        plan_slack = as_positive("plan_acceleration_bound", plan_acceleration_bound,
-                                 allow_zero=True) * tube.dt**2 / 8.0
-    steps = count - 1
-    collision = _first_collision(tube, centers, radii + vehicle_radius) if steps else None
-    deviation = None
-    if liveness and steps:
-        deviation = _first_deviation(tube, plan, deviation_bound, plan_slack)
-    times = tube.times
+        plan_slack = _as_nonnegative("plan_acceleration_bound", plan_acceleration_bound,
+                                     True) * tube.dt**2 / 8.0
+    collision = deviation = None
+    if count > 1:
+        if obstacle_centers.shape[0]:
+            collision = _first_collision(tube, obstacle_centers, radii + vehicle_radius)
+        if liveness:
+            deviation = _first_deviation(tube, plan, deviation_bound, plan_slack)
     if collision is None and deviation is None:
         return CheckDecision(None, None, float(times[-1]), "horizon")
     if deviation is None or (collision is not None and collision <= deviation):
@@ -140,108 +161,232 @@ def next_check(tube: ReachTube, plan, obstacles, deviation_bound, vehicle_radius
         float(times[first]), reason, first == 0)
 
 
+# ----- deviation (eq. 5) ------------------------------------------------------------
+
 def _first_deviation(tube, plan, deviation_bound, plan_slack):
-    """Index of the first step that may leave the corridor, or None."""
+    """Index of the first step that may leave the corridor, or None.
+
+    The ball bound ``|p_tau - c_k| + r_k >= F_k`` settles most steps; the first
+    steps it leaves open get the exact farthest distance (as the Lagrangian dual
+    bound at the secular root, so still an upper bound), one by one in step
+    order, then batched.
+    """
     position = tube._position
     offset = plan - tube.centers[:, :2]
-    distance = np.sqrt(np.einsum("ki,ki->k", offset, offset))
-    farthest = distance + position.radius  # an upper bound of F_k
-    slack = tube.interpolation_error + plan_slack
-    cheap = np.maximum(farthest[:-1], farthest[1:]) + slack
-    candidates = np.flatnonzero(cheap > deviation_bound)
+    ball = np.hypot(offset[:, 0], offset[:, 1]) + position.radius
+    limit = (deviation_bound - plan_slack) - tube.interpolation_error
+    candidates = np.flatnonzero(np.maximum(ball[:-1], ball[1:]) > limit)
     if candidates.size == 0:
         return None
-    for chunk in _chunks(candidates):
-        samples = np.union1d(chunk, chunk + 1)
-        local = np.einsum("kij,ki->kj", position.eigenvectors[samples], offset[samples])
-        exact, _ = max_distance_in_eigenbasis(position.eigenvalues[samples], local)
-        exact = exact * (1.0 + _ROUNDING) + _ROUNDING * distance[samples]
-        bound = np.empty(plan.shape[0])
-        bound[samples] = exact
-        unsafe = np.maximum(bound[chunk], bound[chunk + 1]) + slack[chunk] > deviation_bound
-        if np.any(unsafe):
-            return int(chunk[np.argmax(unsafe)])
-    return None
+    farthest = {}
 
+    def bound(sample):
+        value = farthest.get(sample)
+        if value is None:
+            (l1, l2) = position.eigenvalues[sample].tolist()
+            (v11, v12), (v21, v22) = position.eigenvectors[sample].tolist()
+            x1, x2 = offset[sample].tolist()
+            value = farthest_distance_2d(l1, l2, v11 * x1 + v21 * x2, v12 * x1 + v22 * x2)
+            value *= 1.0 + _ROUNDING
+            farthest[sample] = value
+        return value
+
+    first = candidates[:_SCALAR_CANDIDATES].tolist()
+    limits = limit[candidates[:_SCALAR_CANDIDATES]].tolist()
+    for k, step_limit in zip(first, limits):
+        if max(bound(k), bound(k + 1)) > step_limit:
+            return k
+    rest = candidates[_SCALAR_CANDIDATES:]
+    if rest.size == 0:
+        return None
+    samples = np.union1d(rest, rest + 1)
+    local = np.einsum("kij,ki->kj", position.eigenvectors[samples], offset[samples])
+    exact, _ = max_distance_in_eigenbasis(position.eigenvalues[samples], local)
+    values = np.zeros(plan.shape[0])
+    values[samples] = exact * (1.0 + _ROUNDING)
+    unsafe = np.maximum(values[rest], values[rest + 1]) > limit[rest]
+    return int(rest[np.argmax(unsafe)]) if unsafe.any() else None
+
+
+def farthest_distance_2d(l1, l2, a1, a2):
+    """``max |y - a|`` over ``{y : y_1^2/l1 + y_2^2/l2 <= 1}`` (``0 <= l1 <= l2``,
+    eigenbasis of a 2-D shape), in Python floats; an upper bound that is exact at
+    the secular root.
+
+    Returns ``sqrt(D(nu))`` with the Lagrangian dual ``D(nu) = nu + |a|^2 +
+    sum_i l_i a_i^2 / (nu - l_i)``, an upper bound of the squared distance for
+    every ``nu > l2`` and equal to it at the root of ``sum_i l_i a_i^2/(nu - l_i)^2
+    = 1``; ``nu`` comes from Newton on ``1/sqrt(f) - 1`` (concave, increasing) from
+    ``nu_0 = max(l_i + sqrt(l_i a_i^2))``, left of the root. Hard case (``a_2 = 0``
+    and ``l1 + sqrt(l1) |a_1| <= l2``): ``nu = l2``, ``D = l2 + a_1^2 l2 / (l2 - l1)``.
+    """
+    if l2 <= 0.0:
+        return math.hypot(a1, a2)
+    w1, w2 = l1 * a1 * a1, l2 * a2 * a2
+    norm_sq = a1 * a1 + a2 * a2
+    if w1 == 0.0 and w2 == 0.0:
+        return math.sqrt(l2 + norm_sq) if norm_sq else math.sqrt(l2)
+    nu = max(l2 + math.sqrt(w2), l1 + math.sqrt(w1))
+    if nu <= l2:
+        # Hard case: a has no component on the major axis and the rest is small.
+        return math.sqrt(l2 + norm_sq + (w1 / (l2 - l1) if w1 else 0.0))
+    for _ in range(_SCALAR_ITERATIONS):
+        s1, s2 = nu - l1, nu - l2
+        t1 = w1 / (s1 * s1) if w1 else 0.0
+        t2 = w2 / (s2 * s2) if w2 else 0.0
+        f = t1 + t2
+        slope = 2.0 * ((t1 / s1 if t1 else 0.0) + (t2 / s2 if t2 else 0.0))
+        step = 2.0 * f * (math.sqrt(f) - 1.0) / slope
+        if not step > 0.0:
+            break
+        nu += step
+        if step <= 1e-15 * nu:
+            break
+    dual = nu + norm_sq + (w1 / (nu - l1) if w1 else 0.0) + (w2 / (nu - l2) if w2 else 0.0)
+    return math.sqrt(dual)
+
+
+# ----- collision (eq. 4) ------------------------------------------------------------
 
 def _first_collision(tube, obstacle_centers, clearances):
-    """Index of the first step whose swept position set may hit an obstacle, or None."""
-    if obstacle_centers.shape[0] == 0:
-        return None
+    """Index of the first step whose swept position set may hit an obstacle, or None.
+
+    Tiers, each sound: (1) the ball around the segment of centers, for all
+    (step, obstacle) pairs at once; (2) the support bound in the direction from
+    the midpoint of the centers, for the pairs (1) left open; (3) the support bound
+    in the exact closest-point directions of both endpoint sets, pair by pair in
+    step order until the first unsafe one (batched after the first few).
+    """
     position = tube._position
     centers = tube.centers[:, :2]
     delta = tube.interpolation_error
     midpoints = 0.5 * (centers[:-1] + centers[1:])
     half = centers[1:] - centers[:-1]
-    half_length = 0.5 * np.sqrt(np.einsum("ki,ki->k", half, half))
-    reach = half_length + np.maximum(position.radius[:-1], position.radius[1:]) + delta
-    # |o - m_k|^2 for all (k, i) by one matrix product.
-    squared = (np.einsum("ki,ki->k", midpoints, midpoints)[:, None]
-               - 2.0 * midpoints @ obstacle_centers.T
-               + np.einsum("ki,ki->k", obstacle_centers, obstacle_centers)[None, :])
-    threshold = reach[:, None] + clearances[None, :]
-    steps_index, obstacle_index = np.nonzero(squared <= threshold**2)
-    if steps_index.size == 0:
+    radius = position.radius
+    reach = (0.5 * np.hypot(half[:, 0], half[:, 1]) + np.maximum(radius[:-1], radius[1:])
+             + delta)
+    dx = midpoints[:, 0:1] - obstacle_centers[:, 0]
+    dy = midpoints[:, 1:2] - obstacle_centers[:, 1]
+    threshold = reach[:, None] + clearances
+    k, i = np.nonzero(dx * dx + dy * dy <= threshold * threshold)
+    if k.size == 0:
         return None
-    for chunk in _chunks(np.arange(steps_index.size)):
-        k = steps_index[chunk]
-        i = obstacle_index[chunk]
-        unsafe = _collision_possible(position, centers, delta, obstacle_centers[i],
-                                     clearances[i], k)
-        if np.any(unsafe):
-            return int(k[np.argmax(unsafe)])
-    return None
-
-
-def _collision_possible(position, centers, delta, points, clearances, k):
-    """For candidate pairs (step k, obstacle point, clearance): True unless a
-    supporting direction certifies the step safe (module doc)."""
-    blocks = position.blocks
+    # Tier 2, on the open pairs: l = (o - m_k)/|o - m_k|.
+    points = obstacle_centers[i]
+    lx, ly = -dx[k, i], -dy[k, i]
+    norm = np.hypot(lx, ly)
+    safe_norm = np.where(norm > 0, norm, 1.0)
+    lx, ly = lx / safe_norm, ly / safe_norm
+    monomials = np.stack([lx * lx, lx * ly, ly * ly], axis=1)
+    quadratic = position.quadratic
+    along = lx * points[:, 0] + ly * points[:, 1]
     c0, c1 = centers[k], centers[k + 1]
-    q0, q1 = blocks[k], blocks[k + 1]
+    gap0 = along - (lx * c0[:, 0] + ly * c0[:, 1]) - np.sqrt(np.maximum(
+        np.einsum("mi,mi->m", quadratic[k], monomials), 0.0))
+    gap1 = along - (lx * c1[:, 0] + ly * c1[:, 1]) - np.sqrt(np.maximum(
+        np.einsum("mi,mi->m", quadratic[k + 1], monomials), 0.0))
+    best = np.where(norm > 0, np.minimum(gap0, gap1), -np.inf)
+    # Rounding of the bounds themselves (exact formulas evaluated in floats).
+    slack = delta[k] + clearances[i] + _ROUNDING * (
+        1.0 + np.abs(points).sum(axis=1) + np.abs(c0).sum(axis=1))
+    open_pairs = np.flatnonzero(best <= slack)
+    if open_pairs.size == 0:
+        return None
+    for pair in open_pairs[:_SCALAR_CANDIDATES].tolist():
+        step = int(k[pair])
+        if _pair_unsafe(position, centers, step, points[pair].tolist(), float(slack[pair]),
+                        float(best[pair])):
+            return step
+    rest = open_pairs[_SCALAR_CANDIDATES:]
+    if rest.size == 0:
+        return None
+    unsafe = _pairs_unsafe(position, centers, k[rest], points[rest], slack[rest], best[rest])
+    return int(k[rest][np.argmax(unsafe)]) if unsafe.any() else None
 
-    def unit(vectors):
-        norm = np.sqrt(np.einsum("mi,mi->m", vectors, vectors))
-        return vectors / np.where(norm > 0, norm, 1.0)[:, None], norm > 0
 
-    slack = delta[k] + clearances
-    scale = _ROUNDING * (1.0 + np.abs(points).sum(axis=1) + np.abs(c0).sum(axis=1))
-    # Tier 1: the direction from the midpoint of the centers to the obstacle.
-    direction, valid = unit(points - 0.5 * (c0 + c1))
-    best = np.where(valid, _margin_subset(direction, points, c0, c1, q0, q1), -np.inf)
-    open_pairs = best - scale <= slack
-    if not np.any(open_pairs):
-        return open_pairs
-    # Tier 2: the exact closest-point directions of both endpoint sets.
-    index = np.flatnonzero(open_pairs)
-    for sample in (k[index], k[index] + 1):
+def _pair_unsafe(position, centers, k, point, slack, best):
+    """Tier (3) for one pair, in Python floats."""
+    o1, o2 = point
+    (ca1, ca2), (cb1, cb2) = centers[k:k + 2].tolist()
+    (qa11, qa12, qa22), (qb11, qb12, qb22) = position.quadratic[k:k + 2].tolist()
+    for sample, (c1, c2) in ((k, (ca1, ca2)), (k + 1, (cb1, cb2))):
+        (l1, l2) = position.eigenvalues[sample].tolist()
+        (v11, v12), (v21, v22) = position.eigenvectors[sample].tolist()
+        x1, x2 = o1 - c1, o2 - c2
+        a1, a2 = v11 * x1 + v21 * x2, v12 * x1 + v22 * x2
+        y1, y2 = closest_point_2d(l1, l2, a1, a2)
+        g1, g2 = a1 - y1, a2 - y2
+        d1, d2 = v11 * g1 + v12 * g2, v21 * g1 + v22 * g2
+        length = math.hypot(d1, d2)
+        if length == 0.0:
+            return True  # the obstacle center is in the position set at a sample
+        d1, d2 = d1 / length, d2 / length
+        along = d1 * o1 + d2 * o2
+        m11, m12, m22 = d1 * d1, d1 * d2, d2 * d2
+        gap0 = along - d1 * ca1 - d2 * ca2 - math.sqrt(max(
+            qa11 * m11 + qa12 * m12 + qa22 * m22, 0.0))
+        gap1 = along - d1 * cb1 - d2 * cb2 - math.sqrt(max(
+            qb11 * m11 + qb12 * m12 + qb22 * m22, 0.0))
+        best = max(best, min(gap0, gap1))
+        if best > slack:
+            return False
+    return True
+
+
+def _pairs_unsafe(position, centers, k, points, slack, best):
+    """Tier (3) for many pairs at once (numpy, general secular solver)."""
+    best = best.copy()
+    quadratic = position.quadratic
+    c0, c1 = centers[k], centers[k + 1]
+    inside = np.zeros(k.shape[0], dtype=bool)
+    for sample in (k, k + 1):
         vectors = position.eigenvectors[sample]
-        local = np.einsum("mij,mi->mj", vectors, points[index] - centers[sample])
+        local = np.einsum("mij,mi->mj", vectors, points - centers[sample])
         _, closest = min_distance_in_eigenbasis(position.eigenvalues[sample], local)
         away = np.einsum("mij,mj->mi", vectors, local - closest)
-        direction, valid = unit(away)
-        value = np.full(index.size, -np.inf)
-        if np.any(valid):
-            sub = np.flatnonzero(valid)
-            value[sub] = _margin_subset(direction[sub], points[index[sub]], c0[index[sub]],
-                                        c1[index[sub]], q0[index[sub]], q1[index[sub]])
-        best[index] = np.maximum(best[index], value)
-    return best - scale <= slack
+        norm = np.hypot(away[:, 0], away[:, 1])
+        inside |= norm == 0
+        l = away / np.where(norm > 0, norm, 1.0)[:, None]
+        monomials = np.stack([l[:, 0]**2, l[:, 0] * l[:, 1], l[:, 1]**2], axis=1)
+        along = np.einsum("mi,mi->m", l, points)
+        gap0 = along - np.einsum("mi,mi->m", l, c0) - np.sqrt(np.maximum(
+            np.einsum("mi,mi->m", quadratic[k], monomials), 0.0))
+        gap1 = along - np.einsum("mi,mi->m", l, c1) - np.sqrt(np.maximum(
+            np.einsum("mi,mi->m", quadratic[k + 1], monomials), 0.0))
+        best = np.maximum(best, np.where(norm > 0, np.minimum(gap0, gap1), -np.inf))
+    return inside | (best <= slack)
 
 
-def _margin_subset(direction, points, c0, c1, q0, q1):
-    """``min(l.o - h_0(l), l.o - h_1(l))`` row by row, for unit directions l."""
-    quadratic0 = np.einsum("mi,mij,mj->m", direction, q0, direction)
-    quadratic1 = np.einsum("mi,mij,mj->m", direction, q1, direction)
-    along = np.einsum("mi,mi->m", direction, points)
-    gap0 = along - np.einsum("mi,mi->m", direction, c0) - np.sqrt(np.maximum(quadratic0, 0))
-    gap1 = along - np.einsum("mi,mi->m", direction, c1) - np.sqrt(np.maximum(quadratic1, 0))
-    return np.minimum(gap0, gap1)
+def closest_point_2d(l1, l2, a1, a2):
+    """The nearest point of ``{y : y_1^2/l1 + y_2^2/l2 <= 1}`` to ``a`` (eigenbasis of
+    a 2-D shape, ``l1, l2 >= 0``), in Python floats.
 
-
-def _chunks(indices):
-    if indices.size <= _CHUNK:
-        yield indices
-        return
-    yield indices[:_CHUNK]
-    yield indices[_CHUNK:]
+    Newton on ``psi(mu) = 1/sqrt(f(mu)) - 1``, ``f(mu) = sum l_i a_i^2/(l_i + mu)^2``,
+    from ``mu_0 = max(0, sqrt(l_i a_i^2) - l_i)``, which is left of the root (each
+    term alone is <= 1 there); psi is concave and increasing (More and Sorensen),
+    so the iterates increase monotonically to the root without safeguards.
+    """
+    if l1 <= 0.0 and l2 <= 0.0:
+        return 0.0, 0.0
+    w1, w2 = l1 * a1 * a1, l2 * a2 * a2
+    # f(0): the normalized distance of the in-range part of a.
+    f0 = (a1 * a1 / l1 if l1 > 0 else 0.0) + (a2 * a2 / l2 if l2 > 0 else 0.0)
+    if f0 <= 1.0:
+        # Inside (or projecting inside a flat shape): mu = 0.
+        return (a1 if l1 > 0 else 0.0), (a2 if l2 > 0 else 0.0)
+    mu = max(0.0, math.sqrt(w1) - l1, math.sqrt(w2) - l2)
+    for _ in range(_SCALAR_ITERATIONS):
+        d1, d2 = l1 + mu, l2 + mu
+        t1 = w1 / (d1 * d1) if w1 else 0.0
+        t2 = w2 / (d2 * d2) if w2 else 0.0
+        f = t1 + t2
+        slope = 2.0 * ((t1 / d1 if t1 else 0.0) + (t2 / d2 if t2 else 0.0))
+        step = 2.0 * f * (math.sqrt(f) - 1.0) / slope
+        if not step > 0.0:
+            break
+        mu += step
+        if step <= 1e-15 * (mu + l2):
+            break
+    y1 = l1 * a1 / (l1 + mu) if l1 > 0 else 0.0
+    y2 = l2 * a2 / (l2 + mu) if l2 > 0 else 0.0
+    return y1, y2
