@@ -225,6 +225,9 @@ def outer_sum_sdp(shapes, objective: str = "trace", weight=None, solver: str = "
                 variables.append(Q[row, col])
         prog.AddLinearMatrixInequalityConstraint(matrices, np.array(variables))
         scaled_weight = diagonal[:, None] * weight * diagonal[None, :]
+        # Normalize the objective to order one (the solvers' tolerances are
+        # absolute): the trace of the plain sum is within a factor K of the optimum.
+        scaled_weight = scaled_weight / max(float(np.sum(scaled_weight * sum(scaled))), 1e-300)
         coefficients = []
         cost_variables = []
         for row in range(n):

@@ -1,0 +1,352 @@
+import math
+
+import numpy as np
+import pytest
+
+from drake_reach.ellipsoid import Ellipsoid
+from drake_reach.linear_model import LinearModel, expm
+from drake_reach.reach_tube import (DEFAULT_METHOD, METHODS, ReachTube, clear_cache,
+                                    noise_gramian, reach_tube, step_noise_shapes)
+
+DT = 1.0 / 40.0
+GAUSS_NODES, GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(8)
+
+
+def paper_case(steps, drag=(0.1, 0.2), wind_center=(0.1, 0.05)):
+    model = LinearModel.double_integrator(drag=drag)
+    times = DT * np.arange(steps)
+    inputs = np.stack([0.8 * np.sin(1.3 * times), 0.5 * np.cos(0.7 * times)], axis=1)
+    initial = Ellipsoid([0.2, -0.1, 1.0, 0.3], np.diag([0.02, 0.01, 0.03, 0.02])**2)
+    disturbance = Ellipsoid(wind_center, 0.05**2 * np.eye(2))
+    return model, initial, inputs, 0.054**2 * np.eye(2), disturbance
+
+
+def transition(model, tau):
+    return expm(model.A * tau)
+
+
+# ----- simulation of the exact continuous system ---------------------------------------
+
+def simulate(model, initial_states, inputs, dt, substeps, input_noise, wind):
+    """Exact states on the sub-grid of ``substeps`` per step for signals that are
+    constant on each sub-interval (exact ZOH of the sub-interval, so the states at
+    every sub-grid time are those of the continuous system).
+
+    input_noise, wind: (M, N * substeps, 2). Returns (M, N * substeps + 1, 4).
+    """
+    Ad, Bd, Gd = model.discretize(dt / substeps)
+    count, total = input_noise.shape[0], inputs.shape[0] * substeps
+    states = np.empty((count, total + 1, model.num_states))
+    states[:, 0] = initial_states
+    x = initial_states
+    for j in range(total):
+        x = x @ Ad.T + (inputs[j // substeps] + input_noise[:, j]) @ Bd.T + wind[:, j] @ Gd.T
+        states[:, j + 1] = x
+    return states
+
+
+def signal_classes(rng, model, initial, inputs, dt, substeps, input_shape, disturbance,
+                   per_class):
+    """x0, eta(t) and d(t) for the Monte Carlo classes of issue 2, section 7."""
+    steps = inputs.shape[0]
+    total = steps * substeps
+    U = Ellipsoid(np.zeros(2), input_shape)
+    x0s, etas, winds, labels = [], [], [], []
+
+    def add(label, x0, eta, d):
+        x0s.append(x0)
+        etas.append(eta)
+        winds.append(d)
+        labels.extend([label] * x0.shape[0])
+
+    m = per_class
+    # 1. Uniform, constant per step.
+    eta = np.repeat(U.sample(m * steps, rng).reshape(m, steps, 2), substeps, axis=1)
+    d = np.repeat(disturbance.sample(m * steps, rng).reshape(m, steps, 2), substeps, axis=1)
+    add("constant", initial.sample(m, rng), eta, d)
+    # 2. Uniform, switching within steps (a fresh value on every sub-interval).
+    add("switching", initial.sample(m, rng), U.sample(m * total, rng).reshape(m, total, 2),
+        disturbance.sample(m * total, rng).reshape(m, total, 2))
+    # 3. Bang-bang: boundary points, sign flips at random sub-intervals.
+    signs = np.where(rng.random((m, total, 1)) < 0.5, -1.0, 1.0)
+    eta = signs * U.sample(m, rng, boundary=True)[:, None, :]
+    d = disturbance.center + signs[:, ::-1] * (
+        disturbance.sample(m, rng, boundary=True) - disturbance.center)[:, None, :]
+    add("bang-bang", initial.sample(m, rng, boundary=True), eta, d)
+    # 4. Adversarial: x0, eta and d maximizing l^T x(t_K) for a random position
+    # direction l and step K (support directions), evaluated at sub-interval
+    # midpoints; after t_K, random boundary points.
+    h = dt / substeps
+    to_go = [transition(model, (i + 0.5) * h) for i in range(total)]  # Phi((i + 1/2) h)
+    targets = rng.integers(1, steps + 1, size=m)
+    angles = rng.uniform(0.0, 2.0 * np.pi, size=m)
+    L = np.stack([np.cos(angles), np.sin(angles), 0 * angles, 0 * angles], axis=1)
+    x0 = np.empty((m, 4))
+    eta = np.repeat(U.sample(m, rng, boundary=True)[:, None, :], total, axis=1)
+    d = disturbance.center + np.repeat(
+        (disturbance.sample(m, rng, boundary=True) - disturbance.center)[:, None, :], total,
+        axis=1)
+    for row in range(m):
+        target = int(targets[row]) * substeps  # sub-grid index of t_K
+        pulled = transition(model, target * h).T @ L[row]
+        x0[row] = initial.center + initial.shape @ pulled / math.sqrt(
+            pulled @ initial.shape @ pulled)
+        for j in range(target):
+            costate = to_go[target - 1 - j].T @ L[row]  # Phi(t_K - s_j)^T l
+            b, g = model.B.T @ costate, model.G.T @ costate
+            eta[row, j] = input_shape @ b / math.sqrt(b @ input_shape @ b)
+            d[row, j] = disturbance.center + disturbance.shape @ g / math.sqrt(
+                g @ disturbance.shape @ g)
+    add("adversarial", x0, eta, d)
+    return (np.concatenate(x0s), np.concatenate(etas), np.concatenate(winds),
+            np.array(labels))
+
+
+def between_sample_gauge(tube, k, fraction, positions, directions):
+    """max over directions of (l.(p - center)) / (support of the between-sample set
+    (1 - lam) E_k (+) lam E_{k+1} (+) B(delta_k) minus its center's part); <= 1
+    for points in the set (a lower bound of the gauge for sampled directions)."""
+    c = (1 - fraction) * tube.centers[k, :2] + fraction * tube.centers[k + 1, :2]
+    q0, q1 = tube.shapes[k, :2, :2], tube.shapes[k + 1, :2, :2]
+    reach = ((1 - fraction) * np.sqrt(np.einsum("li,ij,lj->l", directions, q0, directions))
+             + fraction * np.sqrt(np.einsum("li,ij,lj->l", directions, q1, directions))
+             + tube.interpolation_error[k])
+    return np.max(((positions - c) @ directions.T) / reach[None, :], axis=1)
+
+
+def test_monte_carlo_soundness_at_and_between_samples():
+    """>= 5,000 exact continuous-time trajectories stay in the default tube at every
+    sample and every sub-sample time (report: worst normalized values)."""
+    steps, substeps, per_class = 40, 8, 1300
+    model, initial, inputs, input_shape, disturbance = paper_case(steps)
+    tube = reach_tube(model, initial, inputs, DT, input_shape, disturbance)
+    rng = np.random.default_rng(20)
+    x0, eta, wind, labels = signal_classes(rng, model, initial, inputs, DT, substeps,
+                                           input_shape, disturbance, per_class)
+    assert x0.shape[0] >= 5000
+    states = simulate(model, x0, inputs, DT, substeps, eta, wind)
+    # At the samples: (x - c)^T X^-1 (x - c) <= 1.
+    worst_sample = np.zeros(x0.shape[0])
+    for k in range(steps + 1):
+        offset = states[:, k * substeps] - tube.centers[k]
+        worst_sample = np.maximum(worst_sample, np.einsum(
+            "mi,ij,mj->m", offset, np.linalg.inv(tube.shapes[k]), offset))
+    # Between samples: the position set of next_check, and the interpolation error.
+    angles = np.linspace(0.0, 2.0 * np.pi, 256, endpoint=False)
+    directions = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    worst_between = np.zeros(x0.shape[0])
+    worst_remainder = 0.0
+    for k in range(steps):
+        p0, p1 = states[:, k * substeps, :2], states[:, (k + 1) * substeps, :2]
+        for j in range(1, substeps):
+            fraction = j / substeps
+            p = states[:, k * substeps + j, :2]
+            worst_between = np.maximum(worst_between, between_sample_gauge(
+                tube, k, fraction, p, directions))
+            remainder = np.linalg.norm(p - ((1 - fraction) * p0 + fraction * p1), axis=1)
+            worst_remainder = max(worst_remainder,
+                                  np.max(remainder) / tube.interpolation_error[k])
+    report = {label: (float(np.max(worst_sample[labels == label])),
+                      float(np.max(worst_between[labels == label]))) for label in set(labels)}
+    print(f"\nMonte Carlo ({x0.shape[0]} trajectories, {steps} steps x {substeps}): worst "
+          f"(x-c)^T X^-1 (x-c) at samples / between-sample gauge by class: {report}; worst "
+          f"|p - interpolation| / delta_k = {worst_remainder:.3f}")
+    assert np.max(worst_sample) <= 1.0 + 1e-9
+    assert np.max(worst_between) <= 1.0 + 1e-9
+    assert worst_remainder <= 1.0
+    # The adversarial trajectories reach the boundary: the tube is not vacuous.
+    assert report["adversarial"][0] > 0.9
+
+
+def test_tightness_position_semi_axes_within_ten_percent():
+    """Every position semi-axis of the default 200-set tube is within 10% of the exact
+    support of the true reachable set in the same direction (quadrature of
+    h(l) = h_X0(Phi^T l) + int sqrt(l^T M(tau) l) dtau)."""
+    steps = 200
+    model = LinearModel.double_integrator(drag=(0.1, 0.1))
+    initial = Ellipsoid([0.0, 0.0, 1.0, 0.0], 0.001**2)  # the paper's eta_x
+    input_shape = 0.054**2 * np.eye(2)  # the paper's eta_u
+    disturbance = Ellipsoid([0.0, 0.0], 0.05**2 * np.eye(2))
+    tube = reach_tube(model, initial, np.zeros((steps, 2)), DT, input_shape, disturbance)
+    # Time-to-go nodes: 8 Gauss points on each step [m dt, (m+1) dt].
+    tau = ((np.arange(steps)[:, None] + 0.5 * (GAUSS_NODES[None, :] + 1.0)) * DT).ravel()
+    weights = np.tile(0.5 * DT * GAUSS_WEIGHTS, steps)
+    phis = np.array([transition(model, t) for t in tau])
+    noise_rows = np.einsum("tij,jk->tik", phis, model.B)  # Phi B
+    wind_rows = np.einsum("tij,jk->tik", phis, model.G)
+    worst, smallest = 0.0, np.inf
+    for k in range(1, steps + 1):
+        lengths, axes = tube.position(k).principal_axes()
+        phi_k = transition(model, k * DT)
+        nodes = slice(0, k * GAUSS_NODES.size)  # tau in [0, t_k]
+        for length, axis in zip(lengths, axes.T):
+            L = np.r_[axis, 0.0, 0.0]
+            pulled = phi_k.T @ L
+            exact = math.sqrt(pulled @ initial.shape @ pulled)
+            b = np.einsum("tij,i->tj", noise_rows[nodes], L)
+            g = np.einsum("tij,i->tj", wind_rows[nodes], L)
+            exact += np.sum(weights[nodes] * (
+                np.sqrt(np.einsum("ti,ij,tj->t", b, input_shape, b))
+                + np.sqrt(np.einsum("ti,ij,tj->t", g, disturbance.shape, g))))
+            ratio = length / exact
+            worst, smallest = max(worst, ratio), min(smallest, ratio)
+    print(f"\nTightness: position semi-axis / exact support, 200 sets: worst {worst:.5f}, "
+          f"smallest {smallest:.7f}")
+    assert smallest >= 1.0 - 1e-9  # sound along the axes too
+    assert worst <= 1.10
+
+
+def test_centers_match_recursion_with_exact_discretization():
+    steps = 200
+    model, initial, inputs, input_shape, _ = paper_case(steps)
+    Ad, Bd, Gd = model.discretize(DT)
+    zero_centred = Ellipsoid([0.0, 0.0], 0.05**2 * np.eye(2))
+    tube = reach_tube(model, initial, inputs, DT, input_shape, zero_centred, method="trace")
+    nominal = [initial.center]
+    for u in inputs:
+        nominal.append(Ad @ nominal[-1] + Bd @ u)
+    np.testing.assert_allclose(tube.centers, nominal, rtol=0, atol=1e-12)
+    drifting = Ellipsoid([0.1, 0.05], 0.05**2 * np.eye(2))
+    tube = reach_tube(model, initial, inputs, DT, input_shape, drifting, method="trace")
+    drifted = [initial.center]
+    for u in inputs:
+        drifted.append(Ad @ drifted[-1] + Bd @ u + Gd @ drifting.center)
+    np.testing.assert_allclose(tube.centers, drifted, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(tube.times, 0.0 + DT * np.arange(steps + 1), rtol=1e-15)
+
+
+def test_gramian_and_one_step_bound():
+    model = LinearModel.double_integrator(drag=(0.1, 0.2))
+    U = np.array([[0.003, 0.001], [0.001, 0.002]])
+    gramian = noise_gramian(model, DT, model.B, U)
+    s = 0.5 * DT * (GAUSS_NODES + 1.0)
+    reference = sum(w * transition(model, t) @ model.B @ U @ model.B.T @ transition(model, t).T
+                    for t, w in zip(s, 0.5 * DT * GAUSS_WEIGHTS))
+    np.testing.assert_allclose(gramian, reference, rtol=1e-12, atol=1e-20)
+    # For the double integrator the Gramian is known in closed form.
+    closed = np.block([[DT**3 / 3 * U, DT**2 / 2 * U], [DT**2 / 2 * U, DT * U]])
+    np.testing.assert_allclose(gramian, closed, rtol=1e-12, atol=1e-20)
+    # W = dt * Gramian bounds the exact support of the one-step Aumann integral.
+    w_eta, w_d = step_noise_shapes(model, DT, U, 0.05**2 * np.eye(2))
+    rng = np.random.default_rng(21)
+    for shape, matrix, signal in ((w_eta, model.B, U), (w_d, model.G, 0.05**2 * np.eye(2))):
+        for l in rng.standard_normal((200, 4)):
+            exact = sum(w * math.sqrt(max(
+                l @ transition(model, t) @ matrix @ signal @ matrix.T @ transition(model, t).T
+                @ l, 0.0)) for t, w in zip(s, 0.5 * DT * GAUSS_WEIGHTS))
+            assert math.sqrt(l @ shape @ l) >= exact * (1 - 1e-12)
+
+
+def test_interpolation_error_formula():
+    model = LinearModel.double_integrator(drag=(0.1, 0.2))
+    inputs = np.array([[3.0, 4.0], [0.0, 0.0]])
+    disturbance = Ellipsoid([0.3, 0.0], 0.04 * np.eye(2))  # |d - d_c| <= 0.2
+    tube = reach_tube(model, Ellipsoid(np.zeros(4), 0.0), inputs, DT, 0.01 * np.eye(2),
+                      disturbance, method="trace")
+    # |p''| smooth part <= |u + K d_c| + |eta| + |K (d - d_c)|; p' jumps by |d - d_c|.
+    smooth = np.linalg.norm(inputs + np.array([0.1 * 0.3, 0.0]), axis=1) + 0.1 + 0.2 * 0.2
+    np.testing.assert_allclose(tube.interpolation_error, smooth * DT**2 / 8 + DT / 2 * 0.2,
+                               rtol=1e-14)
+
+
+def test_all_methods_sound_and_sdp_matches_closed_form():
+    steps = 60
+    model, initial, inputs, input_shape, disturbance = paper_case(steps)
+    tubes = {method: reach_tube(model, initial, inputs, DT, input_shape, disturbance,
+                                method=method) for method in METHODS}
+    # SDP and closed form solve the same problem (family (F), position trace / trace).
+    for sdp, closed in (("sdp_position_trace", "position_trace"), ("sdp_trace", "trace")):
+        a, b = tubes[sdp].shapes, tubes[closed].shapes
+        block = slice(0, 2) if "position" in sdp else slice(0, 4)
+        np.testing.assert_allclose(np.trace(a[:, block, block], axis1=1, axis2=2),
+                                   np.trace(b[:, block, block], axis1=1, axis2=2), rtol=1e-4)
+    # Every method's sets contain the exact reachable set: support >= exact support.
+    rng = np.random.default_rng(22)
+    tau = ((np.arange(steps)[:, None] + 0.5 * (GAUSS_NODES[None, :] + 1.0)) * DT).ravel()
+    weights = np.tile(0.5 * DT * GAUSS_WEIGHTS, steps)
+    phis = np.array([transition(model, t) for t in tau])
+    for k in (1, 7, 30, 60):
+        nodes = slice(0, k * GAUSS_NODES.size)
+        for L in rng.standard_normal((20, 4)):
+            pulled = transition(model, k * DT).T @ L
+            b = np.einsum("tij,jk,i->tk", phis[nodes], model.B, L)
+            g = np.einsum("tij,jk,i->tk", phis[nodes], model.G, L)
+            exact = math.sqrt(pulled @ initial.shape @ pulled) + np.sum(weights[nodes] * (
+                np.sqrt(np.einsum("ti,ij,tj->t", b, input_shape, b))
+                + np.sqrt(np.einsum("ti,ij,tj->t", g, disturbance.shape, g))))
+            for method, tube in tubes.items():
+                assert math.sqrt(L @ tube.shapes[k] @ L) >= exact * (1 - 1e-9), method
+
+
+def test_cache_reuses_shapes_and_prefixes():
+    clear_cache()
+    model, initial, inputs, input_shape, disturbance = paper_case(30)
+    first = reach_tube(model, initial, inputs, DT, input_shape, disturbance, method="trace")
+    again = reach_tube(model, initial, inputs * 2.0, DT, input_shape, disturbance,
+                       method="trace")
+    assert again.shapes is first.shapes  # the shapes do not depend on the inputs
+    short = reach_tube(model, initial, inputs[:3], DT, input_shape, disturbance,
+                       method="trace", start_time=1.5)
+    assert len(short) == 4 and np.shares_memory(short.shapes, first.shapes)
+    np.testing.assert_array_equal(short.shapes, first.shapes[:4])
+    np.testing.assert_allclose(short.times, 1.5 + DT * np.arange(4))
+    longer = reach_tube(model, initial, np.vstack([inputs, inputs]), DT, input_shape,
+                        disturbance, method="trace")
+    np.testing.assert_allclose(longer.shapes[:31], first.shapes, rtol=1e-15)
+    other = reach_tube(model, Ellipsoid(initial.center, 2.0 * initial.shape), inputs, DT,
+                       input_shape, disturbance, method="trace")
+    assert not np.allclose(other.shapes[5], first.shapes[5])
+    # A scalar input shape means s I and shares the configuration of the matrix.
+    scalar = reach_tube(model, initial, inputs, DT, 0.054**2, disturbance, method="trace")
+    np.testing.assert_array_equal(scalar.shapes, first.shapes)
+
+
+def test_one_step_tube_and_accessors():
+    model, initial, inputs, input_shape, disturbance = paper_case(1)
+    tube = reach_tube(model, initial, inputs, DT, input_shape, disturbance)
+    assert DEFAULT_METHOD.startswith("sdp")
+    assert len(tube) == 2 and tube.times.shape == (2,) and tube.centers.shape == (2, 4)
+    assert tube.shapes.shape == (2, 4, 4) and tube.interpolation_error.shape == (1,)
+    np.testing.assert_array_equal(tube[0].shape, initial.shape)
+    np.testing.assert_array_equal(tube[-1].center, tube.centers[1])
+    np.testing.assert_array_equal(tube.position(1).shape, tube.shapes[1, :2, :2])
+    np.testing.assert_array_equal(tube.velocity(1).center, tube.centers[1, 2:])
+    with pytest.raises(ValueError, match="out of range"):
+        tube[2]
+    with pytest.raises(ValueError, match="integer"):
+        tube[0.5]
+    with pytest.raises(AttributeError):
+        tube.dt = 1.0
+    with pytest.raises(ValueError):
+        tube.centers[0, 0] = 1.0
+    # The public constructor validates.
+    rebuilt = ReachTube(tube.times, tube.centers, tube.shapes, tube.dt, tube.interpolation_error)
+    np.testing.assert_array_equal(rebuilt.shapes, tube.shapes)
+    with pytest.raises(ValueError, match="interpolation_error"):
+        ReachTube(tube.times, tube.centers, tube.shapes, tube.dt, [-1.0])
+
+
+@pytest.mark.parametrize("change, match", [
+    (dict(model="double integrator"), "model"),
+    (dict(initial=Ellipsoid(np.zeros(2), 1.0)), "initial"),
+    (dict(inputs=np.zeros((5, 3))), "inputs"),
+    (dict(inputs=np.zeros((0, 2))), "inputs"),
+    (dict(inputs=np.full((5, 2), np.nan)), "inputs"),
+    (dict(dt=0.0), "dt"),
+    (dict(dt=-0.1), "dt"),
+    (dict(input_shape=-np.eye(2)), "input_shape"),
+    (dict(input_shape=np.eye(3)), "input_shape"),
+    (dict(disturbance=Ellipsoid(np.zeros(3), 1.0)), "disturbance"),
+    (dict(method="best"), "method"),
+    (dict(start_time=np.inf), "start_time"),
+    (dict(model=LinearModel(A=[[0.0, 1.0, 0.0], [-4.0, -0.3, 0.0], [0.0, 0.0, 0.0]],
+                            B=np.eye(3)[:, :2], G=np.eye(3)[:, :2], C=np.eye(3)),
+          initial=Ellipsoid(np.zeros(3), 1.0)), "double integrator"),
+])
+def test_bad_arguments(change, match):
+    model, initial, inputs, input_shape, disturbance = paper_case(5)
+    arguments = dict(model=model, initial=initial, inputs=inputs, dt=DT,
+                     input_shape=input_shape, disturbance=disturbance, method="trace")
+    arguments.update(change)
+    with pytest.raises(ValueError, match=match):
+        reach_tube(**arguments)
