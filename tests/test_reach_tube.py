@@ -46,8 +46,11 @@ def simulate(model, initial_states, inputs, dt, substeps, input_noise, wind):
 
 
 def signal_classes(rng, model, initial, inputs, dt, substeps, input_shape, disturbance,
-                   per_class):
-    """x0, eta(t) and d(t) for the Monte Carlo classes of issue 2, section 7."""
+                   per_class, adversarial_directions=None, adversarial_steps=None):
+    """x0, eta(t) and d(t) for the Monte Carlo classes of issue 2, section 7.
+
+    The adversarial class maximizes l^T p(t_K) for random (or the given) position
+    directions l and steps K."""
     steps = inputs.shape[0]
     total = steps * substeps
     U = Ellipsoid(np.zeros(2), input_shape)
@@ -81,6 +84,9 @@ def signal_classes(rng, model, initial, inputs, dt, substeps, input_shape, distu
     targets = rng.integers(1, steps + 1, size=m)
     angles = rng.uniform(0.0, 2.0 * np.pi, size=m)
     L = np.stack([np.cos(angles), np.sin(angles), 0 * angles, 0 * angles], axis=1)
+    if adversarial_directions is not None:
+        L[:, :2] = adversarial_directions
+        targets = np.asarray(adversarial_steps)
     x0 = np.empty((m, 4))
     eta = np.repeat(U.sample(m, rng, boundary=True)[:, None, :], total, axis=1)
     d = disturbance.center + np.repeat(
