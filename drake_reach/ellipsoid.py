@@ -222,6 +222,17 @@ class Ellipsoid:
     def __setattr__(self, name, value):
         raise AttributeError("Ellipsoid is immutable")
 
+    # An immutable value: copies may share it (Drake's AbstractValue.Clone deep-copies
+    # Python values), and pickling rebuilds it through the validating constructor.
+    def __copy__(self):
+        return self
+
+    def __deepcopy__(self, memo):
+        return self
+
+    def __reduce__(self):
+        return (Ellipsoid, (self._center, self._shape))
+
     @staticmethod
     def ball(center, radius) -> "Ellipsoid":
         """The Euclidean ball ``{x : |x - center| <= radius}``."""

@@ -134,6 +134,18 @@ class ReachTube:
     def __setattr__(self, name, value):
         raise AttributeError("ReachTube is immutable")
 
+    # Immutable: copies share it (Drake's AbstractValue.Clone deep-copies Python
+    # values); pickling rebuilds it through the validating constructor.
+    def __copy__(self):
+        return self
+
+    def __deepcopy__(self, memo):
+        return self
+
+    def __reduce__(self):
+        return (ReachTube, (self.times, self.centers, self.shapes, self.dt,
+                            self.interpolation_error))
+
     def __len__(self):
         return self.times.shape[0]
 

@@ -257,3 +257,18 @@ def test_hyperellipsoid_round_trip():
         Ellipsoid.from_hyperellipsoid(Hyperellipsoid(np.array([[1.0, 0.0]]), np.zeros(2)))
     with pytest.raises(ValueError, match="Hyperellipsoid"):
         Ellipsoid.from_hyperellipsoid("not a set")
+
+
+def test_copies_pickles_and_drake_values_share_or_rebuild_the_value():
+    import copy
+    import pickle
+
+    from pydrake.common.value import AbstractValue
+    e = Ellipsoid([1.0, 2.0], [[2.0, 0.5], [0.5, 1.0]])
+    assert copy.copy(e) is e and copy.deepcopy(e) is e
+    restored = pickle.loads(pickle.dumps(e))
+    np.testing.assert_array_equal(restored.shape, e.shape)
+    np.testing.assert_array_equal(restored.center, e.center)
+    # Drake's AbstractValue.Clone deep-copies Python values (an immutable value
+    # that refused to be copied would break every port carrying it).
+    assert AbstractValue.Make(e).Clone().get_value() is e

@@ -356,3 +356,17 @@ def test_bad_arguments(change, match):
     arguments.update(change)
     with pytest.raises(ValueError, match=match):
         reach_tube(**arguments)
+
+
+def test_copies_and_pickles():
+    import copy
+    import pickle
+
+    from pydrake.common.value import AbstractValue
+    model, initial, inputs, input_shape, disturbance = paper_case(10)
+    tube = reach_tube(model, initial, inputs, DT, input_shape, disturbance, method="trace")
+    assert copy.deepcopy(tube) is tube and AbstractValue.Make(tube).Clone().get_value() is tube
+    restored = pickle.loads(pickle.dumps(tube))
+    for name in ("times", "centers", "shapes", "interpolation_error"):
+        np.testing.assert_array_equal(getattr(restored, name), getattr(tube, name))
+    np.testing.assert_array_equal(restored._position.eigenvalues, tube._position.eigenvalues)
