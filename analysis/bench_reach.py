@@ -159,6 +159,17 @@ def main():
         a_samples.append(median_time(lambda: naive_path(w), 1)[0])
         b_samples.append(median_time(lambda: cached_path(w), 5)[0])
     a, b = statistics.median(a_samples), statistics.median(b_samples)
+    # The two halves of (b), and the mission's few-step call (propagating a measured
+    # set over t_r) on a cached configuration.
+    tube = reach_tube(w["model"], w["initial"], w["inputs"], DT, w["input_shape"],
+                      w["disturbance"])
+    tube_only = median_time(lambda: reach_tube(
+        w["model"], w["initial"], w["inputs"], DT, w["input_shape"], w["disturbance"]), RUNS)[0]
+    check_only = median_time(lambda: next_check(
+        tube, w["plan"], w["obstacles"], w["deviation_bound"], w["vehicle_radius"]), RUNS)[0]
+    few_steps = median_time(lambda: reach_tube(
+        w["model"], w["initial"], w["inputs"][:4], DT, w["input_shape"], w["disturbance"]),
+        RUNS)[0]
     sdp = []
     for _ in range(SDP_RUNS):
         clear_cache()
@@ -178,6 +189,10 @@ def main():
         ("(b) cached vectorized path: reach_tube + next_check", f"{b * 1e3:.3f} ms",
          len(b_samples)),
         ("(a)/(b)", f"{a / b:.0f}x", len(a_samples)),
+        ("(b1) of which reach_tube (centers, cached shapes)", f"{tube_only * 1e3:.3f} ms", RUNS),
+        ("(b2) of which next_check", f"{check_only * 1e3:.3f} ms", RUNS),
+        ("4-step reach_tube on the cached configuration (t_r window)",
+         f"{few_steps * 1e3:.3f} ms", RUNS),
         (f"(c) per-configuration shapes, default `{DEFAULT_METHOD}` (2N = {2 * STEPS} SDPs)",
          f"{statistics.median(sdp) * 1e3:.0f} ms", SDP_RUNS),
         ("(c') per-configuration shapes, closed form `position_trace`",
