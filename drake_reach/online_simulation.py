@@ -27,6 +27,17 @@ product with a stacked operator cached per (Ad, Bd, gains, N); the inputs are th
 the PD law evaluated on those states, so ``states[k+1] = Ad states[k] + Bd
 inputs[k]`` holds to rounding (about 1e-15 m), which is how the reach tube
 computes its centres.
+
+No steps in the command. The vehicle's cascade turns any step in the commanded
+acceleration into tracking error (analysis/results/cascade_error.md), so the
+sequence has none beyond the ZOH's: the plan is C2 and ends at rest in
+acceleration, and it starts at the acceleration being commanded. The mission
+passes ``start_acceleration=seam_acceleration(plan_in_force, t_{s+1})``, the input
+the plan in force applies on ``[t_{s+1} - dt, t_{s+1})`` (zero for the first plan,
+from hover). Then, with the nominal starting on the plan (the PD term is 0 at
+k = 0), ``u_0 = (v_tau(t_1) - v_tau(t_0)) / dt`` is within ``max_jerk dt / 2`` of it,
+and consecutive inputs differ by at most ``max_jerk dt`` plus the PD term's share
+of the nominal's discretization error (tests/test_online_simulation.py).
 """
 
 from __future__ import annotations
@@ -38,7 +49,8 @@ import numpy as np
 
 from drake_reach.linear_model import LinearModel
 from drake_reach.planning import (
-    DEFAULT_ACCELERATION_LIMIT, DEFAULT_DETOUR_MARGIN, PlannedTrajectory, plan_trajectory)
+    DEFAULT_ACCELERATION_LIMIT, DEFAULT_DETOUR_MARGIN, DEFAULT_JERK_LIMIT, PlannedTrajectory,
+    plan_trajectory)
 from drake_reach.validation import as_finite_array, as_positive
 
 #: Default PD gains (K_P in 1/s^2, K_D in 1/s): a critically damped error
@@ -113,6 +125,27 @@ class OpenLoopPlan:
     def input_at(self, t: float) -> np.ndarray:
         """u(t): the input held at time t (see ``step_index``)."""
         return self.inputs[self.step_index(t)].copy()
+
+
+def seam_acceleration(plan_in_force, start_time: float) -> np.ndarray:
+    """The ``start_acceleration`` of a replan that takes over at ``start_time``.
+
+    It is the input being commanded just before the seam, ``u(t_{s+1} - dt)`` of
+    the plan in force (its last input is held past its horizon), so the new plan's
+    first input continues it without a step; (0, 0) for the first plan (hover).
+
+    Args:
+        plan_in_force: the ``OpenLoopPlan`` whose inputs are applied until
+            ``start_time``, or None (the vehicle hovers).
+        start_time: t_{s+1}, when the new plan's first input starts, s.
+    """
+    if plan_in_force is None:
+        return np.zeros(2)
+    if not isinstance(plan_in_force, OpenLoopPlan):
+        raise ValueError(f"plan_in_force must be an OpenLoopPlan or None, got "
+                         f"{plan_in_force!r}")
+    start_time = float(as_finite_array("start_time", start_time, shape=()))
+    return plan_in_force.input_at(start_time - plan_in_force.dt)
 
 
 def _gain_vectors(gains):
@@ -249,7 +282,8 @@ def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: in
            drag=(0.0, 0.0), gains=DEFAULT_GAINS, feedforward: bool = True,
            detour_margin: float = DEFAULT_DETOUR_MARGIN,
            acceleration_limit: float = DEFAULT_ACCELERATION_LIMIT,
-           previous=None) -> OpenLoopPlan:
+           jerk_limit: float = DEFAULT_JERK_LIMIT, previous=None,
+           start_acceleration=None) -> OpenLoopPlan:
     """One replan (Algorithm 1, lines 13-14): plan_trajectory + simulate_tracking.
 
     Args:
@@ -266,9 +300,12 @@ def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: in
             through the wind, which the planner does not know).
         gains: (K_P, K_D).
         feedforward: see ``simulate_tracking``.
-        detour_margin, acceleration_limit: see ``plan_trajectory``.
+        detour_margin, acceleration_limit, jerk_limit: see ``plan_trajectory``.
         previous: the plan in force (``OpenLoopPlan`` or ``PlannedTrajectory``) to
             continue, or None; see ``plan_trajectory``.
+        start_acceleration: None or (2,) p_tau''(t_s), m/s^2; see
+            ``plan_trajectory``. Pass ``seam_acceleration(previous, start_time)``
+            (zeros from hover) so the input sequence has no step at the seam.
     """
     state = as_finite_array("state", state, shape=(4,))
     drag = tuple(float(k) for k in as_finite_array("drag", drag, shape=(2,)))
@@ -276,7 +313,7 @@ def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: in
         state[:2], state[2:], goals, obstacles, max_speed=max_speed,
         clearance=clearance, vehicle_radius=vehicle_radius, start_time=start_time,
         detour_margin=detour_margin, acceleration_limit=acceleration_limit,
-        previous=previous)
+        jerk_limit=jerk_limit, previous=previous, start_acceleration=start_acceleration)
     return simulate_tracking(trajectory, state, start_time=start_time,
                              horizon_steps=horizon_steps, dt=dt,
                              model=_double_integrator(drag), gains=gains,

@@ -1,31 +1,50 @@
 """Obstacle-free minimum-acceleration trajectories (Sec. IV-B, V-B; the paper's [15]).
 
 At every check t_s the vehicle replans from its measured position ``y_p(t_s)`` and
-velocity to the remaining goals, in order. ``plan_trajectory`` does it in three
-steps, each of which keeps a guarantee that the tests check on a fine grid:
+velocity (and, at a seam, the acceleration it is commanding) to the remaining
+goals, in order. ``plan_trajectory`` does it in three steps, each of which keeps a
+guarantee that the tests check on a fine grid:
 
 1. **Route.** The polyline start -> goal_1 -> ... -> goal_m. A leg that passes
    closer to a disc than ``R_j + detour_margin / 2``, with the required distance
-   ``R_j = radius_j + vehicle_radius + clearance``, is replaced by the shortest path through a small visibility graph
-   whose nodes are the leg's ends and the vertices of an octagon circumscribing
-   each disc grown by ``detour_margin`` (the graph's edges keep at least
-   ``R_j + detour_margin / 2`` from every disc, less only next to an end point that
-   is itself closer). No path in that graph raises ``NoFeasibleTrajectoryError``.
-2. **Minimum-acceleration spline.** Through the route's points, with the measured
-   velocity at the start and zero velocity at the final goal, the cubic spline with
-   continuous position, velocity and acceleration: for fixed knot times it is the
-   unique minimizer of ``int |p''|^2 dt`` among C1 curves through the points with
-   those end velocities (the clamped cubic spline; ``tests/test_planning.py`` checks
-   it against the same problem solved as a ``MathematicalProgram`` QP).
-3. **Time scaling and clearance repair.** Knot times are stretched or shrunk per
-   segment until a certified speed bound (below) is at most ``v_max`` and the
-   acceleration at most ``acceleration_limit`` on every segment; a segment whose certified distance to a disc is below ``R_j`` gets its
-   route leg split at the midpoint, which pulls the spline toward the (clear)
-   polyline, and steps 2-3 repeat. With ``previous`` (the plan in force) the
-   remaining route and knot times of that plan are the starting point, so a
-   replan continues it.
+   ``R_j = radius_j + vehicle_radius + clearance``, is replaced by the shortest
+   path through a small visibility graph whose nodes are the leg's ends and the
+   vertices of an octagon circumscribing each disc grown by ``detour_margin`` (the
+   graph's edges keep at least ``R_j + detour_margin / 2`` from every disc, less
+   only next to an end point that is itself closer). No path in that graph raises
+   ``NoFeasibleTrajectoryError``.
+2. **Minimum-acceleration spline.** A C2 cubic spline (continuous position,
+   velocity and acceleration) through the route's points, with the measured
+   velocity v_0 at the start and the final goal reached at rest *in acceleration*:
+   p' = 0 and p'' = 0 there, so the hover starts without a step in the commanded
+   acceleration. With ``start_acceleration`` a_0 it also has p''(t_s) = a_0, so a
+   plan from hover (a_0 = 0) or a replan at a seam (a_0 = the input being
+   commanded) starts without a step either. Each end acceleration condition gets
+   one *free knot*: a break inside the first (last) route segment, at
+   ``_RAMP_FRACTION`` (``1 - _RAMP_FRACTION``) of it, whose position is left free
+   (the classical construction of a cubic spline with given end velocities and
+   accelerations). For fixed knot times the spline is unique, and it is the
+   minimum-acceleration curve in this sense: through the route points and the
+   free knots' points it is the unique minimizer of ``int |p''|^2 dt`` over all
+   curves with square-integrable p'' and those end velocities (Holladay's theorem:
+   its optimality conditions are exactly C2 continuity at every knot), and the
+   free knots' positions are the only ones that meet the end accelerations.
+   Without a class restriction the problem with end accelerations has no
+   minimizer (``p''(t_s)`` is not a continuous functional of ``int |p''|^2``:
+   ever steeper acceleration ramps approach the clamped spline's cost, with
+   unbounded jerk); and over C1 piecewise cubics the optimum has acceleration
+   steps, which is what the end conditions are there to avoid.
+   ``tests/test_planning.py`` checks both as ``MathematicalProgram`` QPs.
+3. **Time scaling and clearance repair.** Route segment durations are stretched
+   or shrunk until a certified speed bound (below) is at most ``v_max``, the
+   acceleration at most ``acceleration_limit`` and the jerk at most ``jerk_limit``
+   on every segment (the free knots keep their fractions); a segment whose
+   certified distance to a disc is below ``R_j`` gets its route leg split at the
+   midpoint, which pulls the spline toward the (clear) polyline, and steps 2-3
+   repeat. With ``previous`` (the plan in force) the remaining route, knot times
+   and free knots of that plan are the starting point, so a replan continues it.
 
-Certificates (all three hold at every instant, not only on the grid). Each cubic
+Certificates (all hold at every instant, not only on the grid). Each cubic
 segment is cut into ``_PIECES`` pieces of length ``h``:
 
 - speed: on a piece the velocity is a quadratic Bezier curve with control points
@@ -37,14 +56,25 @@ segment is cut into ``_PIECES`` pieces of length ``h``:
   smallest certified ``distance - R_j`` over all discs.
 - acceleration: ``p''`` is linear on each cubic segment, so ``max_acceleration`` is
   the exact maximum of ``|p''|`` (at the knots).
+- jerk: ``p'''`` is constant on each cubic segment; ``max_jerk`` is its exact
+  maximum. The ZOH inputs of the online simulation are step averages of p'', so
+  consecutive inputs differ by at most ``max_jerk * dt`` (plus the PD term's
+  share of the discretization error).
 
-After the final goal the trajectory holds the final goal at zero velocity (hover):
-the Drake ``PiecewisePolynomial`` ends with a constant segment, so evaluating it at
-any time after ``end_time`` gives the final goal. If the measured speed ``|v_0|``
-already exceeds ``v_max`` (a perturbed measurement), the time scaling aims for
-``1.02 |v_0|`` instead (a trajectory that starts at ``v_0`` cannot do better at
-``t_s``, and one that turns at once briefly speeds up); ``max_speed`` is then the
-certified bound, between ``|v_0|`` and ``1.02 |v_0|``.
+After the final goal the trajectory holds the final goal at zero velocity and
+acceleration (hover): the Drake ``PiecewisePolynomial`` ends with a constant
+segment, so evaluating it at any time after ``end_time`` gives the final goal, and
+p'' is continuous (zero) at ``end_time``.
+
+Limits at the start. A start faster than ``v_max`` (a perturbed measurement)
+cannot slow down at once, and one that turns at once, or whose start
+acceleration pushes it on, briefly speeds up: the first route segment's speed
+cap is then ``max(v_max, 1.02 |v_0|)`` (with no start acceleration, a start at or
+below ``v_max`` keeps ``v_max``); likewise a start acceleration above
+``acceleration_limit`` caps the first segment at ``1.02 |a_0|``. The jerk limit
+is soft: a plan that cannot keep it (a start close to an obstacle and moving
+toward it has to turn sharply; the clearance comes first) is retried with 4x and
+16x the limit, then without one; ``max_jerk`` reports what the plan has.
 """
 
 from __future__ import annotations
@@ -64,17 +94,29 @@ _PIECES = 24
 HOVER_DURATION = 1.0
 #: Default ``acceleration_limit``, m/s^2: about 12 degrees of tilt for a quadrotor.
 DEFAULT_ACCELERATION_LIMIT = 2.0
+#: Default ``jerk_limit``, m/s^3: the cascade's smooth lag error is about
+#: (2 zeta / omega_n) |p'''| = 0.1 s * |p'''| (analysis/results/cascade_error.md).
+DEFAULT_JERK_LIMIT = 2.0
 #: Default ``detour_margin``: the octagon around a disc is grown by this much, m.
 DEFAULT_DETOUR_MARGIN = 0.05
 #: Route points closer than this (m) are merged: a spline knot needs a positive length.
 _MERGE_DISTANCE = 1e-9
 #: Shortest segment duration, s.
 _MIN_DURATION = 1e-3
+#: Longest segment duration, s (a timing that keeps stretching stops there).
+_MAX_DURATION = 1e3
 #: Time scaling aims for speed bounds in [_LOW, 1] * v_max on every segment.
 _LOW, _AIM = 0.85, 0.97
+#: Factors by which the start ramp is shortened when no timing works with it.
+_RAMP_SHORTENING = (1.0, 0.4, 0.16, 0.064)
+#: A continued plan is stretched just below its limits.
+_STRETCH_AIM = 0.998
 _MAX_TIMING_ITERATIONS = 60
 _MAX_REPAIRS = 12
 _MAX_KNOTS = 200
+#: Where the free knots sit: at this fraction of the first route segment (the ramp
+#: from the start acceleration) and 1 - this of the last (the ramp down to 0).
+_RAMP_FRACTION = 0.25
 
 
 class NoFeasibleTrajectoryError(RuntimeError):
@@ -85,7 +127,7 @@ class NoFeasibleTrajectoryError(RuntimeError):
 @dataclass(frozen=True, eq=False)
 class PlannedTrajectory:
     """A minimum-acceleration trajectory p_tau(t) from the measured state through
-    the goals, with certified speed, acceleration and clearance bounds.
+    the goals, with certified speed, acceleration, jerk and clearance bounds.
 
     Args:
         trajectory: Drake ``PiecewisePolynomial`` of the 2-D position (cubic
@@ -94,12 +136,17 @@ class PlannedTrajectory:
         goals: (m, 2) the goals, in order.
         goal_times: (m,) the time p_tau passes each goal.
         goal_knots: (m,) the knot index of each goal.
-        knot_times: (K+1,) the cubic segments' breaks (start_time ... end_time).
-        knot_positions: (K+1, 2) the route points: start, detour points, goals.
+        knot_times: (K+1,) the cubic segments' breaks (start_time ... end_time):
+            the route points' times and the free knots'.
+        knot_positions: (K+1, 2) p_tau at the knots: the route points (start,
+            detour points, goals) and, at the free knots, the spline's position.
         knot_velocities: (K+1, 2) p_tau' at the knots (v_0 first, 0 last).
+        free_knots: (K+1,) True at the free knots (one inside the last route
+            segment, and one inside the first with a start acceleration).
         coefficients: (K, 4, 2) ``p(t) = sum_i c_i (t - t_k)^i`` on segment k.
         max_speed: a bound on |p_tau'| over all time (>= the true maximum).
         max_acceleration: the maximum of |p_tau''| over all time.
+        max_jerk: the maximum of |p_tau'''| over all time.
         speed_limit: the requested v_max.
         obstacles: (n, 3) discs [x, y, radius].
         required_distances: (n,) R_j = radius_j + vehicle_radius + clearance
@@ -115,9 +162,11 @@ class PlannedTrajectory:
     knot_times: np.ndarray
     knot_positions: np.ndarray
     knot_velocities: np.ndarray
+    free_knots: np.ndarray
     coefficients: np.ndarray
     max_speed: float
     max_acceleration: float
+    max_jerk: float
     speed_limit: float
     obstacles: np.ndarray
     required_distances: np.ndarray
@@ -135,6 +184,16 @@ class PlannedTrajectory:
     @property
     def final_goal(self) -> np.ndarray:
         return self.goals[-1]
+
+    @property
+    def start_acceleration(self) -> np.ndarray:
+        """p_tau''(t_s)."""
+        return 2.0 * self.coefficients[0, 2]
+
+    @property
+    def route_points(self) -> np.ndarray:
+        """(R, 2) the route points (the knots that are not free)."""
+        return self.knot_positions[~self.free_knots]
 
     def evaluate(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position, velocity and acceleration at ``times``, each (len(times), 2).
@@ -198,7 +257,8 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
                     start_time: float = 0.0,
                     detour_margin: float = DEFAULT_DETOUR_MARGIN,
                     acceleration_limit: float = DEFAULT_ACCELERATION_LIMIT,
-                    previous=None) -> PlannedTrajectory:
+                    jerk_limit: float = DEFAULT_JERK_LIMIT, previous=None,
+                    start_acceleration=None) -> PlannedTrajectory:
     """Plans an obstacle-free minimum-acceleration trajectory (Sec. V-B).
 
     See the module docstring for the method and its guarantees.
@@ -217,14 +277,27 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
             until ``max_acceleration`` is at most this. The paper states no limit;
             without one a short segment that starts at the measured velocity could
             be shrunk to an arbitrarily fast turn.
+        jerk_limit: > 0, m/s^3, or None (no limit): the time scaling also
+            stretches segments until ``max_jerk`` is at most this. Soft: see the
+            module docstring. The cascade's smooth tracking lag is about
+            (2 zeta / omega_n) |p'''| = 0.1 s * |p'''|, and consecutive ZOH inputs
+            differ by about |p'''| dt.
         previous: the plan in force (a ``PlannedTrajectory`` or ``OpenLoopPlan``),
             or None. When its remaining route still fits (same obstacles, the goals
             are its last goals, every leg from the new start is clear), the new
-            plan keeps that route and its knot times as the starting point of the
-            time scaling, which then only stretches. A replan from a state on the
-            old plan then reproduces its remainder (the old spline restricted to
-            [t_s, end] is the clamped spline of the new problem with those times),
-            and from a nearby state it continues it smoothly.
+            plan keeps that route, its knot times and its free knots as the
+            starting point of the time scaling, which then only stretches. A
+            replan from a state on the old plan (with ``start_acceleration`` its
+            p'' there) then reproduces its remainder: the old spline restricted to
+            [t_s, end] is the unique spline of the new problem with those knots.
+            From a nearby state it continues it smoothly; a next route point that
+            is not a goal and that the start would need more than half the jerk
+            limit to reach at its old time is dropped when the leg past it is
+            clear. If the stretch-only timing fails, the plan is made afresh.
+        start_acceleration: None (p''(t_s) is free, as in a clamped spline) or
+            (2,) a_0, m/s^2: p''(t_s) = a_0. From hover pass (0, 0); at a replan
+            seam pass the input being commanded just before t_s (see
+            ``online_simulation.seam_acceleration``), so the command has no step.
 
     Raises:
         ValueError: a bad argument, the start inside an obstacle (closer than
@@ -236,6 +309,8 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     """
     start = as_finite_array("start_position", start_position, shape=(2,))
     velocity = as_finite_array("start_velocity", start_velocity, shape=(2,))
+    acceleration = None if start_acceleration is None else as_finite_array(
+        "start_acceleration", start_acceleration, shape=(2,))
     goals = as_finite_array("goals", goals)
     if goals.ndim == 1 and goals.shape == (2,):
         goals = goals[None, :]
@@ -249,6 +324,7 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     start_time = float(as_finite_array("start_time", start_time, shape=()))
     detour_margin = as_positive("detour_margin", detour_margin)
     acceleration_limit = as_positive("acceleration_limit", acceleration_limit)
+    jerk_limit = np.inf if jerk_limit is None else as_positive("jerk_limit", jerk_limit)
     discs = as_obstacles(obstacles)
     body = discs[:, 2] + vehicle_radius
     _check_outside("start_position", start[None, :], discs, body, "radius + vehicle_radius")
@@ -262,36 +338,95 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     _check_outside("goals", goals, discs, required,
                    "radius + vehicle_radius + clearance")
 
-    continued = _continued_route(previous, start, start_time, goals, discs, required,
-                                 detour_margin)
-    if continued is None:
-        points, goal_index = _route(start, velocity, goals, discs, required,
-                                    detour_margin)
-        durations = None
-    else:
-        points, goal_index, durations = continued
+    # A start faster than v_max cannot slow down at once, and a start that turns or
+    # whose acceleration pushes it on briefly speeds up: the first route segment's
+    # speed cap gets 2 % of slack above |v_0| (it is v_max for a start at rest or,
+    # without a start acceleration, at or below v_max). Likewise a start
+    # acceleration above acceleration_limit caps the first segment at 1.02 |a_0|.
     measured_speed = float(np.linalg.norm(velocity))
-    # A start faster than v_max: its speed cannot drop at once, and a turning start
-    # briefly speeds up, so the cap gets 2 % of slack above |v_0|.
-    speed_cap = speed_limit if measured_speed <= speed_limit else 1.02 * measured_speed
+    first_speed_cap = speed_limit
+    if measured_speed > speed_limit or acceleration is not None:
+        first_speed_cap = max(speed_limit, 1.02 * measured_speed)
+    start_norm = 0.0 if acceleration is None else float(np.linalg.norm(acceleration))
+    first_acceleration_cap = (acceleration_limit if start_norm <= acceleration_limit
+                              else 1.02 * start_norm)
+    # The jerk limit is soft: clearance and the speed limit come first. When no plan
+    # keeps it (a start close to an obstacle and moving toward it has to turn
+    # sharply), it is raised 4x at a time, then dropped.
+    jerk_limits = [jerk_limit] if not np.isfinite(jerk_limit) else [
+        jerk_limit, 4.0 * jerk_limit, 16.0 * jerk_limit, np.inf]
+    for attempt in jerk_limits:
+        caps = (speed_limit, first_speed_cap, acceleration_limit, first_acceleration_cap,
+                attempt)
+        continued = _continued_route(previous, start, velocity, acceleration, start_time,
+                                     goals, discs, required, detour_margin, attempt)
+        if continued is not None:
+            points, goal_index, durations, kept = continued
+            try:
+                return _plan_route(points, goal_index, durations, kept, velocity,
+                                   acceleration, caps, start_time, goals, discs, required,
+                                   shrink=False)
+            except NoFeasibleTrajectoryError:
+                pass  # The stretch-only timing of the old route failed: plan afresh.
+        points, goal_index = _route(start, velocity, goals, discs, required, detour_margin)
+        try:
+            return _plan_route(points, goal_index, None, (None, None), velocity,
+                               acceleration, caps, start_time, goals, discs, required,
+                               shrink=True)
+        except _ClearanceNotKept as failure:
+            error = failure
+            certified, repair, knots = failure.args
+            message = (
+                f"could not keep the clearance R = radius + {vehicle_radius:g} + "
+                f"{clearance:g} m from every obstacle (certified margin {certified:.3g} m "
+                f"after {repair} repairs, {knots} knots; a start close to an obstacle "
+                f"and moving toward it may have no room to turn at acceleration_limit "
+                f"{acceleration_limit:g} m/s^2); obstacles {discs.tolist()}")
+        except NoFeasibleTrajectoryError as failure:
+            error, message = failure, str(failure)
+    raise NoFeasibleTrajectoryError(message) from error
+
+
+class _ClearanceNotKept(NoFeasibleTrajectoryError):
+    """Raised by _plan_route with (certified margin, repairs, knots)."""
+
+
+def _plan_route(points, goal_index, durations, kept, velocity, acceleration, caps,
+                start_time, goals, discs, required, shrink):
+    """Time scaling and clearance repair of one route (steps 2-3 of the module
+    docstring); the assembled ``PlannedTrajectory``."""
+    speed_limit, first_speed_cap, acceleration_limit, first_acceleration_cap, jerk_limit = caps
+    free = _free_fractions(len(points) - 1, acceleration is not None, kept)
     for repair in range(_MAX_REPAIRS + 1):
-        durations, spline = _time_scaled_spline(points, velocity, speed_cap,
-                                                acceleration_limit, durations,
-                                                shrink=continued is None)
+        count = len(points) - 1
+        speed_caps = np.full(count, speed_limit)
+        speed_caps[0] = first_speed_cap
+        acceleration_caps = np.full(count, acceleration_limit)
+        acceleration_caps[0] = first_acceleration_cap
+        for ramp in _RAMP_SHORTENING if free[0] is not None else (1.0,):
+            # A start acceleration against the way to go adds speed over the whole
+            # ramp, however the segment is timed: shorten the ramp when that fails.
+            attempt = (None if free[0] is None else ramp * free[0], free[1])
+            try:
+                timed = _time_scaled_spline(points, velocity, acceleration, attempt,
+                                            speed_caps, acceleration_caps, jerk_limit,
+                                            durations, shrink=shrink)
+                break
+            except NoFeasibleTrajectoryError:
+                if ramp == _RAMP_SHORTENING[-1] or free[0] is None:
+                    raise
+        (durations, spline), free = timed, attempt
         certified = _certified_distance(spline, discs, required)
-        violating = np.any(certified < 0.0, axis=1)
+        violating = np.logical_or.reduceat(np.any(certified < 0.0, axis=1),
+                                           spline.route_index[:-1])
         if not np.any(violating):
             return _assemble(spline, certified, start_time, goals, goal_index,
                              speed_limit, discs, required)
         if repair == _MAX_REPAIRS or len(points) + np.count_nonzero(violating) > _MAX_KNOTS:
             break
-        points, goal_index, durations = _split_legs(points, goal_index, durations, violating)
-    raise NoFeasibleTrajectoryError(
-        f"could not keep the clearance R = radius + {vehicle_radius:g} + {clearance:g} m "
-        f"from every obstacle (certified margin {certified.min():.3g} m after "
-        f"{repair} repairs, {len(points)} knots; a start close to an obstacle and "
-        f"moving toward it may have no room to turn at acceleration_limit "
-        f"{acceleration_limit:g} m/s^2); obstacles {discs.tolist()}")
+        points, goal_index, durations, free = _split_legs(points, goal_index, durations,
+                                                          free, violating)
+    raise _ClearanceNotKept(float(certified.min()), repair, len(points))
 
 
 def remaining_goals(goals, plan, time: float, measured_position,
@@ -336,9 +471,27 @@ def remaining_goals(goals, plan, time: float, measured_position,
     return goals[retired:].copy()
 
 
-def _continued_route(previous, start, start_time, goals, discs, required, margin):
-    """(points, goal_index, durations) continuing ``previous`` from the new start at
-    ``start_time``, or None when it does not fit (see ``plan_trajectory``)."""
+def _absorbing_jerk(previous, start, velocity, acceleration, start_time, duration):
+    """A bound on the jerk a cubic needs to absorb the start's deviation from the
+    ``previous`` plan (position dp, velocity dv, acceleration da) within
+    ``duration``: ``6 (|dp| / T^3 + |dv| / T^2 + |da| / (2 T))``."""
+    position, old_velocity, old_acceleration = (v[0] for v in previous.evaluate([start_time]))
+    deviation = [np.linalg.norm(start - position), np.linalg.norm(velocity - old_velocity),
+                 0.0 if acceleration is None else np.linalg.norm(
+                     acceleration - old_acceleration)]
+    return 6.0 * (deviation[0] / duration**3 + deviation[1] / duration**2
+                  + 0.5 * deviation[2] / duration)
+
+
+def _continued_route(previous, start, velocity, acceleration, start_time, goals, discs,
+                     required, margin, jerk_limit):
+    """(points, goal_index, durations, kept) continuing ``previous`` from the new
+    start at ``start_time``, or None when it does not fit (see ``plan_trajectory``).
+
+    ``kept`` holds the fractions of the previous plan's free knots after
+    ``start_time`` in the new first and last route segments (None where there is
+    none), so that the new spline can have the same knots as the old one.
+    """
     if previous is not None and not isinstance(previous, PlannedTrajectory):
         previous = getattr(previous, "trajectory", None)
         if not isinstance(previous, PlannedTrajectory):
@@ -350,12 +503,13 @@ def _continued_route(previous, start, start_time, goals, discs, required, margin
             or not np.array_equal(previous.obstacles, discs)
             or not np.array_equal(previous.required_distances, required)):
         return None
-    times = previous.knot_times
+    route = np.flatnonzero(~previous.free_knots)
+    times = previous.knot_times[route]
     first = int(np.searchsorted(times, start_time, side="right"))
-    goal_knots = previous.goal_knots[len(old_goals) - count:]
+    goal_knots = np.searchsorted(route, previous.goal_knots[len(old_goals) - count:])
     if first >= len(times) or goal_knots[0] < first:
         return None
-    points = np.vstack([start, previous.knot_positions[first:]])
+    points = np.vstack([start, previous.knot_positions[route[first:]]])
     durations = np.diff(np.concatenate([[start_time], times[first:]]))
     goal_index = goal_knots - first + 1
     if durations[0] < _MIN_DURATION or np.linalg.norm(points[1] - start) <= _MERGE_DISTANCE:
@@ -365,13 +519,38 @@ def _continued_route(previous, start, start_time, goals, discs, required, margin
         points = np.delete(points, 1, axis=0)
         durations = np.concatenate([[durations[0] + durations[1]], durations[2:]])
         goal_index = np.maximum(goal_index - 1, 0)
-    if len(discs):
-        spare = _spare(points, discs, required)
-        clear = _segment_distances(points[:-1], points[1:], discs[:, :2]) >= _edge_thresholds(
-            spare[:-1], spare[1:], required, margin)
-        if not np.all(clear):
-            return None
-    return points, goal_index, np.maximum(durations, _MIN_DURATION)
+    if len(points) > 2 and not np.any(goal_index == 1) and _absorbing_jerk(
+            previous, start, velocity, acceleration, start_time, durations[0]) > (
+            0.5 * jerk_limit):
+        # Passing the next route point, which is not a goal (a detour or repair
+        # point), at its old time would take more than half the jerk limit just to
+        # absorb the start's deviation from the old plan: drop it if the leg past it
+        # is clear.
+        if _legs_clear(points[[0, 2]], discs, required, margin):
+            points = np.delete(points, 1, axis=0)
+            durations = np.concatenate([[durations[0] + durations[1]], durations[2:]])
+            goal_index = goal_index - 1
+    if not _legs_clear(points, discs, required, margin):
+        return None
+    durations = np.maximum(durations, _MIN_DURATION)
+    route_times = start_time + np.concatenate([[0.0], np.cumsum(durations)])
+    free_times = previous.knot_times[previous.free_knots]
+    kept = [None, None]
+    for which, time, segment in ((0, free_times[0], 0),
+                                 (1, free_times[-1], len(durations) - 1)):
+        inside = min(time - route_times[segment], route_times[segment + 1] - time)
+        if inside >= _MIN_DURATION and (which == 1 or len(free_times) == 2):
+            kept[which] = float((time - route_times[segment]) / durations[segment])
+    return points, goal_index, durations, tuple(kept)
+
+
+def _legs_clear(points, discs, required, margin):
+    """Whether every leg of the polyline keeps the route graph's edge distances."""
+    if len(discs) == 0:
+        return True
+    spare = _spare(points, discs, required)
+    return bool(np.all(_segment_distances(points[:-1], points[1:], discs[:, :2])
+                       >= _edge_thresholds(spare[:-1], spare[1:], required, margin)))
 
 
 def _check_outside(name, points, discs, required, meaning):
@@ -509,39 +688,131 @@ def _detour(p, q, discs, required, margin):
 
 @dataclass(frozen=True)
 class _Spline:
-    points: np.ndarray        # (K+1, 2)
-    durations: np.ndarray     # (K,)
+    points: np.ndarray        # (R, 2) route points
+    durations: np.ndarray     # (R-1,) route segment durations
+    free: tuple               # (start_fraction or None, end_fraction), see _knot_layout
+    breaks: np.ndarray        # (K+1,) knot times from 0: route points and free knots
+    free_knots: np.ndarray    # (K+1,) True at the free knots
+    route_index: np.ndarray   # (R,) knot index of each route point
+    positions: np.ndarray     # (K+1, 2)
     velocities: np.ndarray    # (K+1, 2)
     coefficients: np.ndarray  # (K, 4, 2)
-    samples: np.ndarray       # (K, S+1, 2) positions on the certificate grid
     speed_bounds: np.ndarray  # (K,)
     acceleration_bounds: np.ndarray  # (K,)
+    jerk_bounds: np.ndarray   # (K,) |p'''| (constant on each cubic)
+
+    def per_route_segment(self, values):
+        """The maximum of per-knot-segment ``values`` over each route segment."""
+        return np.maximum.reduceat(values, self.route_index[:-1])
 
 
-def _clamped_spline(points, durations, start_velocity):
-    """Knot velocities of the C2 cubic spline with v(0) = v_0 and v(end) = 0.
+def _knot_layout(points, durations, free):
+    """Knot times (from 0), positions (free ones 0), and the free-knot mask.
 
-    Continuity of p'' at interior knot i gives
-    ``V_{i-1}/T_{i-1} + 2 V_i (1/T_{i-1} + 1/T_i) + V_{i+1}/T_i
-    = 3 (D_{i-1}/T_{i-1}^2 + D_i/T_i^2)`` with D the chord of each segment.
+    ``free = (start_fraction, end_fraction)``: a free knot at that fraction of the
+    first route segment (none if ``start_fraction`` is None) and of the last one.
     """
+    start_fraction, end_fraction = free
+    route_times = np.empty(len(points))
+    route_times[0] = 0.0
+    np.cumsum(durations, out=route_times[1:])
+    end = route_times[-2] + end_fraction * durations[-1]
+    zero = np.zeros((1, 2))
+    if start_fraction is None:
+        breaks = np.concatenate([route_times[:-1], [end], route_times[-1:]])
+        positions = np.concatenate([points[:-1], zero, points[-1:]])
+    else:
+        breaks = np.concatenate([[0.0, start_fraction * durations[0]], route_times[1:-1],
+                                 [end], route_times[-1:]])
+        positions = np.concatenate([points[:1], zero, points[1:-1], zero, points[-1:]])
+    return breaks, positions, _free_mask(len(breaks), start_fraction is not None)
+
+
+@lru_cache(maxsize=256)
+def _free_mask(knots, start_constrained):
+    mask = np.zeros(knots, dtype=bool)
+    mask[-2] = True
+    if start_constrained:
+        mask[1] = True
+    mask.setflags(write=False)
+    return mask
+
+
+@lru_cache(maxsize=256)
+def _route_index(knots, start_constrained):
+    index = np.flatnonzero(~_free_mask(knots, start_constrained))
+    index.setflags(write=False)
+    return index
+
+
+@lru_cache(maxsize=256)
+def _spline_system(count, start_constrained):
+    """Index arrays of the linear system of ``_spline_knots`` for ``count`` knot
+    segments: (rows, columns) of the entries, in the order ``_spline_knots`` lists
+    their values, and the unknown and known columns. Columns 0..count are V_0..V_K,
+    count+1.. are P_0..P_K."""
+    knot = np.arange(1, count)
+    row = knot - 1
+    p = count + 1
+    rows = [row] * 6
+    columns = [knot - 1, knot, knot + 1, p + knot - 1, p + knot, p + knot + 1]
+    r = count - 1
+    if start_constrained:
+        rows.append(np.full(4, r))
+        columns.append(np.array([0, 1, p, p + 1]))
+        r += 1
+    rows.append(np.full(4, r))
+    columns.append(np.array([count - 1, count, p + count - 1, p + count]))
+    free = np.flatnonzero(_free_mask(count + 1, start_constrained))
+    unknown = np.concatenate([np.arange(1, count), p + free])
+    known = np.setdiff1d(np.arange(2 * p), unknown)
+    result = (np.concatenate(rows), np.concatenate(columns), unknown, known, r + 1)
+    for value in result[:4]:
+        value.setflags(write=False)
+    return result
+
+
+def _spline_knots(breaks, positions, free_knots, start_velocity, start_acceleration):
+    """Knot velocities and free-knot positions of the C2 cubic spline (eqs. below).
+
+    Unknowns: the velocities V_1 .. V_{K-1} and the positions of the free knots; the
+    route points' positions, V_0 = v_0 and V_K = 0 are given. Equations: continuity
+    of p'' at every interior knot i,
+    ``V_{i-1}/T_{i-1} + 2 V_i (1/T_{i-1} + 1/T_i) + V_{i+1}/T_i
+    = 3 (D_{i-1}/T_{i-1}^2 + D_i/T_i^2)`` with D the chord of each knot segment,
+    plus p''(end) = 0 and, when given, p''(start) = a_0. One free knot per end
+    acceleration condition makes the system square; it is nonsingular (the spline
+    is the unique minimizer of a strictly convex problem, see the module docstring).
+    """
+    durations = np.diff(breaks)
     count = len(durations)
+    constrained = start_acceleration is not None
+    rows, columns, unknown, known, equations = _spline_system(count, constrained)
+    inverse = 1.0 / durations
+    inverse2 = 3.0 * inverse**2
+    values = [inverse[:-1], 2.0 * (inverse[:-1] + inverse[1:]), inverse[1:],
+              inverse2[:-1], inverse2[1:] - inverse2[:-1], -inverse2[1:]]
+    rhs = np.zeros((equations, 2))
+    if constrained:
+        # p''(0) = 6 D_0/T_0^2 - (4 V_0 + 2 V_1)/T_0 = a_0, halved and negated.
+        values.append([2.0 * inverse[0], inverse[0], inverse2[0], -inverse2[0]])
+        rhs[count - 1] = -0.5 * start_acceleration
+    # p''(end) = -6 D/T^2 + (2 V_{K-1} + 4 V_K)/T = 0, halved.
+    values.append([inverse[-1], 2.0 * inverse[-1], inverse2[-1], -inverse2[-1]])
+    matrix = np.zeros((equations, 2 * count + 2))
+    matrix[rows, columns] = np.concatenate(values)
+    # Relative to the start (the equations are translation invariant), so that a
+    # route that does not move gives exact zeros.
+    origin = positions[0]
+    given = np.concatenate([start_velocity[None, :], np.zeros((count, 2)),
+                            positions - origin])[known]
+    solution = np.linalg.solve(matrix[:, unknown], rhs - matrix[:, known] @ given)
     velocities = np.zeros((count + 1, 2))
     velocities[0] = start_velocity
-    if count == 1:
-        return velocities
-    chords = np.diff(points, axis=0)
-    inverse = 1.0 / durations
-    rhs = 3.0 * (chords[:-1] * inverse[:-1, None] ** 2 + chords[1:] * inverse[1:, None] ** 2)
-    rhs[0] -= inverse[0] * start_velocity
-    interior = count - 1
-    matrix = np.zeros((interior, interior))
-    index = np.arange(interior)
-    matrix[index, index] = 2.0 * (inverse[:-1] + inverse[1:])
-    matrix[index[:-1], index[1:]] = inverse[1:-1]
-    matrix[index[1:], index[:-1]] = inverse[1:-1]
-    velocities[1:-1] = np.linalg.solve(matrix, rhs)
-    return velocities
+    velocities[1:-1] = solution[:count - 1]
+    positions = positions.copy()
+    positions[free_knots] = origin + solution[count - 1:]
+    return positions, velocities
 
 
 def _hermite_coefficients(points, velocities, durations):
@@ -556,14 +827,18 @@ def _hermite_coefficients(points, velocities, durations):
 _UNIT_GRID = np.linspace(0.0, 1.0, _PIECES + 1)
 
 
-def _make_spline(points, durations, start_velocity):
-    velocities = _clamped_spline(points, durations, start_velocity)
-    coefficients = _hermite_coefficients(points, velocities, durations)
-    tau = durations[:, None] * _UNIT_GRID[None, :]
-    # Position, velocity, acceleration (K, S+1, 2) on the certificate grid.
-    position, velocity, acceleration = _polynomial_values(
-        coefficients[:, None], tau[:, :, None])
-    h = (durations / _PIECES)[:, None, None]
+def _make_spline(points, durations, free, start_velocity, start_acceleration):
+    breaks, positions, free_knots = _knot_layout(points, durations, free)
+    positions, velocities = _spline_knots(breaks, positions, free_knots, start_velocity,
+                                          start_acceleration)
+    knot_durations = np.diff(breaks)
+    coefficients = _hermite_coefficients(positions, velocities, knot_durations)
+    # Velocity and acceleration (K, S+1, 2) on the certificate grid.
+    tau = (knot_durations[:, None] * _UNIT_GRID[None, :])[:, :, None]
+    c1, c2, c3 = (coefficients[:, None, i] for i in (1, 2, 3))
+    acceleration = 2.0 * c2 + 6.0 * tau * c3
+    velocity = c1 + tau * (2.0 * c2 + 3.0 * tau * c3)
+    h = (knot_durations / _PIECES)[:, None, None]
     # Quadratic Bezier control points of v on each piece (convex-hull bound).
     middle = velocity[:, :-1] + 0.5 * h * acceleration[:, :-1]
     speed_bounds = np.sqrt(np.maximum(
@@ -571,57 +846,96 @@ def _make_spline(points, durations, start_velocity):
         np.einsum("ksc,ksc->ks", middle, middle).max(axis=1)))
     ends = acceleration[:, [0, -1]]
     acceleration_bounds = np.sqrt(np.einsum("kec,kec->ke", ends, ends).max(axis=1))
-    return _Spline(points, durations, velocities, coefficients, position,
-                   speed_bounds, acceleration_bounds)
+    # The jerk 6 c_3 is constant on each cubic.
+    jerk_bounds = 6.0 * np.sqrt(np.einsum("kc,kc->k", coefficients[:, 3], coefficients[:, 3]))
+    return _Spline(points, durations, free, breaks, free_knots,
+                   _route_index(len(breaks), free[0] is not None), positions, velocities,
+                   coefficients, speed_bounds, acceleration_bounds, jerk_bounds)
 
 
-def _time_scaled_spline(points, start_velocity, speed_cap, acceleration_limit,
-                        durations=None, shrink=True):
-    """Stretches (and, with ``shrink``, shrinks) each segment until its certified
-    speed is <= speed_cap and its acceleration <= acceleration_limit, and, when
-    shrinking, one of them is near its limit (>= _LOW of it, in time-scale terms:
-    speed scales as 1/T and acceleration as 1/T^2)."""
+def _time_scaled_spline(points, start_velocity, start_acceleration, free, speed_cap,
+                        acceleration_cap, jerk_cap, durations=None, shrink=True):
+    """Stretches (and, with ``shrink``, shrinks) each route segment until its
+    certified speed is <= speed_cap, its acceleration <= acceleration_cap and its
+    jerk <= jerk_cap, and, when shrinking, one of them is near its limit (>= _LOW of
+    it, in time-scale terms: speed scales as 1/T, acceleration as 1/T^2 and jerk as
+    1/T^3). The free knots keep their fractions of their route segments.
+    """
     if durations is None:
         lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
         durations = np.maximum(lengths / (0.8 * speed_cap), _MIN_DURATION)
     best = None
     for iteration in range(_MAX_TIMING_ITERATIONS):
-        spline = _make_spline(points, durations, start_velocity)
-        ratio = np.maximum(spline.speed_bounds / speed_cap,
-                           np.sqrt(spline.acceleration_bounds / acceleration_limit))
-        feasible = bool(np.all(ratio <= 1.0))
+        spline = _make_spline(points, durations, free, start_velocity, start_acceleration)
+        ratio = np.maximum.reduce([
+            spline.per_route_segment(spline.speed_bounds) / speed_cap,
+            np.sqrt(spline.per_route_segment(spline.acceleration_bounds) / acceleration_cap),
+            np.cbrt(spline.per_route_segment(spline.jerk_bounds) / jerk_cap)])
+        over = ratio > 1.0
+        feasible = not np.any(over)
         if feasible:
             best = spline
-        adjust = (ratio > 1.0) | ((ratio < _LOW) & shrink
-                                  & (iteration < _MAX_TIMING_ITERATIONS // 2))
+        adjust = over | ((ratio < _LOW) & shrink & (iteration < _MAX_TIMING_ITERATIONS // 2))
         if feasible and not np.any(adjust):
             break
-        factor = np.where(adjust, np.clip(ratio / _AIM, 0.5, 3.0), 1.0)
-        durations = np.maximum(durations * factor, _MIN_DURATION)
+        # Shrinking aims into [_LOW, 1]; stretch-only (a continued plan) stretches
+        # just past the limit, so a small excess costs a small delay.
+        factor = np.where(adjust, np.clip(ratio / (_AIM if shrink else _STRETCH_AIM),
+                                          0.5, 3.0), 1.0)
+        durations = np.clip(durations * factor, _MIN_DURATION, _MAX_DURATION)
     if best is None:
         raise NoFeasibleTrajectoryError(
-            f"time scaling did not bring the speed bound under {speed_cap:g} m/s and "
-            f"the acceleration under {acceleration_limit:g} m/s^2 (last bounds "
-            f"{spline.speed_bounds.max():.4g} m/s, {spline.acceleration_bounds.max():.4g} "
-            f"m/s^2)")
+            f"time scaling did not bring the speed bound under {speed_cap.max():g} m/s, "
+            f"the acceleration under {acceleration_cap.max():g} m/s^2 and the jerk under "
+            f"{jerk_cap:g} m/s^3 (last bounds {spline.speed_bounds.max():.4g} m/s, "
+            f"{spline.acceleration_bounds.max():.4g} m/s^2, "
+            f"{spline.jerk_bounds.max():.4g} m/s^3)")
     return best.durations, best
 
 
 def _certified_distance(spline, discs, required):
-    """(K, n) certified min over each segment of |p(t) - c_j| - R_j."""
-    count = len(spline.durations)
+    """(K, n) certified min over each knot segment of |p(t) - c_j| - R_j."""
+    count = len(spline.coefficients)
     if len(discs) == 0:
         return np.zeros((count, 0))
-    a = spline.samples[:, :-1].reshape(-1, 2)
-    b = spline.samples[:, 1:].reshape(-1, 2)
+    h = np.diff(spline.breaks) / _PIECES
+    # Positions (K, S+1, 2) on the certificate grid.
+    samples = _polynomial_values(
+        spline.coefficients[:, None], (h[:, None] * np.arange(_PIECES + 1))[:, :, None])[0]
+    a = samples[:, :-1].reshape(-1, 2)
+    b = samples[:, 1:].reshape(-1, 2)
     distance = _segment_distances(a, b, discs[:, :2]).reshape(count, _PIECES, -1)
-    h = spline.durations / _PIECES
     interpolation_error = spline.acceleration_bounds * h**2 / 8.0
     return distance.min(axis=1) - interpolation_error[:, None] - required[None, :]
 
 
-def _split_legs(points, goal_index, durations, violating):
-    """Inserts the midpoint of every violating segment's chord."""
+def _free_fractions(segments, start_constrained, kept=(None, None)):
+    """(start_fraction, end_fraction) of the free knots (see ``_knot_layout``).
+
+    ``kept`` are the fractions of the previous plan's free knots in the new first
+    and last route segments (warm start, None where there is none): they stay, so
+    that the old plan's remainder is a spline of the new problem, except an end one
+    that leaves less than 2 _RAMP_FRACTION of a single remaining segment before it
+    (the final cubic, at rest in acceleration, then has no room to take up the
+    start's deviation). Otherwise the free knots go to _RAMP_FRACTION of the first
+    and 1 - _RAMP_FRACTION of the last route segment.
+    """
+    end = kept[1]
+    if end is None or (segments == 1 and start_constrained and kept[0] is None
+                       and end < 2.0 * _RAMP_FRACTION):
+        end = 1.0 - _RAMP_FRACTION
+    start = None
+    if start_constrained:
+        if kept[0] is not None:
+            start = kept[0]
+        else:
+            start = min(_RAMP_FRACTION, 0.5 * end) if segments == 1 else _RAMP_FRACTION
+    return start, end
+
+
+def _split_legs(points, goal_index, durations, free, violating):
+    """Inserts the midpoint of every violating route segment's chord; a free knot in
+    a split segment goes back to its default place in the new first or last one."""
     new_points = [points[0]]
     new_durations = []
     mapping = np.zeros(len(points), dtype=int)
@@ -633,21 +947,29 @@ def _split_legs(points, goal_index, durations, violating):
             new_durations.append(durations[k])
         new_points.append(points[k + 1])
         mapping[k + 1] = len(new_points) - 1
-    return np.array(new_points), mapping[goal_index], np.array(new_durations)
+    start, end = free
+    if start is not None and violating[0]:
+        start = _RAMP_FRACTION
+    if violating[-1]:
+        end = 1.0 - _RAMP_FRACTION
+    return (np.array(new_points), mapping[goal_index], np.array(new_durations),
+            (start, end))
 
 
 def _assemble(spline, certified, start_time, goals, goal_index, speed_limit, discs,
               required):
-    knot_times = start_time + np.concatenate([[0.0], np.cumsum(spline.durations)])
+    knot_times = start_time + spline.breaks
     breaks = np.append(knot_times, knot_times[-1] + HOVER_DURATION)
-    samples = np.vstack([spline.points, spline.points[-1]]).T
+    samples = np.vstack([spline.positions, spline.positions[-1]]).T
     samples_dot = np.vstack([spline.velocities, np.zeros(2)]).T
     trajectory = PiecewisePolynomial.CubicHermite(breaks, samples, samples_dot)
     margin = float(certified.min()) if certified.size else float("inf")
-    arrays = dict(goals=goals.copy(), goal_times=knot_times[goal_index],
-                  goal_knots=np.asarray(goal_index, dtype=int),
-                  knot_times=knot_times, knot_positions=spline.points.copy(),
+    goal_knots = spline.route_index[goal_index]
+    arrays = dict(goals=goals.copy(), goal_times=knot_times[goal_knots],
+                  goal_knots=np.asarray(goal_knots, dtype=int),
+                  knot_times=knot_times, knot_positions=spline.positions.copy(),
                   knot_velocities=spline.velocities.copy(),
+                  free_knots=spline.free_knots.copy(),
                   coefficients=spline.coefficients.copy(),
                   obstacles=discs.copy(), required_distances=required.copy())
     for value in arrays.values():
@@ -655,4 +977,5 @@ def _assemble(spline, certified, start_time, goals, goal_index, speed_limit, dis
     return PlannedTrajectory(
         trajectory=trajectory, max_speed=float(spline.speed_bounds.max()),
         max_acceleration=float(spline.acceleration_bounds.max()),
+        max_jerk=float(spline.jerk_bounds.max()),
         speed_limit=speed_limit, clearance_margin=margin, **arrays)

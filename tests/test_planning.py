@@ -7,8 +7,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 
 from drake_reach.planning import (
-    NoFeasibleTrajectoryError, PlannedTrajectory, as_obstacles, plan_trajectory,
-    remaining_goals)
+    DEFAULT_ACCELERATION_LIMIT, DEFAULT_JERK_LIMIT, NoFeasibleTrajectoryError,
+    PlannedTrajectory, as_obstacles, plan_trajectory, remaining_goals)
 
 # The paper's square (Sec. VI) with the square scenario's vehicle radius and
 # clearance, and the experiment (Sec. VII) with a 0.2 m disc on the straight line.
@@ -47,24 +47,60 @@ def experiment():
     return plan(EXPERIMENT)
 
 
-@pytest.mark.parametrize("name", ["square", "experiment"])
+# How the mission plans: from hover, at rest in acceleration (a_0 = 0).
+@pytest.fixture(scope="module")
+def square_from_hover():
+    return plan(SQUARE, start_acceleration=(0.0, 0.0))
+
+
+@pytest.fixture(scope="module")
+def experiment_from_hover():
+    return plan(EXPERIMENT, start_acceleration=(0.0, 0.0))
+
+
+ALL_PLANS = ["square", "experiment", "square_from_hover", "experiment_from_hover"]
+
+
+def case_of(name):
+    return SQUARE if name.startswith("square") else EXPERIMENT
+
+
+@pytest.mark.parametrize("name", ALL_PLANS)
 def test_position_velocity_acceleration_continuous_at_knots(name, request):
     trajectory = request.getfixturevalue(name)
     drake = trajectory.trajectory
     velocity, acceleration = drake.derivative(1), drake.derivative(2)
+    # Every knot is C2, the free knots and the last one (where the hover starts at
+    # zero acceleration) included.
     for t in trajectory.knot_times[1:]:
         before, after = t - 1e-9, t + 1e-9
         assert np.linalg.norm(drake.value(after) - drake.value(before)) < 1e-8
         assert np.linalg.norm(velocity.value(after) - velocity.value(before)) < 1e-8
-    # Interior knots are C2 (the clamped spline); the last knot is where the hover's
-    # zero acceleration begins.
-    for t in trajectory.knot_times[1:-1]:
-        jump = acceleration.value(t + 1e-9) - acceleration.value(t - 1e-9)
+        jump = acceleration.value(after) - acceleration.value(before)
         assert np.linalg.norm(jump) < 1e-6
+    # The end is at rest in acceleration too: the hover starts without a step.
+    _, end_velocity, end_acceleration = trajectory.evaluate([trajectory.end_time - 1e-12])
+    assert np.linalg.norm(end_velocity) < 1e-9 and np.linalg.norm(end_acceleration) < 1e-9
+    end = trajectory.coefficients[-1]
+    duration = trajectory.knot_times[-1] - trajectory.knot_times[-2]
+    np.testing.assert_allclose(2.0 * end[2] + 6.0 * end[3] * duration, 0.0, atol=1e-9)
+    assert np.count_nonzero(trajectory.free_knots) == (2 if name.endswith("hover") else 1)
+    assert trajectory.free_knots[-2] and not trajectory.free_knots[-1]
 
 
-@pytest.mark.parametrize("name", ["square", "experiment"])
-def test_speed_and_acceleration_bounds_on_a_fine_grid(name, request):
+@pytest.mark.parametrize("name", ["square_from_hover", "experiment_from_hover"])
+def test_from_hover_starts_at_zero_acceleration(name, request):
+    trajectory = request.getfixturevalue(name)
+    np.testing.assert_allclose(trajectory.start_acceleration, 0.0, atol=1e-12)
+    _, _, acceleration = trajectory.evaluate([trajectory.start_time])
+    assert np.linalg.norm(acceleration) < 1e-12
+    # The free-start-acceleration plan does not (the take-off step it replaces).
+    legacy = request.getfixturevalue(name.replace("_from_hover", ""))
+    assert np.linalg.norm(legacy.start_acceleration) > 0.2
+
+
+@pytest.mark.parametrize("name", ALL_PLANS)
+def test_speed_acceleration_and_jerk_bounds_on_a_fine_grid(name, request):
     trajectory = request.getfixturevalue(name)
     times = fine_grid(trajectory)
     _, velocity, acceleration = trajectory.evaluate(times)
@@ -77,26 +113,38 @@ def test_speed_and_acceleration_bounds_on_a_fine_grid(name, request):
     assert np.linalg.norm(acceleration, axis=1).max() <= trajectory.max_acceleration + 1e-12
     knot_acceleration = np.linalg.norm(trajectory.coefficients[:, 2] * 2.0, axis=1)
     assert knot_acceleration.max() <= trajectory.max_acceleration + 1e-12
+    assert trajectory.max_acceleration <= DEFAULT_ACCELERATION_LIMIT
+    # The jerk is constant per segment: max_jerk is exact (the 1 ms differences of
+    # p'' reach it to rounding) and within the default limit.
+    jerk = np.linalg.norm(np.diff(acceleration, axis=0), axis=1) / 1e-3
+    assert jerk.max() <= trajectory.max_jerk * (1 + 1e-6)
+    assert jerk.max() >= trajectory.max_jerk * (1 - 1e-6)
+    assert trajectory.max_jerk <= DEFAULT_JERK_LIMIT
 
 
-@pytest.mark.parametrize("name", ["square", "experiment"])
+@pytest.mark.parametrize("name", ALL_PLANS)
 def test_goals_hit_in_order_then_hover(name, request):
     trajectory = request.getfixturevalue(name)
-    case = SQUARE if name == "square" else EXPERIMENT
+    case = case_of(name)
     assert np.all(np.diff(trajectory.goal_times) > 0)
     drake = trajectory.trajectory
     for goal, t in zip(case["goals"], trajectory.goal_times):
         np.testing.assert_allclose(drake.value(t).ravel(), goal, atol=1e-12)
+    np.testing.assert_array_equal(trajectory.knot_positions[trajectory.goal_knots],
+                                  case["goals"])
+    assert not np.any(trajectory.free_knots[trajectory.goal_knots])
     assert trajectory.end_time == trajectory.goal_times[-1]
     for t in (trajectory.end_time, trajectory.end_time + 0.3, trajectory.end_time + 100.0):
         np.testing.assert_allclose(drake.value(t).ravel(), case["goals"][-1], atol=1e-12)
         np.testing.assert_allclose(drake.EvalDerivative(t, 1).ravel(), 0.0, atol=1e-12)
-        position, velocity, _ = trajectory.evaluate([t])
+        np.testing.assert_allclose(drake.EvalDerivative(t, 2).ravel(), 0.0, atol=1e-12)
+        position, velocity, acceleration = trajectory.evaluate([t])
         np.testing.assert_allclose(position[0], case["goals"][-1], atol=1e-12)
         np.testing.assert_allclose(velocity[0], 0.0, atol=1e-12)
+        np.testing.assert_allclose(acceleration[0], 0.0, atol=1e-12)
 
 
-@pytest.mark.parametrize("name", ["square", "experiment"])
+@pytest.mark.parametrize("name", ALL_PLANS)
 def test_clearance_on_a_fine_grid(name, request):
     trajectory = request.getfixturevalue(name)
     positions = trajectory.trajectory.vector_values(fine_grid(trajectory)).T
@@ -139,16 +187,16 @@ def test_starts_from_measured_position_and_velocity():
                                velocity, atol=1e-14)
 
 
-def test_drake_trajectory_and_fast_evaluation_agree(square):
-    times = np.linspace(square.start_time - 1.0, square.end_time + 2.0, 4001)
-    position, velocity, acceleration = square.evaluate(times)
-    drake = square.trajectory
+def test_drake_trajectory_and_fast_evaluation_agree(square_from_hover):
+    trajectory = square_from_hover
+    times = np.linspace(trajectory.start_time - 1.0, trajectory.end_time + 2.0, 4001)
+    position, velocity, acceleration = trajectory.evaluate(times)
+    drake = trajectory.trajectory
     np.testing.assert_allclose(position, drake.vector_values(times).T, atol=1e-13)
     np.testing.assert_allclose(velocity, drake.derivative(1).vector_values(times).T,
                                atol=1e-13)
-    inside = times < square.end_time
-    np.testing.assert_allclose(acceleration[inside],
-                               drake.derivative(2).vector_values(times[inside]).T,
+    # The hover's zero acceleration continues the spline's: they agree everywhere.
+    np.testing.assert_allclose(acceleration, drake.derivative(2).vector_values(times).T,
                                atol=1e-12)
 
 
@@ -165,36 +213,125 @@ def test_plugs_into_trajectory_source(experiment):
                                atol=1e-13)
 
 
+def _dot(a, b):
+    # Written out because a, b may hold symbolic variables.
+    return a[0] * b[0] + a[1] * b[1]
+
+
 def _integral_squared_acceleration(chord, v0, v1, duration):
-    # int_0^T |p''|^2 for the cubic Hermite segment (closed form); the dot products
-    # are written out because v0, v1 may hold symbolic variables.
-    def dot(a, b):
-        return a[0] * b[0] + a[1] * b[1]
-    return (4.0 / duration * (dot(v0, v0) + dot(v0, v1) + dot(v1, v1))
-            - 12.0 / duration**2 * (dot(v0, chord) + dot(v1, chord))
-            + 12.0 / duration**3 * dot(chord, chord))
+    # int_0^T |p''|^2 for the cubic Hermite segment (closed form).
+    return (4.0 / duration * (_dot(v0, v0) + _dot(v0, v1) + _dot(v1, v1))
+            - 12.0 / duration**2 * (_dot(v0, chord) + _dot(v1, chord))
+            + 12.0 / duration**3 * _dot(chord, chord))
 
 
-@pytest.mark.parametrize("name", ["square", "experiment"])
-def test_spline_is_the_minimum_acceleration_qp_solution(name, request):
-    # For the planner's knots and times, minimize int |p''|^2 over the interior knot
-    # velocities as a MathematicalProgram QP; its optimum is the planner's spline.
-    trajectory = request.getfixturevalue(name)
-    points, times = trajectory.knot_positions, trajectory.knot_times
-    durations = np.diff(times)
+def _hermite_accelerations(chord, v0, v1, duration):
+    # p'' at both ends of the cubic Hermite segment.
+    start = [6.0 * chord[i] / duration**2 - (4.0 * v0[i] + 2.0 * v1[i]) / duration
+             for i in range(2)]
+    end = [-6.0 * chord[i] / duration**2 + (2.0 * v0[i] + 4.0 * v1[i]) / duration
+           for i in range(2)]
+    return start, end
+
+
+def _acceleration_qp(trajectory, free_positions, continuous_at):
+    """Minimizes int |p''|^2 over C1 piecewise cubics with the planner's knot times,
+    v_0 and v = 0 at the end: the interior knot velocities are variables, and with
+    ``free_positions`` so are the free knots' positions, under p''(start) =
+    p_tau''(t_s) (hover plans), p''(end) = 0 and p'' continuous at the knot indices
+    ``continuous_at``. Returns (cost, velocities, positions, largest p'' jump)."""
+    points, durations = trajectory.knot_positions, np.diff(trajectory.knot_times)
     program = MathematicalProgram()
     interior = program.NewContinuousVariables(len(points) - 2, 2, "V")
     velocities = ([trajectory.knot_velocities[0]] + [interior[i] for i in range(len(interior))]
                   + [np.zeros(2)])
+    positions = list(points)
+    if free_positions:
+        free = program.NewContinuousVariables(np.count_nonzero(trajectory.free_knots), 2, "Q")
+        for variable, k in zip(free, np.flatnonzero(trajectory.free_knots)):
+            positions[k] = variable
     cost = 0
+    ends = []
     for k, duration in enumerate(durations):
-        cost = cost + _integral_squared_acceleration(
-            points[k + 1] - points[k], velocities[k], velocities[k + 1], duration)
+        chord = [positions[k + 1][i] - positions[k][i] for i in range(2)]
+        cost = cost + _integral_squared_acceleration(chord, velocities[k], velocities[k + 1],
+                                                     duration)
+        ends.append(_hermite_accelerations(chord, velocities[k], velocities[k + 1], duration))
     program.AddQuadraticCost(cost)
+    if free_positions:
+        for i in range(2):
+            if trajectory.free_knots[1]:
+                program.AddLinearEqualityConstraint(
+                    ends[0][0][i], trajectory.start_acceleration[i])
+            program.AddLinearEqualityConstraint(ends[-1][1][i], 0.0)
+            for k in continuous_at:
+                program.AddLinearEqualityConstraint(ends[k - 1][1][i] - ends[k][0][i], 0.0)
     result = Solve(program)
     assert result.is_success()
-    np.testing.assert_allclose(result.GetSolution(interior), trajectory.knot_velocities[1:-1],
-                               atol=1e-6)
+    solved_velocities = np.vstack([velocities[0], result.GetSolution(interior), np.zeros(2)])
+    solved_positions = points.copy()
+    if free_positions:
+        solved_positions[trajectory.free_knots] = result.GetSolution(free)
+    coefficients = np.stack([
+        np.array(_hermite_accelerations(solved_positions[k + 1] - solved_positions[k],
+                                        solved_velocities[k], solved_velocities[k + 1], d))
+        for k, d in enumerate(durations)])  # (K, 2 ends, 2)
+    jumps = np.linalg.norm(coefficients[1:, 0] - coefficients[:-1, 1], axis=1)
+    return result.get_optimal_cost(), solved_velocities, solved_positions, jumps.max()
+
+
+def _cost(trajectory):
+    points, durations = trajectory.knot_positions, np.diff(trajectory.knot_times)
+    velocities = trajectory.knot_velocities
+    return sum(_integral_squared_acceleration(points[k + 1] - points[k], velocities[k],
+                                              velocities[k + 1], d)
+               for k, d in enumerate(durations))
+
+
+@pytest.mark.parametrize("name", ALL_PLANS)
+def test_spline_is_the_minimum_acceleration_qp_solution(name, request):
+    # Through the planner's knots (route points and free knots' points alike) and
+    # times, minimize int |p''|^2 over the interior knot velocities as a
+    # MathematicalProgram QP: its optimum is the planner's spline (Holladay: the
+    # optimality condition is C2 continuity, which the QP does not impose).
+    trajectory = request.getfixturevalue(name)
+    cost, velocities, _, jump = _acceleration_qp(trajectory, free_positions=False,
+                                                 continuous_at=())
+    np.testing.assert_allclose(velocities, trajectory.knot_velocities, atol=1e-6)
+    assert cost == pytest.approx(_cost(trajectory), rel=1e-9)
+    assert jump < 1e-6
+
+
+@pytest.mark.parametrize("name", ["square_from_hover", "experiment_from_hover"])
+def test_free_knots_are_the_only_ones_meeting_the_end_accelerations(name, request):
+    # With the free knots' positions as variables too, the end accelerations
+    # p''(t_s) = a_0 and p''(end) = 0 as constraints and p'' continuous at every
+    # knot, the QP's feasible set is one curve: the planner's.
+    trajectory = request.getfixturevalue(name)
+    everywhere = range(1, len(trajectory.knot_times) - 1)
+    cost, velocities, positions, jump = _acceleration_qp(
+        trajectory, free_positions=True, continuous_at=everywhere)
+    np.testing.assert_allclose(positions, trajectory.knot_positions, atol=1e-6)
+    np.testing.assert_allclose(velocities, trajectory.knot_velocities, atol=1e-6)
+    assert jump < 1e-6
+
+
+@pytest.mark.parametrize("name", ["square_from_hover", "experiment_from_hover"])
+def test_cheaper_curves_with_the_end_accelerations_have_steps(name, request):
+    # Why C2 is imposed and not only optimal: over C1 cubics with the end
+    # accelerations as constraints, the optimum is cheaper only by having p''
+    # steps - at the free knots, or (with p'' continuous there) at the route
+    # points next to them - which the end conditions are there to avoid.
+    trajectory = request.getfixturevalue(name)
+    planned = _cost(trajectory)
+    free = np.flatnonzero(trajectory.free_knots)
+    relaxed, _, _, relaxed_jump = _acceleration_qp(trajectory, free_positions=True,
+                                                   continuous_at=())
+    near, _, _, near_jump = _acceleration_qp(trajectory, free_positions=True,
+                                             continuous_at=free)
+    assert relaxed < near <= planned
+    assert planned <= 1.005 * near  # the planner's spline is within 0.5 % of it
+    assert relaxed_jump > 0.05 and near_jump > 0.005
 
 
 def test_measured_speed_above_the_limit_bounds_the_plan():
