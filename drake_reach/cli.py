@@ -4,9 +4,11 @@ list the built-in scenarios.
     drake-reach simulate SCENARIO --mode MODE [--seed N] [--json FILE] [--plot FILE]
     drake-reach graph SCENARIO --out FILE [--mode MODE] [--max-depth D]
     drake-reach scenarios
+    drake-reach table1 [--seeds S] [--out FILE] [--workers W]
 
 The commands call the same public functions a script would (``load_scenario``,
-``drake_reach.mission.simulate``, ``build_mission_diagram``, ``render_diagram``).
+``drake_reach.mission.simulate``, ``build_mission_diagram``, ``render_diagram``,
+``drake_reach.reproduction.table1``).
 Bad input (a bad scenario, mode or output path, or a ``ValueError`` from the
 library) exits with status 2 and one ``drake-reach: error: ...`` line on stderr,
 and leaves no output files: outputs are written to temporary files beside their
@@ -210,6 +212,46 @@ def _scenarios(arguments) -> int:
     return 0
 
 
+def _table1(arguments) -> int:
+    from drake_reach import reproduction
+    from drake_reach.scenario import load_scenario
+
+    scenario = load_scenario(arguments.scenario)
+    if arguments.seeds < 1:
+        raise UsageError(f"--seeds must be >= 1, got {arguments.seeds}")
+    if arguments.workers is not None and arguments.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {arguments.workers}")
+    out = Path(arguments.out) if arguments.out is not None else None
+    if out is not None:
+        _check_output("--out", out)
+    total = arguments.seeds * len(reproduction.TABLE1_MODES)
+    table = reproduction.table1(scenario, arguments.seeds, workers=arguments.workers,
+                                progress=reproduction.ProgressBar(total, "table1"))
+    command = f"drake-reach table1 --seeds {arguments.seeds}"
+    if arguments.scenario != "square":
+        command += f" --scenario {arguments.scenario}"
+    if out is not None:
+        command += f" --out {out}"
+    text = reproduction.table1_markdown(table, command=command)
+    with _StagedOutputs() as staged:
+        if out is not None:
+            staged.path_for(out).write_text(text, encoding="utf-8")
+    print(text, end="")
+    if out is not None:
+        print(f"wrote {out}")
+    return 0
+
+
+def _positive_integer(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
 def _seed(text: str) -> int:
     try:
         seed = int(text)
@@ -262,6 +304,20 @@ def build_parser() -> argparse.ArgumentParser:
         "scenarios", help="list the built-in scenarios",
         description="List the built-in scenarios with their descriptions.")
     scenarios.set_defaults(run=_scenarios)
+
+    table = commands.add_parser(
+        "table1", help="fly the paper's Table I over many seeds",
+        description=("Fly the four modes of Table I on SCENARIO (default: square) for seeds "
+                     "0..S-1 and print the table beside the paper's numbers, as Markdown."),
+        epilog=modes_text, formatter_class=argparse.RawDescriptionHelpFormatter)
+    table.add_argument("--seeds", type=_positive_integer, default=20, metavar="S",
+                       help="number of seeds, 0..S-1 (default: 20)")
+    table.add_argument("--out", metavar="FILE", help="also write the Markdown to FILE")
+    table.add_argument("--scenario", default="square", metavar="SCENARIO",
+                       help=scenario_help + " (default: square)")
+    table.add_argument("--workers", type=_positive_integer, default=None, metavar="W",
+                       help="processes to fly in (default: the local cores)")
+    table.set_defaults(run=_table1)
     return parser
 
 

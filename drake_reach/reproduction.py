@@ -1,0 +1,977 @@
+"""Reproduction of the paper's Table I and Monte Carlo evidence for Lemma 1.
+
+Data flows one way: scenario -> ``drake_reach.mission.simulate`` -> the
+``MissionResult.summary()`` of each flight -> statistics -> Markdown. The same
+functions serve ``drake-reach table1``, ``analysis/table1.py`` and
+``analysis/montecarlo.py``:
+
+- ``fly_missions(jobs, workers=..., progress=...)`` flies ``MissionJob``s, in
+  parallel over local processes (``concurrent.futures``), and returns their
+  summaries in job order;
+- ``table1(scenario, seeds)`` flies the four modes of Table I and returns a
+  ``Table1``; ``table1_markdown`` writes it beside the paper's numbers and tests
+  the shape of the paper's table (``table1_shape``);
+- ``gusty_variant(scenario, seed)`` is the random-wind scenario of one Monte Carlo
+  run; ``monte_carlo(runs)`` flies them and ``monte_carlo_markdown`` reports the
+  counts Lemma 1 says must be zero and the distributions of checks and drift.
+
+Nothing here tunes a scenario: the numbers are those of the scenario files
+(``docs/scenarios.md``) and the mission Diagram (``docs/design.md``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time as wall_clock
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_reach.scenario import Scenario, load_scenario
+
+#: Table I's rows, in the paper's order, with the paper's names.
+TABLE1_MODES = ("open-loop", "safety", "safety-liveness", "periodic")
+MODE_NAMES = {
+    "open-loop": "No checking",
+    "safety": "Safety",
+    "safety-liveness": "Safety and liveness",
+    "periodic": "Closed loop (40 Hz)",
+}
+
+#: The paper's Table I: (number of state checks, max drift in cm), one run each.
+PAPER_TABLE1 = {
+    "open-loop": (1, 32.94),
+    "safety": (8, 7.85),
+    "safety-liveness": (13, 7.23),
+    "periodic": (836, 4.87),
+}
+
+#: The modes whose tubes carry Lemma 1 (the Monte Carlo flies these).
+SELF_TRIGGERED_MODES = ("safety", "safety-liveness")
+
+#: Monte Carlo seeds start here, so that they do not repeat Table I's seeds 0..S-1.
+MONTE_CARLO_FIRST_SEED = 1000
+
+# The stream that draws a Monte Carlo run's mean wind, apart from the mission's
+# own wind/actuator/sensor streams (mission._seeds).
+_WIND_VARIANT_STREAM = 7919
+
+
+# Ellipsoid.contains's default relative tolerance.
+_INSIDE_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class MissionJob:
+    """One flight to fly: ``simulate(scenario, mode, seed)``."""
+
+    scenario: Scenario
+    mode: str
+    seed: int
+
+
+def _fly(job: MissionJob) -> dict:
+    # Runs in a worker process: returns the plain summary (small and picklable),
+    # not the MissionResult with its tubes. A failing flight is reported, not
+    # hidden, and does not stop the other flights.
+    from drake_reach.mission import simulate
+
+    try:
+        result = simulate(job.scenario, job.mode, job.seed)
+        summary = dict(result.summary())
+        summary.update(tube_margins(result))
+        summary.update(realized_input_noise(result))
+    except Exception as error:  # noqa: BLE001 - reported in the tables
+        summary = {"error": f"{type(error).__name__}: {' '.join(str(error).split())}"}
+    summary.update(scenario=job.scenario.name, mode=job.mode, seed=job.seed)
+    return summary
+
+
+def tube_margins(result) -> dict:
+    """How deep inside (or how far outside) its reach sets a flight stayed.
+
+    For every tube sample in a certified interval [t_{s+1}, next check] (the
+    samples ``MissionResult.tube_escapes`` tests), the normalized radius
+    ``rho = sqrt((x - c)^T Q^+ (x - c))`` of the true state x in its set E(c, Q):
+    ``rho <= 1`` is inside. Also for the position alone in R_p, which is what
+    t_c (eq. 4) relies on.
+
+    Returns:
+        A dict with ``worst_state_ratio`` and ``worst_position_ratio`` (max rho;
+        0 without tubes), ``state_escapes`` and ``position_escapes`` (samples with
+        rho > 1 and rho_p > 1), and
+        ``worst_state_time_after_plan`` / ``worst_state_check_time`` (when the
+        worst rho happened, in s after its tube's start, and that tube's check).
+    """
+    planar = result.states[:, [0, 1, 6, 7]]
+    times = result.times
+    worst_state = worst_position = 0.0
+    position_escapes = state_escapes = 0
+    worst_after = worst_check = None
+    for record in result.records:
+        tube = record.tube
+        if tube is None:
+            continue
+        start, end = tube.times[0], min(record.next_time, tube.times[-1])
+        mask = (times >= start - 1e-9) & (times <= end + 1e-9)
+        steps = (times[mask] - start) / tube.dt
+        on_grid = np.abs(steps - np.round(steps)) < 1e-6
+        if not np.any(on_grid):
+            continue
+        k = np.round(steps[on_grid]).astype(int)
+        k, first = np.unique(k, return_index=True)
+        states = planar[mask][on_grid][first]
+        offsets = states - tube.centers[k]
+        inverse = np.linalg.pinv(tube.shapes[k], hermitian=True)
+        state_ratio = np.sqrt(np.maximum(np.einsum("ki,kij,kj->k", offsets, inverse,
+                                                   offsets), 0.0))
+        position_inverse = np.linalg.pinv(tube.shapes[k][:, :2, :2], hermitian=True)
+        position_ratio = np.sqrt(np.maximum(np.einsum(
+            "ki,kij,kj->k", offsets[:, :2], position_inverse, offsets[:, :2]), 0.0))
+        # The test of Ellipsoid.contains (default tol), so the counts agree with
+        # MissionResult.tube_escapes.
+        position_escapes += int(np.sum(position_ratio**2 > 1.0 + _INSIDE_TOLERANCE))
+        state_escapes += int(np.sum(state_ratio**2 > 1.0 + _INSIDE_TOLERANCE))
+        worst_position = max(worst_position, float(position_ratio.max()))
+        i = int(np.argmax(state_ratio))
+        if state_ratio[i] > worst_state:
+            worst_state = float(state_ratio[i])
+            worst_after = float(tube.times[k[i]] - start)
+            worst_check = float(record.measurement_time)
+    return {"worst_state_ratio": worst_state, "worst_position_ratio": worst_position,
+            "position_escapes": position_escapes, "state_escapes": state_escapes,
+            "worst_state_time_after_plan": worst_after,
+            "worst_state_check_time": worst_check}
+
+
+def realized_input_noise(result) -> dict:
+    """The eta_u the flight really had, against the tube's bound U (eq. 3).
+
+    The tube assumes ``v' = u + eta_u + k d`` with the player's command u and
+    ``eta_u`` in E(0, U). Over each controller step [t_k, t_k + dt] the logged
+    velocity gives the mean acceleration, so ``(v(t_k + dt) - v(t_k)) / dt - u_k -
+    k d_mean`` is the step mean of eta_u (plus ``k (d(t) - d_mean)``, at most
+    drag x gust radius). A step mean outside U means eta_u left U in that step.
+
+    Returns:
+        A dict with ``input_noise_peak`` (max step-mean |eta_u|, m/s^2),
+        ``input_noise_bound`` (sqrt(lambda_max(U))), ``input_noise_over_steps``
+        (fraction of steps whose mean is outside U) and ``command_peak`` (max |u|).
+    """
+    scenario = result.scenario
+    dt = scenario.dt
+    times = result.times
+    grid = np.arange(0.0, times[-1] - dt + 1e-9, dt)
+    if len(grid) == 0:
+        return {"input_noise_peak": 0.0, "input_noise_over_steps": 0.0,
+                "input_noise_bound": 0.0, "command_peak": 0.0}
+    velocity = result.states[:, 6:8]
+    start = np.stack([np.interp(grid, times, velocity[:, i]) for i in range(2)], axis=1)
+    end = np.stack([np.interp(grid + dt, times, velocity[:, i]) for i in range(2)], axis=1)
+    # The player holds u_k on [t_k, t_k + dt): read it mid-step.
+    command = np.stack([np.interp(grid + 0.5 * dt, result.player_times,
+                                  result.player_commands[:, i]) for i in range(2)], axis=1)
+    drag_acceleration = np.asarray(scenario.uncertainty.drag) * np.asarray(
+        scenario.uncertainty.wind)
+    noise = (end - start) / dt - command - drag_acceleration
+    inverse = np.linalg.pinv(scenario.uncertainty.input, hermitian=True)
+    ratio = np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", noise, inverse, noise), 0.0))
+    return {"input_noise_peak": float(np.linalg.norm(noise, axis=1).max()),
+            "input_noise_bound": float(np.sqrt(np.linalg.eigvalsh(
+                scenario.uncertainty.input)[-1])),
+            "input_noise_over_steps": float(np.mean(ratio > 1.0)),
+            "command_peak": float(np.linalg.norm(command, axis=1).max())}
+
+
+class ProgressBar:
+    """A plain text progress bar on stderr: ``label [#####.....] 12/400 3 s``.
+
+    On a terminal it redraws one line; otherwise (a log file) it prints a line
+    every 10 % so the log stays short.
+
+    Args:
+        total: the number of steps.
+        label: the text before the bar.
+        stream: where to write (default ``sys.stderr``).
+        width: the bar's width in characters.
+    """
+
+    def __init__(self, total: int, label: str = "", *, stream=None, width: int = 30):
+        self.total = max(int(total), 1)
+        self.label = label
+        self.stream = sys.stderr if stream is None else stream
+        self.width = width
+        self._started = wall_clock.perf_counter()
+        self._interactive = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._last_decile = -1
+
+    def __call__(self, done: int, total: int | None = None) -> None:
+        total = self.total if total is None else max(int(total), 1)
+        fraction = min(done / total, 1.0)
+        filled = int(round(fraction * self.width))
+        elapsed = wall_clock.perf_counter() - self._started
+        text = (f"{self.label} [{'#' * filled}{'.' * (self.width - filled)}] "
+                f"{done}/{total} {elapsed:.0f} s")
+        if self._interactive:
+            self.stream.write("\r" + text + ("\n" if done >= total else ""))
+        else:
+            decile = int(fraction * 10)
+            if decile == self._last_decile and done < total:
+                return
+            self._last_decile = decile
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+
+def default_workers() -> int:
+    """The local cores this process may use."""
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except AttributeError:  # not Linux
+        return max(os.cpu_count() or 1, 1)
+
+
+def fly_missions(jobs, *, workers: int | None = None, progress=None) -> list[dict]:
+    """Flies ``jobs`` and returns their summaries, in job order.
+
+    Args:
+        jobs: ``MissionJob``s.
+        workers: processes to fly in (default: the local cores); 1 flies them in
+            this process.
+        progress: None, or a callable ``progress(done, total)`` called after each
+            flight (e.g. a ``ProgressBar``).
+
+    Returns:
+        One dict per job: ``MissionResult.summary()`` plus ``scenario``, ``mode``
+        and ``seed``; a flight that raised has only those and ``error``.
+    """
+    jobs = list(jobs)
+    workers = default_workers() if workers is None else workers
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    total = len(jobs)
+    results: list[dict | None] = [None] * total
+    if progress is not None:
+        progress(0, total)
+    if workers == 1 or total <= 1:
+        for index, job in enumerate(jobs):
+            results[index] = _fly(job)
+            if progress is not None:
+                progress(index + 1, total)
+        return results
+
+    import concurrent.futures
+    import multiprocessing
+
+    # "spawn": a fresh interpreter per worker, so no state of this process
+    # (pydrake's threads, caches) is forked half-way.
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, total),
+                                                mp_context=context) as executor:
+        futures = {executor.submit(_fly, job): index for index, job in enumerate(jobs)}
+        for done, future in enumerate(concurrent.futures.as_completed(futures), start=1):
+            results[futures[future]] = future.result()
+            if progress is not None:
+                progress(done, total)
+    return results
+
+
+def _seed_list(seeds) -> list[int]:
+    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
+        if seeds < 1:
+            raise ValueError(f"seeds must be >= 1, got {seeds}")
+        return list(range(int(seeds)))
+    values = [int(seed) for seed in seeds]
+    if not values or any(seed < 0 for seed in values):
+        raise ValueError(f"seeds must be a non-empty list of integers >= 0, got {seeds!r}")
+    return values
+
+
+def _as_scenario(scenario) -> Scenario:
+    return scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+
+
+# --- statistics -----------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class ModeStatistics:
+    """The flights of one mode over many seeds.
+
+    Attributes:
+        mode: the mission mode.
+        seeds: (S,) the seeds of the flights that finished.
+        checks: (S,) state checks per flight (the initial one included).
+        max_drift: (S,) max_t |p - p_tau| in m.
+        min_clearance: (S,) closest approach to an obstacle disc in m (<= 0: hit).
+        tube_escapes, tube_samples_checked: (S,) per flight.
+        liveness_violation_time: (S,) seconds with |p - p_tau| > lambda_d.
+        forced_checks: (S,) checks at which Lemma 1 could not be kept.
+        goal_reached: (S,) bool.
+        mission_time: (S,) simulated seconds.
+        compute_time: (S,) wall seconds spent in checks.
+        worst_state_ratio, worst_position_ratio: (S,) max normalized radius of the
+            true state in its reach set, and of the position in R_p (``tube_margins``;
+            > 1 is outside).
+        position_escapes: (S,) tube samples whose position left R_p.
+        input_noise_peak, input_noise_over_steps, command_peak: (S,) from
+            ``realized_input_noise``.
+        worst_state_check_time, worst_state_time_after_plan: (S,) where the worst
+            normalized radius was (NaN without tubes).
+        failures: ((seed, message), ...) flights that raised.
+    """
+
+    mode: str
+    seeds: np.ndarray
+    checks: np.ndarray
+    max_drift: np.ndarray
+    min_clearance: np.ndarray
+    tube_escapes: np.ndarray
+    tube_samples_checked: np.ndarray
+    liveness_violation_time: np.ndarray
+    forced_checks: np.ndarray
+    goal_reached: np.ndarray
+    mission_time: np.ndarray
+    compute_time: np.ndarray
+    worst_state_ratio: np.ndarray
+    worst_position_ratio: np.ndarray
+    position_escapes: np.ndarray
+    input_noise_peak: np.ndarray
+    input_noise_over_steps: np.ndarray
+    command_peak: np.ndarray
+    worst_state_check_time: np.ndarray
+    worst_state_time_after_plan: np.ndarray
+    failures: tuple = ()
+
+    @staticmethod
+    def from_summaries(mode: str, summaries) -> "ModeStatistics":
+        """Collects the summaries of ``mode`` (others are ignored)."""
+        mine = [s for s in summaries if s["mode"] == mode]
+        flown = [s for s in mine if "error" not in s]
+
+        def column(key, dtype=float):
+            return np.array([s[key] for s in flown], dtype=dtype)
+
+        def clearance(value):
+            # JSON-style None stands for +inf (no obstacles).
+            return math.inf if value is None else float(value)
+
+        return ModeStatistics(
+            mode=mode, seeds=column("seed", int), checks=column("checks", int),
+            max_drift=column("max_drift_m"),
+            min_clearance=np.array([clearance(s["min_clearance_m"]) for s in flown]),
+            tube_escapes=column("tube_escapes", int),
+            tube_samples_checked=column("tube_samples_checked", int),
+            liveness_violation_time=column("liveness_violations"),
+            forced_checks=column("forced_checks", int),
+            goal_reached=column("goal_reached", bool),
+            mission_time=column("mission_time_s"),
+            compute_time=column("compute_time_s"),
+            worst_state_ratio=column("worst_state_ratio"),
+            worst_position_ratio=column("worst_position_ratio"),
+            position_escapes=column("position_escapes", int),
+            input_noise_peak=column("input_noise_peak"),
+            input_noise_over_steps=column("input_noise_over_steps"),
+            command_peak=column("command_peak"),
+            worst_state_check_time=np.array([
+                np.nan if s["worst_state_check_time"] is None else s["worst_state_check_time"]
+                for s in flown], dtype=float),
+            worst_state_time_after_plan=np.array([
+                np.nan if s["worst_state_time_after_plan"] is None
+                else s["worst_state_time_after_plan"] for s in flown], dtype=float),
+            failures=tuple((s["seed"], s["error"]) for s in mine if "error" in s))
+
+    @property
+    def flights(self) -> int:
+        return len(self.seeds)
+
+    @property
+    def collisions(self) -> int:
+        """Flights that came within collision distance (min clearance <= 0)."""
+        return int(np.sum(self.min_clearance <= 0.0))
+
+    def seeds_where(self, mask) -> list[int]:
+        return [int(seed) for seed in self.seeds[np.asarray(mask, dtype=bool)]]
+
+
+@dataclass(frozen=True, eq=False)
+class Table1:
+    """Table I flown over many seeds.
+
+    Attributes:
+        scenario: the ``Scenario`` flown.
+        seeds: the seeds (the same for every mode).
+        rows: mode -> ``ModeStatistics``, in ``TABLE1_MODES`` order.
+        wall_time: wall seconds for all the flights.
+        workers: processes used.
+    """
+
+    scenario: Scenario
+    seeds: tuple
+    rows: dict
+    wall_time: float
+    workers: int
+
+
+def table1(scenario="square", seeds=20, *, modes=TABLE1_MODES, workers: int | None = None,
+           progress=None) -> Table1:
+    """Flies Table I: every mode of ``modes`` on ``scenario`` for every seed.
+
+    Args:
+        scenario: a ``Scenario`` or a name/path (default: the paper's ``square``).
+        seeds: a count S (seeds 0..S-1) or a list of seeds.
+        modes: the modes (rows) to fly.
+        workers: processes (default: the local cores).
+        progress: None or ``progress(done, total)``.
+    """
+    scenario = _as_scenario(scenario)
+    seed_list = _seed_list(seeds)
+    for mode in modes:
+        if mode not in TABLE1_MODES:
+            raise ValueError(f"modes must be among {', '.join(TABLE1_MODES)}; got {mode!r}")
+    jobs = [MissionJob(scenario, mode, seed) for mode in modes for seed in seed_list]
+    started = wall_clock.perf_counter()
+    summaries = fly_missions(jobs, workers=workers, progress=progress)
+    wall_time = wall_clock.perf_counter() - started
+    rows = {mode: ModeStatistics.from_summaries(mode, summaries) for mode in modes}
+    return Table1(scenario, tuple(seed_list), rows, wall_time,
+                  default_workers() if workers is None else workers)
+
+
+def _mean_std_worst(values, scale: float = 1.0, digits: int = 2) -> str:
+    if len(values) == 0:
+        return "n/a"
+    values = np.asarray(values, dtype=float) * scale
+    return (f"{values.mean():.{digits}f} ± {values.std():.{digits}f} "
+            f"({values.max():.{digits}f})")
+
+
+@dataclass(frozen=True)
+class ShapeClaim:
+    """One property of the paper's Table I and whether our table has it."""
+
+    claim: str
+    holds: bool
+    detail: str
+
+
+def table1_shape(table: Table1) -> list[ShapeClaim]:
+    """Tests our table for the shape of the paper's (Sec. VI):
+
+    open loop drifts most and comes within collision distance (Fig. 5(a)); safety
+    has no collision and uses <= 3 % of the periodic checks; safety-liveness
+    needs more checks than safety and never exceeds lambda_d; periodic makes about
+    mission_time x rate checks and drifts least. Claims about a missing row are
+    left out.
+    """
+    rows = table.rows
+    claims = []
+    deviation = table.scenario.schedule.deviation
+    rate = table.scenario.schedule.rate
+    flown = {mode: row for mode, row in rows.items() if row.flights}
+
+    def mean_drift_cm(mode):
+        return 100.0 * float(flown[mode].max_drift.mean())
+
+    if "open-loop" in flown and len(flown) > 1:
+        others = {mode: mean_drift_cm(mode) for mode in flown if mode != "open-loop"}
+        most = mean_drift_cm("open-loop") > max(others.values())
+        worst_others = max(float(row.max_drift.max()) for mode, row in flown.items()
+                           if mode != "open-loop")
+        per_seed = bool(np.all(flown["open-loop"].max_drift > worst_others))
+        claims.append(ShapeClaim(
+            "open loop drifts the most", most,
+            f"mean max drift {mean_drift_cm('open-loop'):.1f} cm vs "
+            + ", ".join(f"{mode} {value:.1f} cm" for mode, value in others.items())
+            + f"; every open-loop flight drifts more than the worst other flight "
+            f"({100 * worst_others:.1f} cm): {'yes' if per_seed else 'no'}"))
+    if "open-loop" in flown:
+        row = flown["open-loop"]
+        claims.append(ShapeClaim(
+            "open loop comes within collision distance of an obstacle (Fig. 5(a))",
+            row.collisions > 0,
+            f"{row.collisions} of {row.flights} flights; min clearance "
+            f"{100 * row.min_clearance.min():.1f} cm (median "
+            f"{100 * np.median(row.min_clearance):.1f} cm)"))
+    if "safety" in flown:
+        row = flown["safety"]
+        claims.append(ShapeClaim(
+            "safety has no collision", row.collisions == 0,
+            f"{row.collisions} of {row.flights} flights; min clearance "
+            f"{100 * row.min_clearance.min():.1f} cm"))
+    if "safety" in flown and "periodic" in flown:
+        ratio = float(flown["safety"].checks.mean() / flown["periodic"].checks.mean())
+        claims.append(ShapeClaim(
+            "safety uses <= 3 % of the periodic checks", ratio <= 0.03,
+            f"{flown['safety'].checks.mean():.1f} / {flown['periodic'].checks.mean():.1f}"
+            f" = {100 * ratio:.2f} % (paper: 8 / 836 = 0.96 %)"))
+    if "safety" in flown and "safety-liveness" in flown:
+        liveness, safety = flown["safety-liveness"], flown["safety"]
+        more = liveness.checks.mean() > safety.checks.mean()
+        claims.append(ShapeClaim(
+            "safety-liveness needs more checks than safety", bool(more),
+            f"mean {liveness.checks.mean():.1f} vs {safety.checks.mean():.1f}; per seed, "
+            f"more in {int(np.sum(liveness.checks > safety.checks))}, equal in "
+            f"{int(np.sum(liveness.checks == safety.checks))}, fewer in "
+            f"{int(np.sum(liveness.checks < safety.checks))} of {liveness.flights}"
+            if len(liveness.seeds) == len(safety.seeds)
+            and np.array_equal(liveness.seeds, safety.seeds)
+            else f"mean {liveness.checks.mean():.1f} vs {safety.checks.mean():.1f}"))
+    if "safety-liveness" in flown:
+        row = flown["safety-liveness"]
+        worst = float(row.max_drift.max())
+        claims.append(ShapeClaim(
+            f"safety-liveness never exceeds lambda_d = {100 * deviation:.0f} cm",
+            worst <= deviation and float(row.liveness_violation_time.max()) == 0.0,
+            f"worst max drift {100 * worst:.2f} cm; time over lambda_d "
+            f"{row.liveness_violation_time.sum():.3f} s in total"))
+    if "periodic" in flown:
+        row = flown["periodic"]
+        expected = row.mission_time * rate
+        ratio = row.checks / expected
+        claims.append(ShapeClaim(
+            f"periodic makes about mission_time x {rate:g} checks",
+            bool(np.all(np.abs(ratio - 1.0) <= 0.02)),
+            f"checks / (mission_time x {rate:g}) in [{ratio.min():.4f}, {ratio.max():.4f}];"
+            f" mission time {row.mission_time.mean():.2f} s (paper: 836 checks, about "
+            f"{836 / rate:.1f} s)"))
+        if len(flown) > 1:
+            least = mean_drift_cm("periodic") < min(
+                mean_drift_cm(mode) for mode in flown if mode != "periodic")
+            claims.append(ShapeClaim(
+                "periodic drifts the least", bool(least),
+                f"mean max drift {mean_drift_cm('periodic'):.2f} cm vs "
+                + ", ".join(f"{mode} {mean_drift_cm(mode):.2f} cm"
+                            for mode in flown if mode != "periodic")))
+    return claims
+
+
+def _scenario_values(scenario: Scenario) -> str:
+    from drake_reach.mission import CASCADE_ERROR_RADIUS, actuator_noise_shape
+    from drake_reach.online_simulation import DEFAULT_GAINS
+
+    u, s, m = scenario.uncertainty, scenario.schedule, scenario.mission
+    sensor = float(np.sqrt(np.linalg.eigvalsh(u.sensor)[-1]))
+    input_radius = float(np.sqrt(np.linalg.eigvalsh(u.input)[-1]))
+    injected = float(np.sqrt(np.linalg.eigvalsh(actuator_noise_shape(scenario))[-1]))
+    return (f"sensor noise eta_x in a ball of radius {100 * sensor:.1f} cm, cm/s "
+            f"(N_x); input noise eta_u in a ball of {input_radius:.3f} m/s^2 (U), of which "
+            f"{CASCADE_ERROR_RADIUS} m/s^2 covers the PID cascade's measured tracking "
+            f"error and {injected:.3f} m/s^2 is injected actuator noise; wind d = "
+            f"{list(map(float, u.wind))} m/s with gust shape "
+            f"{float(np.linalg.eigvalsh(u.gust)[-1]):g} I; drag k = "
+            f"{list(map(float, u.drag))} 1/s; horizon T = {s.horizon:g} s with N = "
+            f"{s.reach_sets} reach sets (dt = {scenario.dt:g} s); lambda_d = "
+            f"{s.deviation:g} m; t_r = {s.compute_time}; v_max = {m.max_speed:g} m/s; "
+            f"vehicle radius {scenario.vehicle.radius:g} m; planner clearance "
+            f"{m.clearance:g} m; PD gains (K_P, K_D) = {DEFAULT_GAINS}")
+
+
+def table1_markdown(table: Table1, *, command: str | None = None) -> str:
+    """Table I as Markdown: ours (mean ± std (worst) over the seeds) beside the
+    paper's, the shape claims, why the numbers differ, and every flight."""
+    scenario = table.scenario
+    seeds = table.seeds
+    if len(seeds) > 2 and list(seeds) == list(range(seeds[0], seeds[-1] + 1)):
+        seed_text = f"{seeds[0]}-{seeds[-1]}"
+    else:
+        seed_text = ", ".join(map(str, seeds))
+    lines = [f"# Table I: state checks and maximum drift on `{scenario.name}`", ""]
+    if command:
+        lines += [f"Regenerate: `{command}`", ""]
+    lines += [
+        f"{len(seeds)} seed{'s' if len(seeds) != 1 else ''} ({seed_text}) per mode; each seed draws fresh sensor and "
+        f"actuator noise (the `{scenario.name}` wind is the constant d). Ours: mean ± std "
+        f"(worst) over the seeds; the paper flew one run per mode. {sum(r.flights for r in table.rows.values())} "
+        f"flights in {table.wall_time:.0f} s wall time on {table.workers} process(es).", "",
+        "| mode | checks (paper) | checks, ours | max drift cm (paper) | max drift cm, ours "
+        "| collisions | tube escapes / samples | time over lambda_d (s) | forced checks "
+        "| goal reached | mission time (s) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for mode, row in table.rows.items():
+        paper_checks, paper_drift = PAPER_TABLE1[mode]
+        if not row.flights:
+            lines.append(f"| {MODE_NAMES[mode]} | {paper_checks} | failed | {paper_drift:.2f} "
+                         f"| failed | | | | | | |")
+            continue
+        lines.append(
+            f"| {MODE_NAMES[mode]} | {paper_checks} | {_mean_std_worst(row.checks, digits=1)} "
+            f"| {paper_drift:.2f} | {_mean_std_worst(row.max_drift, 100.0)} "
+            f"| {row.collisions} / {row.flights} "
+            f"| {int(row.tube_escapes.sum())} / {int(row.tube_samples_checked.sum())} "
+            f"| {row.liveness_violation_time.sum():.2f} | {int(row.forced_checks.sum())} "
+            f"| {int(row.goal_reached.sum())} / {row.flights} "
+            f"| {_mean_std_worst(row.mission_time)} |")
+    lines += [
+        "",
+        "Columns: *checks* counts every state check, the initial one included; *max drift* "
+        "is max_t |p(t) - p_tau(t)| against the plan in force; a *collision* is a flight "
+        "whose position came within obstacle radius + vehicle radius of an obstacle "
+        f"(min clearance <= 0; the vehicle radius is {scenario.vehicle.radius:g} m); *tube "
+        "escapes* count true states outside their reach set at the tube's samples inside "
+        "the certified interval [t_{s+1}, next check] (open loop and closed loop compute "
+        "no tube after the first plan, so they have none to escape).", "",
+        "## The shape of the paper's table", "",
+    ]
+    for claim in table1_shape(table):
+        lines.append(f"- {'reproduced' if claim.holds else '**not reproduced**'}: "
+                     f"{claim.claim}: {claim.detail}.")
+    lines += ["", *_table1_notes(table), ""]
+    failures = [(mode, seed, message) for mode, row in table.rows.items()
+                for seed, message in row.failures]
+    lines += ["## Every flight", "",
+              "| seed | " + " | ".join(f"{MODE_NAMES[m]}: checks, drift cm, clearance cm"
+                                       for m in table.rows) + " |",
+              "|---:|" + "---:|" * len(table.rows)]
+    for seed in seeds:
+        cells = []
+        for row in table.rows.values():
+            where = np.nonzero(row.seeds == seed)[0]
+            if not len(where):
+                cells.append("failed")
+                continue
+            i = int(where[0])
+            flags = []
+            if row.min_clearance[i] <= 0:
+                flags.append("collision")
+            if row.tube_escapes[i]:
+                flags.append(f"{row.tube_escapes[i]} escapes")
+            if row.forced_checks[i]:
+                flags.append(f"{row.forced_checks[i]} forced")
+            if not row.goal_reached[i]:
+                flags.append("goal not reached")
+            cells.append(f"{row.checks[i]}, {100 * row.max_drift[i]:.1f}, "
+                         f"{100 * row.min_clearance[i]:.1f}"
+                         + (f" ({'; '.join(flags)})" if flags else ""))
+        lines.append(f"| {seed} | " + " | ".join(cells) + " |")
+    if failures:
+        lines += ["", "## Flights that raised", ""]
+        lines += [f"- {mode}, seed {seed}: {message}" for mode, seed, message in failures]
+    return "\n".join(lines) + "\n"
+
+
+def _table1_notes(table: Table1) -> list[str]:
+    scenario = table.scenario
+    rows = table.rows
+    notes = ["## Why our numbers differ from the paper's", "",
+             "The paper prints d, v_max, lambda_g, lambda_d and the obstacles, but no noise "
+             "bounds, no controller gains, no horizon T, no drag and no trajectory timing. "
+             "Ours are the scenario's (docs/scenarios.md) and the Diagram's "
+             f"(docs/design.md): {_scenario_values(scenario)}. With other noise bounds every "
+             "drift and check count changes; the noise was not tuned to approach the "
+             "paper's numbers.", ""]
+    if "periodic" in rows and rows["periodic"].flights:
+        row = rows["periodic"]
+        fewer = "fewer" if row.checks.mean() < 836 else "more"
+        notes.append(
+            f"- Closed loop: checks are the mission time times {scenario.schedule.rate:g} Hz. "
+            f"Our planned square takes {row.mission_time.mean():.1f} s (the planner flies "
+            f"at up to v_max = {scenario.mission.max_speed:g} m/s with a minimum-acceleration "
+            f"time scaling), the paper's about {836 / scenario.schedule.rate:.1f} s "
+            f"(836 / 40), so we make {fewer} checks; the paper gives no timing for its "
+            "trajectory. Its drift is the PD loop's tracking error at 40 Hz under the noise.")
+    if "open-loop" in rows and rows["open-loop"].flights:
+        row = rows["open-loop"]
+        notes.append(
+            f"- No checking: the drift is the integral of the unknown wind and of eta_u "
+            f"(cascade error plus injected noise) over the whole {row.mission_time.mean():.1f} s "
+            f"mission, so it scales with the noise bounds the paper does not print "
+            f"(ours {100 * row.max_drift.mean():.1f} cm, the paper's 32.94 cm). The paper's "
+            "point vehicle 'collides' with point obstacles; we count a collision when the "
+            f"vehicle's {scenario.vehicle.radius:g} m disc touches an obstacle, which "
+            f"{row.collisions} of {row.flights} open-loop flights did.")
+    if "safety" in rows and rows["safety"].flights:
+        row = rows["safety"]
+        notes.append(
+            f"- Safety: t_(s+1) = min(t_c, T) bounds only the collision risk, so between "
+            f"checks the vehicle drifts as in open loop for up to T = "
+            f"{scenario.schedule.horizon:g} s. Its drift is set by T and the noise "
+            f"(ours {100 * row.max_drift.mean():.1f} cm vs the paper's 7.85 cm): a shorter "
+            "horizon or smaller noise gives less. Its mission time includes the checks "
+            "that confirm the final goal (Algorithm 1, line 6).")
+    if "safety-liveness" in rows and rows["safety-liveness"].flights:
+        row = rows["safety-liveness"]
+        worst = float(row.max_drift.max())
+        kept = worst <= scenario.schedule.deviation
+        notes.append(
+            f"- Safety and liveness: eq. 6 checks before the worst case of the tube leaves "
+            f"lambda_d = {scenario.schedule.deviation:g} m, so the actual drift "
+            + (f"stays below lambda_d (worst {100 * worst:.1f} cm)" if kept else
+               f"should stay below lambda_d but reached {100 * worst:.1f} cm")
+            + "; the number of checks is set by how fast the tube grows, i.e. by the "
+            "noise bounds and T.")
+    for mode, row in rows.items():
+        if row.flights and np.any(row.tube_samples_checked > 0):
+            notes.append(
+                f"- Realized input noise, {mode}: the step mean of eta_u peaked at "
+                f"{np.median(row.input_noise_peak):.3f} m/s^2 (median over flights; max "
+                f"{row.input_noise_peak.max():.3f}) against the tube's bound "
+                f"{float(np.sqrt(np.linalg.eigvalsh(scenario.uncertainty.input)[-1])):.3f} "
+                f"m/s^2, outside it in {100 * np.median(row.input_noise_over_steps):.1f} % of "
+                f"the steps (median); worst rho of a true state in its reach set "
+                f"{row.worst_state_ratio.max():.3f} (> 1 is outside). See "
+                "analysis/results/montecarlo.md.")
+    escapes = {mode: row.seeds_where(row.tube_escapes > 0) for mode, row in rows.items()
+               if row.flights}
+    if any(escapes.values()):
+        notes.append(
+            "- **Tube escapes (Lemma 1 violated at the samples):** "
+            + "; ".join(f"{mode}: seeds {seeds}" for mode, seeds in escapes.items() if seeds)
+            + ". A true state left the reach set that the schedule relied on; the "
+            "realized eta_u above shows why (Lemma 1 assumes eta_u in E(0, U)).")
+    collided = {mode: row.seeds_where(row.min_clearance <= 0) for mode, row in rows.items()
+                if row.flights and mode != "open-loop"}
+    if any(collided.values()):
+        notes.append("- **Collisions in a checked mode:** "
+                     + "; ".join(f"{mode}: seeds {seeds}"
+                                 for mode, seeds in collided.items() if seeds) + ".")
+    return notes
+
+
+# --- Monte Carlo ------------------------------------------------------------------
+
+
+def _wind_radius(uncertainty) -> float:
+    return math.sqrt(float(uncertainty.wind_bound_shape()[0, 0]))
+
+
+def gusty_variant(scenario, seed: int) -> Scenario:
+    """The scenario of one Monte Carlo run: a random wind inside the declared bound.
+
+    The tube assumes the wind stays in the zero-centred ball of radius
+    ``r = |d| + sqrt(lambda_max(gust))`` of ``scenario`` (``wind_bound_shape``). The
+    variant draws a mean wind d' uniformly in that disc (direction and magnitude)
+    and gives it the gust bound ``(r - |d'|)^2 I``, so its own ball
+    ``|d'| + (r - |d'|)`` is the declared one: every wind the ``WindSource`` can
+    blow stays inside the bound the tube covers, and the tube is the same. The gust
+    samples themselves come from the mission's seeded wind stream.
+
+    Args:
+        scenario: a ``Scenario`` or a name/path.
+        seed: draws d' (a stream apart from the mission's noise streams).
+    """
+    scenario = _as_scenario(scenario)
+    radius = _wind_radius(scenario.uncertainty)
+    rng = np.random.default_rng([_WIND_VARIANT_STREAM, int(seed)])
+    angle = rng.uniform(0.0, 2.0 * math.pi)
+    magnitude = radius * math.sqrt(rng.random())  # uniform in the disc
+    mean = magnitude * np.array([math.cos(angle), math.sin(angle)])
+    gust = max(radius - float(np.linalg.norm(mean)), 0.0)
+    # Rounding in |d'| + sqrt(eig(gust^2 I)) may land an ulp or two off r. Above r
+    # would leave the bound; below r would be a new tube configuration (a new
+    # SDP). Search a few ulps of |d'| and of the gust radius for r exactly, else
+    # keep the closest below.
+    target = float(scenario.wind_bound_shape()[0, 0])
+
+    def ulps(value):
+        values = [value]
+        for direction in (0.0, math.inf):
+            step = value
+            for _ in range(4):
+                step = float(np.nextafter(step, direction))
+                values.append(step)
+        return values
+
+    def bound(mean_value, gust_value):
+        trial = scenario.replace(uncertainty={"wind": mean_value,
+                                              "gust": max(gust_value, 0.0)**2 * np.eye(2)},
+                                 name=f"{scenario.name}-gusty-{seed}")
+        return float(trial.wind_bound_shape()[0, 0]), trial
+
+    best = None
+    for scale in ulps(1.0):
+        for gust_value in ulps(gust):
+            achieved, trial = bound(scale * mean, gust_value)
+            if achieved == target:
+                return trial
+            if achieved < target and (best is None or achieved > best[0]):
+                best = (achieved, trial)
+    return best[1]
+
+
+@dataclass(frozen=True, eq=False)
+class MonteCarlo:
+    """Monte Carlo flights of the self-triggered modes.
+
+    Attributes:
+        scenario: the base scenario (each run flies its ``gusty_variant``).
+        seeds: the run seeds.
+        winds: (runs, 3) per run [d'_x, d'_y, gust radius] in m/s.
+        rows: mode -> ``ModeStatistics``.
+        wall_time, workers: as in ``Table1``.
+    """
+
+    scenario: Scenario
+    seeds: tuple
+    winds: np.ndarray
+    rows: dict
+    wall_time: float
+    workers: int
+
+
+def monte_carlo(runs: int = 200, *, scenario="square", modes=SELF_TRIGGERED_MODES,
+                first_seed: int = MONTE_CARLO_FIRST_SEED, workers: int | None = None,
+                progress=None) -> MonteCarlo:
+    """Flies ``runs`` random-wind, fresh-noise missions in each of ``modes``.
+
+    Run ``i`` uses seed ``first_seed + i`` for both its wind variant
+    (``gusty_variant``) and the mission's gust, actuator and sensor noise; the
+    modes fly the same variant with the same seed.
+    """
+    if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
+        raise ValueError(f"runs must be an integer >= 1, got {runs!r}")
+    scenario = _as_scenario(scenario)
+    seeds = tuple(range(int(first_seed), int(first_seed) + int(runs)))
+    variants = [gusty_variant(scenario, seed) for seed in seeds]
+    winds = np.array([[*v.uncertainty.wind, math.sqrt(float(np.linalg.eigvalsh(
+        v.uncertainty.gust)[-1]))] for v in variants])
+    jobs = [MissionJob(variant, mode, seed) for mode in modes
+            for variant, seed in zip(variants, seeds)]
+    started = wall_clock.perf_counter()
+    summaries = fly_missions(jobs, workers=workers, progress=progress)
+    wall_time = wall_clock.perf_counter() - started
+    rows = {mode: ModeStatistics.from_summaries(mode, summaries) for mode in modes}
+    return MonteCarlo(scenario, seeds, winds, rows, wall_time,
+                      default_workers() if workers is None else workers)
+
+
+def _distribution(values, scale: float = 1.0, digits: int = 1) -> str:
+    if len(values) == 0:
+        return "n/a"
+    values = np.asarray(values, dtype=float) * scale
+    quantiles = np.percentile(values, [0, 50, 95, 100])
+    return (f"{values.mean():.{digits}f} ± {values.std():.{digits}f}; min "
+            f"{quantiles[0]:.{digits}f}, median {quantiles[1]:.{digits}f}, 95 % "
+            f"{quantiles[2]:.{digits}f}, max {quantiles[3]:.{digits}f}")
+
+
+def _input_noise_reading(rows, scenario) -> list[str]:
+    """A measured paragraph on eta_u against U, split by tube escapes."""
+    bound = float(np.sqrt(np.linalg.eigvalsh(scenario.uncertainty.input)[-1]))
+    from drake_reach.mission import CASCADE_ERROR_RADIUS
+
+    lines = ["## Realized input noise against the tube's bound", "",
+             "The tube assumes v' = u + eta_u + k d with eta_u in E(0, U), |eta_u| <= "
+             f"{bound:.3f} m/s^2 here, of which {CASCADE_ERROR_RADIUS} m/s^2 is the PID "
+             "cascade's tracking error measured on the nominal square "
+             "(analysis/results/cascade_error.md). The realized step mean of eta_u "
+             "((v(t_k + dt) - v(t_k)) / dt - u_k - k d, from the log) is:", ""]
+    for mode, row in rows.items():
+        if not row.flights:
+            continue
+        escaped = row.tube_escapes > 0
+        parts = [f"- {mode}: peak per flight median {np.median(row.input_noise_peak):.3f}, "
+                 f"max {row.input_noise_peak.max():.3f} m/s^2; steps with the mean outside U: "
+                 f"median {100 * np.median(row.input_noise_over_steps):.1f} %"]
+        if np.any(escaped) and np.any(~escaped):
+            parts.append(
+                f"; flights with tube escapes: peak median "
+                f"{np.median(row.input_noise_peak[escaped]):.3f} m/s^2 and command peak median "
+                f"{np.median(row.command_peak[escaped]):.2f} m/s^2, without: "
+                f"{np.median(row.input_noise_peak[~escaped]):.3f} and "
+                f"{np.median(row.command_peak[~escaped]):.2f}")
+        lines.append("".join(parts) + ".")
+    lines += ["", "Where eta_u leaves U, Lemma 1's premise fails: the tube bounds the flight "
+              "only for inputs within their bound. The cascade's error grows with the "
+              "command's jerk (about (2 zeta / omega_n) max|jerk|, cascade_error.md), and "
+              "replans that correct a large drift command sharp acceleration changes.", ""]
+    return lines
+
+
+def monte_carlo_markdown(result: MonteCarlo, *, command: str | None = None,
+                         histogram: str | None = None) -> str:
+    """The Monte Carlo report: Lemma 1's counts (expected 0 of N) and the
+    distributions of checks and drift."""
+    scenario = result.scenario
+    runs = len(result.seeds)
+    radius = _wind_radius(scenario.uncertainty)
+    magnitudes = np.linalg.norm(result.winds[:, :2], axis=1)
+    lines = [f"# Monte Carlo evidence for Lemma 1 on `{scenario.name}`", ""]
+    if command:
+        lines += [f"Regenerate: `{command}`", ""]
+    lines += [
+        f"{runs} run{'s' if runs != 1 else ''} (seeds {result.seeds[0]}-{result.seeds[-1]}) "
+        "per mode, "
+        f"{sum(r.flights for r in result.rows.values())} flights in "
+        f"{result.wall_time:.0f} s wall time on {result.workers} process(es).", "",
+        "What each run randomizes, and nothing else:", "",
+        f"- the mean wind d': uniform in the disc of radius r = |d| + sqrt(lambda_max(gust)) "
+        f"= {radius:.5f} m/s of `{scenario.name}` (direction uniform; drawn |d'| from "
+        f"{magnitudes.min():.5f} to {magnitudes.max():.5f} m/s);",
+        "- the gust bound: E(d', (r - |d'|)^2 I), so that the wind ball the tube assumes "
+        f"(radius |d'| + (r - |d'|) = r) is exactly `{scenario.name}`'s declared one and "
+        "every wind the source can blow lies in it;",
+        "- the gusts (low-pass-filtered samples uniform in the gust bound, time constant "
+        "0.5 s), the actuator noise and the sensor noise: fresh seeded streams per run.", "",
+        "The tube, the planner and the schedule are those of the scenario, unchanged. "
+        "Lemma 1 promises no collision and, with liveness, no deviation beyond lambda_d "
+        "until the next check; the tube escapes test the tube itself at its samples.", "",
+        "| mode | flights | collisions | liveness violations | tube escapes: samples "
+        "(flights) | of which position left R_p | worst rho | forced checks | goal reached |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for mode, row in result.rows.items():
+        live = (f"{int(np.sum(row.liveness_violation_time > 0))} of {row.flights}"
+                if mode == "safety-liveness" else
+                f"({int(np.sum(row.liveness_violation_time > 0))} of {row.flights}; "
+                "not promised)")
+        lines.append(
+            f"| {mode} | {row.flights} | {row.collisions} of {row.flights} | {live} "
+            f"| {int(row.tube_escapes.sum())} of {int(row.tube_samples_checked.sum())} "
+            f"({int(np.sum(row.tube_escapes > 0))} of {row.flights}) "
+            f"| {int(row.position_escapes.sum())} ({int(np.sum(row.position_escapes > 0))} of "
+            f"{row.flights}) | {row.worst_state_ratio.max():.3f} "
+            f"| {int(row.forced_checks.sum())} ({int(np.sum(row.forced_checks > 0))} of "
+            f"{row.flights}) | {int(row.goal_reached.sum())} of {row.flights} |")
+    lines += [
+        "", "*rho* is the normalized radius sqrt((x - c)^T Q^+ (x - c)) of the true state x in "
+        "its reach set E(c, Q) at the tube's samples inside the certified interval "
+        "[t_(s+1), next check]; rho <= 1 is inside, and Lemma 1 needs it. A liveness "
+        "violation is a flight with any time at |p - p_tau| > lambda_d = "
+        f"{scenario.schedule.deviation:g} m (safety mode does not promise liveness).", "",
+        "## Distributions", "",
+        "Mean ± std; min, median, 95th percentile and max over the runs. Checks count the "
+        "initial one.", "",
+        "| mode | checks | max drift (cm) | min clearance (cm) | worst rho | realized eta_u "
+        "peak (m/s^2) | command peak (m/s^2) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for mode, row in result.rows.items():
+        lines.append(
+            f"| {mode} | {_distribution(row.checks)} | {_distribution(row.max_drift, 100.0)} "
+            f"| {_distribution(row.min_clearance, 100.0)} "
+            f"| {_distribution(row.worst_state_ratio, digits=3)} "
+            f"| {_distribution(row.input_noise_peak, digits=3)} "
+            f"| {_distribution(row.command_peak, digits=2)} |")
+    lines.append("")
+    if histogram:
+        lines += [f"![checks, drift, clearance and rho]({histogram})", ""]
+    lines += _input_noise_reading(result.rows, scenario)
+    findings = []
+    for mode, row in result.rows.items():
+        for label, mask in (("collisions", row.min_clearance <= 0),
+                            ("forced checks", row.forced_checks > 0),
+                            ("goal not reached", ~row.goal_reached)):
+            seeds = row.seeds_where(mask)
+            if seeds:
+                findings.append(f"- {mode}, {label}: seeds {seeds}")
+        if mode == "safety-liveness":
+            seeds = row.seeds_where(row.liveness_violation_time > 0)
+            if seeds:
+                findings.append(f"- {mode}, liveness violations: seeds {seeds}")
+        for i in np.nonzero(row.tube_escapes > 0)[0]:
+            findings.append(
+                f"- {mode}, seed {row.seeds[i]}: {row.tube_escapes[i]} tube escapes "
+                f"({row.position_escapes[i]} in position), worst rho "
+                f"{row.worst_state_ratio[i]:.3f} at {row.worst_state_time_after_plan[i]:.3f} s "
+                f"into the tube of the check at t = {row.worst_state_check_time[i]:.2f} s; "
+                f"realized eta_u peak {row.input_noise_peak[i]:.3f} m/s^2, command peak "
+                f"{row.command_peak[i]:.2f} m/s^2")
+        for seed, message in row.failures:
+            findings.append(f"- {mode}, seed {seed} raised: {message}")
+    lines += ["## Flights that broke a promise or failed", ""]
+    lines += findings or ["None."]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,339 @@
+"""The reproduction scripts and their library (drake_reach.reproduction).
+
+Each analysis script's ``main`` runs on a tiny setting (one or two seeds) into a
+temporary directory, so the committed results stay regenerable; the statistics,
+the shape claims, the random-wind variant and the diagnostics are checked on
+numbers; ``drake-reach table1`` is checked for its output and its one-line errors.
+"""
+
+import importlib.util
+import io
+import math
+import re
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drake_reach import cli, reproduction
+from drake_reach.mission import simulate
+from drake_reach.reproduction import (
+    PAPER_TABLE1,
+    MissionJob,
+    ModeStatistics,
+    MonteCarlo,
+    ProgressBar,
+    Table1,
+    fly_missions,
+    gusty_variant,
+    monte_carlo_markdown,
+    realized_input_noise,
+    table1_markdown,
+    table1_shape,
+    tube_margins,
+)
+from drake_reach.scenario import load_scenario
+
+ANALYSIS = Path(__file__).resolve().parent.parent / "analysis"
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def load_script(name):
+    spec = importlib.util.spec_from_file_location(f"analysis_{name}", ANALYSIS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def summary(mode, seed, *, checks=10, drift=0.1, clearance=0.1, escapes=0, live=0.0,
+            mission_time=20.0, **extra):
+    values = {
+        "scenario": "square", "mode": mode, "seed": seed, "checks": checks,
+        "max_drift_m": drift, "min_clearance_m": clearance, "collided": clearance is not None and clearance <= 0,
+        "liveness_violations": live, "tube_escapes": escapes, "tube_samples_checked": 100,
+        "forced_checks": 0, "goal_reached": True, "mission_time_s": mission_time,
+        "compute_time_s": 0.1, "worst_state_ratio": 0.9, "worst_position_ratio": 0.8,
+        "position_escapes": 0, "state_escapes": escapes, "worst_state_time_after_plan": 0.5,
+        "worst_state_check_time": 4.0, "input_noise_peak": 0.05, "input_noise_bound": 0.1,
+        "input_noise_over_steps": 0.0, "command_peak": 0.5}
+    values.update(extra)
+    return values
+
+
+def paper_shaped_summaries():
+    # Two seeds per mode with the paper's shape (and one safety escape).
+    rows = []
+    for seed in (0, 1):
+        rows.append(summary("open-loop", seed, checks=1, drift=0.40 + 0.1 * seed,
+                            clearance=-0.01 + 0.03 * seed, live=3.0, mission_time=16.7))
+        rows.append(summary("safety", seed, checks=8 + seed, drift=0.20, clearance=0.08,
+                            escapes=3 * seed))
+        rows.append(summary("safety-liveness", seed, checks=12, drift=0.12, clearance=0.09))
+        rows.append(summary("periodic", seed, checks=595 + seed, drift=0.03,
+                            mission_time=(595 + seed) / 40.0 - 0.025))
+    return rows
+
+
+def make_table(summaries, scenario=None):
+    scenario = scenario or load_scenario("square")
+    rows = {mode: ModeStatistics.from_summaries(mode, summaries)
+            for mode in reproduction.TABLE1_MODES}
+    return Table1(scenario, (0, 1), rows, wall_time=1.0, workers=1)
+
+
+# --- statistics and Markdown, on made-up summaries ---------------------------------
+
+
+def test_mode_statistics_collects_columns_and_failures():
+    rows = paper_shaped_summaries() + [{"scenario": "square", "mode": "safety", "seed": 2,
+                                        "error": "ValueError: boom"}]
+    safety = ModeStatistics.from_summaries("safety", rows)
+    assert safety.flights == 2
+    np.testing.assert_array_equal(safety.seeds, [0, 1])
+    np.testing.assert_array_equal(safety.checks, [8, 9])
+    np.testing.assert_array_equal(safety.tube_escapes, [0, 3])
+    assert safety.failures == ((2, "ValueError: boom"),)
+    assert safety.seeds_where(safety.tube_escapes > 0) == [1]
+    open_loop = ModeStatistics.from_summaries("open-loop", rows)
+    assert open_loop.collisions == 1  # clearance -0.01 and +0.02
+    # None (JSON for +inf: no obstacles) reads as inf, not a collision.
+    no_obstacles = ModeStatistics.from_summaries(
+        "safety", [summary("safety", 0, clearance=None)])
+    assert no_obstacles.min_clearance[0] == math.inf and no_obstacles.collisions == 0
+
+
+def test_table1_shape_claims_hold_for_the_paper_shape():
+    claims = {claim.claim: claim for claim in table1_shape(make_table(paper_shaped_summaries()))}
+    assert len(claims) == 8
+    assert all(claim.holds for claim in claims.values()), [
+        c.claim for c in claims.values() if not c.holds]
+    ratio = claims["safety uses <= 3 % of the periodic checks"].detail
+    assert "8.5 / 595.5 = 1.43 %" in ratio
+    assert "1 of 2 flights" in claims[
+        "open loop comes within collision distance of an obstacle (Fig. 5(a))"].detail
+    periodic = claims["periodic makes about mission_time x 40 checks"].detail
+    assert "[1.0017, 1.0017]" in periodic
+
+
+def test_table1_shape_claims_fail_when_the_shape_is_broken():
+    rows = paper_shaped_summaries()
+    for row in rows:
+        if row["mode"] == "safety-liveness":
+            row.update(checks=5, max_drift_m=0.30, liveness_violations=0.2)
+        if row["mode"] == "safety" and row["seed"] == 1:
+            row["min_clearance_m"] = -0.001
+    claims = {claim.claim: claim.holds for claim in table1_shape(make_table(rows))}
+    assert claims["safety has no collision"] is False
+    assert claims["safety-liveness needs more checks than safety"] is False
+    assert claims["safety-liveness never exceeds lambda_d = 25 cm"] is False
+    assert claims["open loop drifts the most"] is True
+
+
+def test_table1_markdown_has_paper_numbers_ours_and_every_flight():
+    text = table1_markdown(make_table(paper_shaped_summaries()), command="python x.py")
+    assert "Regenerate: `python x.py`" in text
+    for mode, (checks, drift) in PAPER_TABLE1.items():
+        row = next(line for line in text.splitlines()
+                   if line.startswith(f"| {reproduction.MODE_NAMES[mode]} |"))
+        assert f"| {checks} |" in row and f"| {drift:.2f} |" in row
+    safety = next(line for line in text.splitlines() if line.startswith("| Safety |"))
+    assert "| 8.5 ± 0.5 (9.0) |" in safety        # checks mean ± std (worst)
+    assert "| 20.00 ± 0.00 (20.00) |" in safety   # drift in cm
+    assert "| 3 / 200 |" in safety                # escapes / samples
+    assert text.count("reproduced: ") == 8 and "**not reproduced**" not in text
+    assert "safety: seeds [1]" in text            # the escape is named by seed
+    assert re.search(r"^\| 1 \| 1, 50\.0, 2\.0 \(goal", text, re.M) is None  # goal reached
+    assert re.search(r"^\| 1 \| 1, 50\.0, 2\.0 \| 9, 20\.0, 8\.0 \(3 escapes\)", text, re.M)
+
+
+def test_monte_carlo_markdown_counts_and_names_broken_promises():
+    rows = [summary("safety", 1000, escapes=2, position_escapes=1, worst_state_ratio=1.2,
+                    input_noise_peak=0.3, command_peak=1.5),
+            summary("safety", 1001),
+            summary("safety-liveness", 1000, live=0.1, drift=0.3),
+            summary("safety-liveness", 1001, clearance=-0.02)]
+    result = MonteCarlo(load_scenario("square"), (1000, 1001),
+                        np.array([[0.01, 0.0, 0.004], [0.0, 0.005, 0.009]]),
+                        {mode: ModeStatistics.from_summaries(mode, rows)
+                         for mode in reproduction.SELF_TRIGGERED_MODES},
+                        wall_time=2.0, workers=1)
+    text = monte_carlo_markdown(result, command="python mc.py", histogram="h.png")
+    safety = next(line for line in text.splitlines() if line.startswith("| safety |"))
+    assert "| 0 of 2 |" in safety and "| 2 of 200 (1 of 2) |" in safety
+    assert "| 1 (1 of 2) |" in safety and "| 1.200 |" in safety
+    live = next(line for line in text.splitlines() if line.startswith("| safety-liveness |"))
+    assert "| 1 of 2 | 1 of 2 |" in live  # one collision, one liveness violation
+    assert "- safety, seed 1000: 2 tube escapes (1 in position), worst rho 1.200" in text
+    assert "- safety-liveness, collisions: seeds [1001]" in text
+    assert "- safety-liveness, liveness violations: seeds [1000]" in text
+    assert "![checks, drift, clearance and rho](h.png)" in text
+
+
+def test_progress_bar_text():
+    stream = io.StringIO()
+    bar = ProgressBar(4, "runs", stream=stream, width=8)
+    for done in range(5):
+        bar(done)
+    lines = stream.getvalue().splitlines()
+    # Not a terminal: one line per new tenth, the last one complete.
+    assert lines[0].startswith("runs [........] 0/4")
+    assert lines[-1].startswith("runs [########] 4/4")
+    assert len(lines) == 5
+
+
+# --- the random wind of the Monte Carlo ----------------------------------------------
+
+
+def test_gusty_variant_stays_inside_and_fills_the_declared_wind_bound():
+    square = load_scenario("square")
+    radius = math.sqrt(square.wind_bound_shape()[0, 0])
+    means = []
+    for seed in range(60):
+        variant = gusty_variant(square, seed)
+        wind, gust = variant.uncertainty.wind, variant.uncertainty.gust
+        gust_radius = math.sqrt(np.linalg.eigvalsh(gust)[-1])
+        # The tube's wind ball is exactly the declared one (same tube, same SDP cache).
+        np.testing.assert_array_equal(variant.wind_bound_shape(), square.wind_bound_shape())
+        assert np.linalg.norm(wind) + gust_radius == pytest.approx(radius, rel=1e-12)
+        assert np.linalg.norm(wind) <= radius
+        np.testing.assert_array_equal(variant.obstacles, square.obstacles)
+        np.testing.assert_array_equal(variant.uncertainty.input, square.uncertainty.input)
+        means.append(wind)
+    means = np.array(means)
+    # Directions cover the circle; magnitudes spread over the disc.
+    angles = np.arctan2(means[:, 1], means[:, 0])
+    assert np.ptp(angles) > 5.0
+    assert np.median(np.linalg.norm(means, axis=1)) == pytest.approx(
+        radius / math.sqrt(2), rel=0.25)
+    np.testing.assert_array_equal(gusty_variant(square, 7).uncertainty.wind,
+                                  gusty_variant("square", 7).uncertainty.wind)
+
+
+# --- diagnostics on real and synthetic flights --------------------------------------
+
+
+def test_tube_margins_agree_with_the_mission_escape_count():
+    result = simulate("square", "safety-liveness", 3)
+    margins = tube_margins(result)
+    assert margins["state_escapes"] == result.tube_escapes
+    assert margins["position_escapes"] <= margins["state_escapes"]
+    assert (margins["worst_state_ratio"] > 1.0) == (result.tube_escapes > 0)
+    assert 0.0 < margins["worst_position_ratio"] <= margins["worst_state_ratio"] + 1e-12
+    open_loop = tube_margins(simulate("square", "open-loop", 0))
+    # Open loop computes no tube, so there is nothing to measure.
+    assert open_loop["worst_state_ratio"] == 0.0 and open_loop["state_escapes"] == 0
+
+
+def test_realized_input_noise_recovers_a_known_acceleration_error():
+    square = load_scenario("square")
+    dt = square.dt
+    times = np.arange(0.0, 2.0 + 1e-9, dt / 4)
+    command = np.array([0.3, -0.2])
+    eta = np.array([0.06, 0.08])  # |eta| = 0.1, on the boundary of U = 0.01 I
+    drag_wind = np.asarray(square.uncertainty.drag) * square.uncertainty.wind
+    states = np.zeros((len(times), 12))
+    states[:, 6:8] = np.outer(times, command + eta + drag_wind)
+    fake = types.SimpleNamespace(scenario=square, times=times, states=states,
+                                 player_times=times,
+                                 player_commands=np.tile(command, (len(times), 1)))
+    noise = realized_input_noise(fake)
+    assert noise["input_noise_peak"] == pytest.approx(0.1, rel=1e-9)
+    assert noise["input_noise_bound"] == pytest.approx(0.1)
+    assert noise["command_peak"] == pytest.approx(np.linalg.norm(command))
+    states[:, 6:8] = np.outer(times, command + 1.5 * eta + drag_wind)
+    assert realized_input_noise(fake)["input_noise_over_steps"] == 1.0
+
+
+def test_fly_missions_reports_a_failing_flight_and_runs_in_processes():
+    square = load_scenario("square")
+    jobs = [MissionJob(square, "open-loop", 0), MissionJob(square, "no-such-mode", 1),
+            MissionJob(square, "open-loop", 1)]
+    serial = fly_missions(jobs, workers=1)
+    assert serial[1]["error"].startswith("ValueError: mode must be one of")
+    assert serial[1]["seed"] == 1 and serial[1]["mode"] == "no-such-mode"
+    parallel = fly_missions(jobs, workers=2)
+    for one, other in zip(serial, parallel):
+        assert one.get("error") == other.get("error")
+        if "error" not in one:
+            assert one["checks"] == other["checks"] == 1
+            assert one["max_drift_m"] == other["max_drift_m"]
+    with pytest.raises(ValueError, match="workers"):
+        fly_missions(jobs, workers=0)
+
+
+# --- the scripts, on tiny settings -----------------------------------------------------
+
+
+def test_table1_script_writes_the_table(tmp_path):
+    out = tmp_path / "table1.md"
+    assert load_script("table1").main(["--seeds", "1", "--workers", "1", "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "Regenerate: `python analysis/table1.py --seeds 1`" in text
+    for mode in PAPER_TABLE1:
+        assert f"| {reproduction.MODE_NAMES[mode]} |" in text
+    assert "## The shape of the paper's table" in text and "## Every flight" in text
+    # The open-loop row is the flight simulate() gives for seed 0.
+    flight = simulate("square", "open-loop", 0)
+    row = next(line for line in text.splitlines() if line.startswith("| No checking |"))
+    drift = f"{100 * flight.max_drift:.2f}"
+    assert f"| {drift} ± 0.00 ({drift}) |" in row
+    assert f"| {int(flight.collided)} / 1 |" in row
+
+
+def test_figures_script_draws_every_figure(tmp_path):
+    figures = load_script("figures")
+    assert figures.main(["all", "--out-dir", str(tmp_path)]) == 0
+    names = ["fig3_line_tube.png", "fig5_square_modes.png", "fig6_safety_tubes.png",
+             "fig9_experiment.png"]
+    for name in names:
+        data = (tmp_path / name).read_bytes()
+        assert data.startswith(PNG_MAGIC) and len(data) > 30_000, name
+    with pytest.raises(SystemExit):
+        figures.main(["fig4", "--out-dir", str(tmp_path)])
+
+
+def test_montecarlo_script_writes_report_and_histogram(tmp_path):
+    script = load_script("montecarlo")
+    assert script.main(["--runs", "1", "--workers", "1", "--out-dir", str(tmp_path)]) == 0
+    text = (tmp_path / "montecarlo.md").read_text()
+    assert "1 run (seeds 1000-1000) per mode" in text
+    assert re.search(r"^\| safety \| 1 \| [01] of 1 \|", text, re.M)
+    assert re.search(r"^\| safety-liveness \| 1 \| [01] of 1 \|", text, re.M)
+    assert "## Flights that broke a promise or failed" in text
+    assert (tmp_path / "montecarlo_hist.png").read_bytes().startswith(PNG_MAGIC)
+
+
+# --- drake-reach table1 ------------------------------------------------------------------
+
+
+def test_cli_table1_prints_and_writes_the_same_markdown(tmp_path, capsys):
+    out = tmp_path / "t1.md"
+    assert cli.main(["table1", "--seeds", "1", "--workers", "1", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    written = out.read_text()
+    assert printed == written + f"wrote {out}\n"
+    assert f"Regenerate: `drake-reach table1 --seeds 1 --out {out}`" in written
+    for mode in PAPER_TABLE1:
+        assert f"| {reproduction.MODE_NAMES[mode]} |" in written
+    assert [p.name for p in tmp_path.iterdir()] == ["t1.md"]  # no temporaries left
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--seeds", "0"], "argument --seeds: must be >= 1, got 0"),
+    (["--seeds", "two"], "argument --seeds: must be an integer, got 'two'"),
+    (["--workers", "0"], "argument --workers: must be >= 1, got 0"),
+    (["--scenario", "nowhere"], "unknown scenario 'nowhere'"),
+    (["--out", "missing_directory/t1.md"], "--out: directory"),
+])
+def test_cli_table1_bad_input_is_one_line_and_exit_2(arguments, message, tmp_path, capsys,
+                                                    monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    flown = []
+    monkeypatch.setattr(reproduction, "table1", lambda *a, **k: flown.append(a))
+    assert cli.main(["table1", *arguments]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and error.startswith("drake-reach: error: ")
+    assert message in error
+    assert flown == []  # rejected before any flight
+    assert list(tmp_path.iterdir()) == []
