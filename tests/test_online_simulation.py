@@ -5,7 +5,8 @@ import pytest
 
 from drake_reach.linear_model import LinearModel
 from drake_reach.online_simulation import (
-    DEFAULT_GAINS, OpenLoopPlan, replan, simulate_tracking, simulate_tracking_loop)
+    DEFAULT_GAINS, OpenLoopPlan, replan, seam_acceleration, simulate_tracking,
+    simulate_tracking_loop)
 from drake_reach.planning import plan_trajectory, remaining_goals
 
 SQUARE_GOALS = np.array([[2.0, 0.0], [2.0, 2.0], [0.0, 2.0], [0.0, 0.0]])
@@ -20,9 +21,16 @@ EXPERIMENT = dict(horizon_steps=20, dt=0.1, max_speed=0.5, clearance=0.1,
 #: The stated bound on |p_k - p_tau(t_k)| of the nominal states (with feedforward)
 #: over the scenarios' horizons (dt = 1/40 s and 0.1 s) ...
 TRACKING_BOUND = 1e-4
-#: ... and over a whole flight at dt = 0.1 s, through the arrival at the final goal
-#: where a_tau jumps to the hover's zero.
+#: ... over those horizons from hover, where the first steps follow the start
+#: ramp's jerk (measured 2.1e-5 m on the square, 1.26e-4 m on the experiment) ...
+HOVER_TRACKING_BOUND = 2e-4
+#: ... and over a whole flight at dt = 0.1 s, through the arrival at the final goal.
 WHOLE_FLIGHT_TRACKING_BOUND = 5e-4
+#: The stated bound on consecutive inputs is |u_{k+1} - u_k| <= max_jerk dt +
+#: STEP_SLACK: the feedforward step averages of p_tau'' differ by at most max_jerk dt,
+#: and the PD term adds K_P, K_D times the nominal's discretization error
+#: (measured: 1.0e-6 m/s^2 on the square, 1.4e-5 on the experiment).
+STEP_SLACK = 1e-4
 
 
 @pytest.fixture(scope="module")
@@ -35,6 +43,23 @@ def square():
 def experiment():
     return replan([0.4, -1.75, 0.0, 0.0], [[0.4, 1.75]], [[0.4, 0.0, 0.2]], start_time=0.0,
                   **EXPERIMENT)
+
+
+# How the mission starts: from hover, at the acceleration commanded there (zero).
+@pytest.fixture(scope="module")
+def square_from_hover():
+    return replan([0.0, 0.0, 0.0, 0.0], SQUARE_GOALS, SQUARE_OBSTACLES, start_time=0.0,
+                  start_acceleration=seam_acceleration(None, 0.0), **SQUARE)
+
+
+@pytest.fixture(scope="module")
+def experiment_from_hover():
+    return replan([0.4, -1.75, 0.0, 0.0], [[0.4, 1.75]], [[0.4, 0.0, 0.2]], start_time=0.0,
+                  start_acceleration=(0.0, 0.0), **EXPERIMENT)
+
+
+def largest_step(inputs):
+    return float(np.linalg.norm(np.diff(inputs, axis=0), axis=1).max())
 
 
 def double_integrator_open_loop(initial_state, inputs, dt):
@@ -82,14 +107,16 @@ def test_open_loop_on_the_noise_free_double_integrator(name, request):
     assert np.abs(flown - plan.states).max() <= 1e-9
 
 
-@pytest.mark.parametrize("name", ["square", "experiment"])
+@pytest.mark.parametrize("name", ["square", "experiment", "square_from_hover",
+                                  "experiment_from_hover"])
 def test_nominal_tracks_the_plan(name, request):
     plan = request.getfixturevalue(name)
+    bound = HOVER_TRACKING_BOUND if name.endswith("hover") else TRACKING_BOUND
     np.testing.assert_array_equal(plan.states[0, :2], plan.planned_positions[0])
     position, velocity, _ = plan.trajectory.evaluate(plan.times)
     np.testing.assert_allclose(plan.planned_positions, position, atol=0)
     np.testing.assert_allclose(plan.planned_velocities, velocity, atol=0)
-    assert plan.tracking_error <= TRACKING_BOUND
+    assert plan.tracking_error <= bound
     # The paper's law without feedforward lags the plan by centimetres.
     lagging = simulate_tracking(plan.trajectory, plan.states[0], start_time=0.0,
                                 horizon_steps=plan.horizon_steps, dt=plan.dt,
@@ -98,12 +125,48 @@ def test_nominal_tracks_the_plan(name, request):
     assert lagging.tracking_error > 0.01
 
 
-def test_nominal_tracks_the_plan_over_a_whole_flight(experiment):
+@pytest.mark.parametrize("name", ["experiment", "experiment_from_hover"])
+def test_nominal_tracks_the_plan_over_a_whole_flight(name, request):
+    experiment = request.getfixturevalue(name)
     plan = simulate_tracking(experiment.trajectory, experiment.states[0], start_time=0.0,
-                             horizon_steps=120, dt=0.1)
+                             horizon_steps=125, dt=0.1)
     assert plan.times[-1] > experiment.trajectory.end_time + 1.0
     assert plan.tracking_error <= WHOLE_FLIGHT_TRACKING_BOUND
     np.testing.assert_allclose(plan.states[-1, :2], [0.4, 1.75], atol=WHOLE_FLIGHT_TRACKING_BOUND)
+
+
+@pytest.mark.parametrize("name", ["square_from_hover", "experiment_from_hover"])
+def test_from_hover_the_first_input_is_about_zero(name, request):
+    # u_0 = (v_tau(t_1) - v_tau(t_0)) / dt, the mean of p_tau'' over the first step,
+    # which starts at 0: within max_jerk dt / 2 of the hover's zero command.
+    plan = request.getfixturevalue(name)
+    bound = plan.trajectory.max_jerk * plan.dt / 2
+    assert np.linalg.norm(plan.inputs[0]) <= bound + 1e-12
+    assert bound <= 0.015
+    # Without the start acceleration the plan takes off with a step.
+    legacy = request.getfixturevalue(name.replace("_from_hover", ""))
+    assert np.linalg.norm(legacy.inputs[0]) > 0.25
+
+
+@pytest.mark.parametrize("name", ["square_from_hover", "experiment_from_hover"])
+def test_inputs_have_no_steps_from_hover_to_hover(name, request):
+    # A whole flight from hover (command 0 before t_s) to the hover after the final
+    # goal: every step, the take-off and the hover start included, is at most
+    # max_jerk dt + STEP_SLACK, and the command ends at 0.
+    plan = request.getfixturevalue(name)
+    trajectory, dt = plan.trajectory, plan.dt
+    steps = int(np.ceil((trajectory.end_time + 1.0) / dt))
+    flight = simulate_tracking(trajectory, plan.states[0], start_time=0.0, horizon_steps=steps,
+                               dt=dt)
+    commands = np.vstack([np.zeros(2), flight.inputs])
+    assert largest_step(commands) <= trajectory.max_jerk * dt + STEP_SLACK
+    arrival = int(np.floor(trajectory.end_time / dt))
+    assert largest_step(commands[arrival - 3:]) <= trajectory.max_jerk * dt + STEP_SLACK
+    assert np.linalg.norm(flight.inputs[-1]) < 1e-3
+    # The plan without the end condition stepped from its end acceleration to 0.
+    legacy = request.getfixturevalue(name.replace("_from_hover", ""))
+    assert trajectory.max_jerk <= 2.0 and largest_step(commands) < 0.03
+    assert np.linalg.norm(legacy.inputs[0]) > 10 * largest_step(commands)
 
 
 def test_inputs_are_the_pd_law_of_the_plain_loop(square):
@@ -172,12 +235,15 @@ def path_gap(later, earlier):
 
 
 @pytest.mark.parametrize("step", [40, 120, 199])
-def test_replan_from_a_perturbed_state_continues_smoothly(square, step):
+def test_replan_from_a_perturbed_state_continues_smoothly(square_from_hover, step):
+    square = square_from_hover
     t = square.times[step]
     perturbation = np.array([0.01, -0.01, 0.01, 0.01])
     state = square.states[step] + perturbation
     goals = remaining_goals(SQUARE_GOALS, square, t, state[:2], 0.05)
-    later = replan(state, goals, SQUARE_OBSTACLES, start_time=t, previous=square, **SQUARE)
+    commanded = seam_acceleration(square, t)
+    later = replan(state, goals, SQUARE_OBSTACLES, start_time=t, previous=square,
+                   start_acceleration=commanded, **SQUARE)
     # It starts at the measured state ...
     np.testing.assert_allclose(later.planned_positions[0], state[:2], atol=1e-14)
     np.testing.assert_allclose(later.planned_velocities[0], state[2:], atol=1e-14)
@@ -187,28 +253,78 @@ def test_replan_from_a_perturbed_state_continues_smoothly(square, step):
                          - square.trajectory.evaluate(times)[0], axis=1)
     assert gap.max() < 0.02
     assert gap[-1] < 1e-12  # same final goal, same arrival time
-    # ... its input changes by little at the seam, and it keeps its bounds.
-    assert np.linalg.norm(later.inputs[0] - square.inputs[step]) < 0.2
+    # ... the command continues without a step across the seam: the new first
+    # input is within max_jerk dt / 2 of the old last one, and the old inputs
+    # followed by the new ones step by at most max_jerk dt ...
+    np.testing.assert_array_equal(commanded, square.inputs[step - 1])
+    jerk = max(square.trajectory.max_jerk, later.trajectory.max_jerk)
+    assert np.linalg.norm(later.inputs[0] - commanded) <= (
+        later.trajectory.max_jerk * later.dt / 2 + STEP_SLACK)
+    spliced = np.vstack([square.inputs[:step], later.inputs])
+    assert largest_step(spliced) <= jerk * later.dt + STEP_SLACK
+    # ... and it keeps its bounds.
     assert later.trajectory.max_speed <= 0.75
     assert later.trajectory.clearance_margin >= 0.0
-    # From the exact nominal state it reproduces the old plan.
-    exact = replan(square.states[step], goals, SQUARE_OBSTACLES, start_time=t,
-                   previous=square, **SQUARE)
-    assert np.linalg.norm(exact.trajectory.evaluate(times)[0]
-                          - square.trajectory.evaluate(times)[0], axis=1).max() < 1e-4
-    # Without the warm start the route is the same, but the timing is redone.
-    fresh = replan(state, goals, SQUARE_OBSTACLES, start_time=t, **SQUARE)
+    # From the exact nominal state it reproduces the old plan: to 1e-4 m (the
+    # nominal's own tracking error) given p_tau''(t_s), to 3e-4 m given the held
+    # input, which is the mean of p_tau'' over the step before (max_jerk dt / 2 off).
+    for acceleration, bound in ((square.trajectory.evaluate([t])[2][0], 1e-4),
+                                (commanded, 3e-4)):
+        exact = replan(square.states[step], goals, SQUARE_OBSTACLES, start_time=t,
+                       previous=square, start_acceleration=acceleration, **SQUARE)
+        assert np.linalg.norm(exact.trajectory.evaluate(times)[0]
+                              - square.trajectory.evaluate(times)[0], axis=1).max() < bound
+        assert exact.trajectory.end_time == pytest.approx(square.trajectory.end_time,
+                                                          abs=1e-9)
+    # Without the warm start the route is the same, but the timing is redone; the
+    # seam is still continuous.
+    fresh = replan(state, goals, SQUARE_OBSTACLES, start_time=t, start_acceleration=commanded,
+                   **SQUARE)
     assert path_gap(fresh, square) < 0.1
+    assert np.linalg.norm(fresh.inputs[0] - commanded) <= (
+        fresh.trajectory.max_jerk * fresh.dt / 2 + STEP_SLACK)
 
 
-def test_experiment_replan_mid_detour(experiment):
+def test_a_seam_without_start_acceleration_steps(square_from_hover):
+    # The previous behaviour, for comparison: a fresh replan with a free start
+    # acceleration steps at the seam.
+    step = 120
+    t = square_from_hover.times[step]
+    state = square_from_hover.states[step] + np.array([0.01, -0.01, 0.01, 0.01])
+    goals = remaining_goals(SQUARE_GOALS, square_from_hover, t, state[:2], 0.05)
+    free = replan(state, goals, SQUARE_OBSTACLES, start_time=t, **SQUARE)
+    seam = np.linalg.norm(free.inputs[0] - seam_acceleration(square_from_hover, t))
+    assert seam > 0.1
+
+
+def test_seam_acceleration_is_the_input_before_the_seam(square_from_hover):
+    plan = square_from_hover
+    np.testing.assert_array_equal(seam_acceleration(None, 3.0), np.zeros(2))
+    np.testing.assert_array_equal(seam_acceleration(plan, plan.times[57]), plan.inputs[56])
+    # Between samples and past the horizon it follows input_at.
+    np.testing.assert_array_equal(seam_acceleration(plan, 1.01), plan.input_at(1.01 - plan.dt))
+    np.testing.assert_array_equal(seam_acceleration(plan, 100.0), plan.inputs[-1])
+    with pytest.raises(ValueError, match="plan_in_force must be an OpenLoopPlan"):
+        seam_acceleration(plan.trajectory, 1.0)
+    with pytest.raises(ValueError, match="before the plan's start time"):
+        seam_acceleration(plan, 0.0)
+
+
+@pytest.mark.parametrize("name", ["experiment", "experiment_from_hover"])
+def test_experiment_replan_mid_detour(name, request):
+    experiment = request.getfixturevalue(name)
     step = 12
     t = experiment.times[step]
     state = experiment.states[step] + np.array([0.02, 0.0, 0.0, 0.02])
+    commanded = seam_acceleration(experiment, t) if name.endswith("hover") else None
     later = replan(state, [[0.4, 1.75]], [[0.4, 0.0, 0.2]], start_time=t,
-                   previous=experiment, **EXPERIMENT)
+                   previous=experiment, start_acceleration=commanded, **EXPERIMENT)
     assert later.trajectory.clearance_margin >= 0.0
     assert path_gap(later, experiment) < 0.03
+    if commanded is not None:
+        spliced = np.vstack([experiment.inputs[:step], later.inputs])
+        jerk = max(experiment.trajectory.max_jerk, later.trajectory.max_jerk)
+        assert largest_step(spliced) <= jerk * later.dt + STEP_SLACK
 
 
 @pytest.mark.parametrize("arguments, message", [
@@ -224,6 +340,8 @@ def test_experiment_replan_mid_detour(experiment):
     (dict(goals=[[0.4, 0.05]]), r"goals\[0\] = \[0.4, 0.05\] is inside obstacle 0"),
     (dict(state=[0.4, -0.1, 0.0, 0.0]), "start_position .* is inside obstacle 0"),
     (dict(drag=(0.1, np.nan)), "drag must be finite"),
+    (dict(start_acceleration=(np.nan, 0.0)), "start_acceleration must be finite"),
+    (dict(jerk_limit=-1.0), "jerk_limit must be > 0"),
 ])
 def test_replan_bad_input_names_it(arguments, message):
     call = dict(state=[0.4, -1.75, 0.0, 0.0], goals=[[0.4, 1.75]], start_time=0.0,

@@ -336,14 +336,71 @@ def test_cheaper_curves_with_the_end_accelerations_have_steps(name, request):
 
 def test_measured_speed_above_the_limit_bounds_the_plan():
     # A perturbed measurement faster than v_max: the bound is |v_0| (decelerating
-    # start) or at most 2 % above it (turning start), and it holds.
+    # start) or at most 2 % above it (turning start), and it holds; with a start
+    # acceleration as well.
     for velocity in ((0.0, 0.6), (0.6, 0.0), (-0.3, -0.55)):
-        trajectory = plan(EXPERIMENT, velocity=velocity)
-        measured = np.linalg.norm(velocity)
-        assert measured <= trajectory.max_speed <= 1.02 * measured
-        speed = np.linalg.norm(trajectory.evaluate(fine_grid(trajectory))[1], axis=1)
-        assert speed.max() <= trajectory.max_speed
-        assert speed[-1] == 0.0
+        for acceleration in (None, (0.0, 0.0), (0.1, -0.2)):
+            trajectory = plan(EXPERIMENT, velocity=velocity, start_acceleration=acceleration)
+            measured = np.linalg.norm(velocity)
+            assert measured <= trajectory.max_speed <= 1.02 * measured
+            speed = np.linalg.norm(trajectory.evaluate(fine_grid(trajectory))[1], axis=1)
+            assert speed.max() <= trajectory.max_speed
+            assert speed[-1] == 0.0
+
+
+@pytest.mark.parametrize("case", [SQUARE, EXPERIMENT], ids=["square", "experiment"])
+@pytest.mark.parametrize("velocity, acceleration", [
+    ((0.0, 0.0), (0.4, 0.3)), ((0.3, -0.2), (0.0, 0.0)), ((0.3, 0.2), (-0.5, 0.6)),
+    ((-0.2, 0.1), (1.5, 0.0))])
+def test_start_acceleration_is_met_and_the_certificates_hold(case, velocity, acceleration):
+    trajectory = plan(case, velocity=velocity, start_acceleration=acceleration, start_time=1.5)
+    _, start_velocity, start_acceleration = trajectory.evaluate([1.5])
+    np.testing.assert_allclose(start_velocity[0], velocity, atol=1e-12)
+    np.testing.assert_allclose(start_acceleration[0], acceleration, atol=1e-9)
+    np.testing.assert_allclose(trajectory.start_acceleration, acceleration, atol=1e-9)
+    times = fine_grid(trajectory)
+    position, speed_vector, acceleration_vector = trajectory.evaluate(times)
+    speed = np.linalg.norm(speed_vector, axis=1)
+    assert speed.max() <= trajectory.max_speed <= max(case["max_speed"],
+                                                      1.02 * np.linalg.norm(velocity))
+    assert np.linalg.norm(acceleration_vector, axis=1).max() <= (
+        trajectory.max_acceleration + 1e-12)
+    assert trajectory.max_acceleration <= DEFAULT_ACCELERATION_LIMIT
+    assert trajectory.clearance_margin >= 0.0
+    assert distances_minus_required(trajectory, position).min() >= trajectory.clearance_margin
+    np.testing.assert_allclose(trajectory.evaluate([trajectory.end_time - 1e-12])[2][0], 0.0,
+                               atol=1e-9)
+
+
+def test_start_acceleration_above_the_limit_bounds_the_plan():
+    # Like a start faster than v_max: the first segment gets 2 % above |a_0|.
+    trajectory = plan(EXPERIMENT, start_acceleration=(0.0, 2.5))
+    assert 2.5 <= trajectory.max_acceleration <= 1.02 * 2.5
+    acceleration = trajectory.evaluate(fine_grid(trajectory))[2]
+    assert np.linalg.norm(acceleration, axis=1).max() <= trajectory.max_acceleration + 1e-12
+
+
+def test_jerk_limit_is_kept_and_costs_time(square_from_hover):
+    # The default (2 m/s^3) does not bind on the square from hover: no limit gives
+    # the same plan; a tight one is kept, and the flight takes longer.
+    unlimited = plan(SQUARE, start_acceleration=(0.0, 0.0), jerk_limit=None)
+    np.testing.assert_allclose(unlimited.knot_times, square_from_hover.knot_times, atol=1e-12)
+    tight = plan(SQUARE, start_acceleration=(0.0, 0.0), jerk_limit=0.6)
+    assert tight.max_jerk <= 0.6
+    acceleration = tight.evaluate(fine_grid(tight))[2]
+    assert np.linalg.norm(np.diff(acceleration, axis=0), axis=1).max() / 1e-3 <= 0.6 + 1e-9
+    assert tight.end_time > square_from_hover.end_time + 0.5
+    assert tight.clearance_margin >= 0.0 and tight.max_speed <= SQUARE["max_speed"]
+
+
+def test_jerk_limit_gives_way_to_the_clearance():
+    # A start inside the clearance margin moving toward the disc must turn sharply:
+    # with the default jerk limit no timing keeps the clearance, so the limit is
+    # raised (4x here) and the clearance is kept.
+    trajectory = plan(dict(EXPERIMENT, start=(0.4, -0.29)), velocity=(0.0, 0.2))
+    assert DEFAULT_JERK_LIMIT < trajectory.max_jerk <= 4.0 * DEFAULT_JERK_LIMIT
+    positions = trajectory.evaluate(fine_grid(trajectory))[0]
+    assert distances_minus_required(trajectory, positions).min() >= 0.0
 
 
 def test_random_scenes_keep_their_certificates():
@@ -391,11 +448,17 @@ def test_no_route_raises():
     (dict(obstacles=[[0.4, 0.0, 0.2, 1.0]]), r"obstacles must have shape \(n, 3\)"),
     (dict(clearance=-0.1), "clearance must be >= 0"),
     (dict(goals=[[1, 2, 3]]), r"goals must have shape \(m, 2\)"),
+    (dict(start_acceleration=(0.0, np.nan)), "start_acceleration must be finite"),
+    (dict(start_acceleration=(0.0, 0.0, 0.0)), r"start_acceleration must have shape \(2,\)"),
+    (dict(jerk_limit=0.0), "jerk_limit must be > 0, got 0"),
+    (dict(acceleration_limit=-1.0), "acceleration_limit must be > 0"),
 ])
 def test_bad_input_names_the_argument(arguments, message):
     case = dict(EXPERIMENT)
     velocity = arguments.pop("velocity", (0.0, 0.0))
-    overrides = {k: arguments.pop(k) for k in ("max_speed", "clearance") if k in arguments}
+    overrides = {k: arguments.pop(k) for k in ("max_speed", "clearance", "start_acceleration",
+                                               "jerk_limit", "acceleration_limit")
+                 if k in arguments}
     case.update(arguments)
     with pytest.raises(ValueError, match=message):
         plan(case, velocity=velocity, **overrides)
@@ -438,6 +501,10 @@ def test_start_at_the_goal_hovers():
     assert moving.end_time - moving.start_time > 0.5
     np.testing.assert_allclose(moving.trajectory.value(moving.end_time).ravel(), [1.0, 1.0],
                                atol=1e-12)
+    # From hover on the goal (a_0 = 0): nothing moves.
+    hover = plan_trajectory((1.0, 1.0), (0.0, 0.0), [[1.0, 1.0]], None, max_speed=0.5,
+                            clearance=0.0, start_acceleration=(0.0, 0.0))
+    assert hover.max_speed == 0.0 and hover.max_acceleration == 0.0
 
 
 def test_warm_start_reproduces_the_remainder(square):
@@ -449,6 +516,56 @@ def test_warm_start_reproduces_the_remainder(square):
     np.testing.assert_allclose(continued.evaluate(times)[0], square.evaluate(times)[0],
                                atol=1e-9)
     np.testing.assert_allclose(continued.goal_times, square.goal_times[1:], atol=1e-9)
+
+
+@pytest.mark.parametrize("t", [0.5, 5.0, 12.0, 15.0],
+                         ids=["in the start ramp", "mid-flight", "last segment",
+                              "in the end ramp"])
+def test_warm_start_with_start_acceleration_reproduces_the_remainder(square_from_hover, t):
+    # From a state on the plan with a_0 = p_tau''(t), the replan is the old plan's
+    # remainder (it keeps the old knots, free ones included): in the start ramp
+    # (before the first free knot), mid-flight, in the last route segment before
+    # and after its free knot.
+    old = square_from_hover
+    free_times = old.knot_times[old.free_knots]
+    assert free_times[0] > 0.5 and old.knot_times[-3] < 12.0 < free_times[1] < 15.0
+    position, velocity, acceleration = (value[0] for value in old.evaluate([t]))
+    goals = remaining_goals(SQUARE["goals"], old, t, position, 0.0)
+    continued = plan(dict(SQUARE, start=position, goals=goals), velocity=velocity,
+                     start_time=t, previous=old, start_acceleration=acceleration)
+    times = np.linspace(t, old.end_time + 1.0, 2001)
+    for new, reference in zip(continued.evaluate(times), old.evaluate(times)):
+        np.testing.assert_allclose(new, reference, atol=1e-9)
+    np.testing.assert_allclose(continued.goal_times, old.goal_times[-len(goals):], atol=1e-9)
+
+
+def test_warm_start_drops_a_detour_point_it_cannot_reach_smoothly(square_from_hover):
+    # 0.1 s before the detour point (0.583, 1.95) with a 1.4 cm, 1.4 cm/s deviation:
+    # passing it at its old time would take far more than the jerk limit, and the
+    # leg past it is clear, so the replan drops it, on time and within its bounds.
+    old = square_from_hover
+    detour = int(np.flatnonzero(np.all(np.isclose(old.knot_positions, [0.583, 1.95],
+                                                  atol=1e-3), axis=1))[0])
+    t = old.knot_times[detour] - 0.1
+    position, velocity, acceleration = (value[0] for value in old.evaluate([t]))
+    goals = remaining_goals(SQUARE["goals"], old, t, position, 0.05)
+    continued = plan(dict(SQUARE, start=position + [0.01, -0.01], goals=goals),
+                     velocity=velocity + [0.01, 0.01], start_time=t, previous=old,
+                     start_acceleration=acceleration)
+    assert not np.any(np.all(np.isclose(continued.route_points, old.knot_positions[detour]),
+                             axis=1))
+    after = old.knot_positions[detour + 1:][~old.free_knots[detour + 1:]]
+    np.testing.assert_array_equal(continued.route_points[1:], after)
+    assert abs(continued.end_time - old.end_time) < 0.05
+    assert continued.max_jerk <= DEFAULT_JERK_LIMIT
+    assert continued.clearance_margin >= 0.0
+    # Kept (no jerk limit, so no reason to drop it), the point costs a jerk well
+    # beyond the limit.
+    kept = plan(dict(SQUARE, start=position + [0.01, -0.01], goals=goals),
+                velocity=velocity + [0.01, 0.01], start_time=t, previous=old,
+                start_acceleration=acceleration, jerk_limit=None)
+    assert np.any(np.all(np.isclose(kept.route_points, old.knot_positions[detour]), axis=1))
+    assert kept.max_jerk > 2.0 * DEFAULT_JERK_LIMIT
 
 
 class TestRemainingGoals:
