@@ -23,7 +23,6 @@ import numpy as np
 from drake_reach.mission import simulate
 from drake_reach.plotting import (
     draw_mission,
-    draw_obstacles,
     draw_tube_interval,
     draw_tube_positions,
     draw_tube_velocities,

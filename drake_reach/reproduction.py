@@ -58,7 +58,6 @@ MONTE_CARLO_FIRST_SEED = 1000
 # own wind/actuator/sensor streams (mission._seeds).
 _WIND_VARIANT_STREAM = 7919
 
-
 # Ellipsoid.contains's default relative tolerance.
 _INSIDE_TOLERANCE = 1e-9
 
@@ -244,8 +243,13 @@ def fly_missions(jobs, *, workers: int | None = None, progress=None) -> list[dic
             flight (e.g. a ``ProgressBar``).
 
     Returns:
-        One dict per job: ``MissionResult.summary()`` plus ``scenario``, ``mode``
-        and ``seed``; a flight that raised has only those and ``error``.
+        One dict per job: ``MissionResult.summary()``, ``tube_margins`` and
+        ``realized_input_noise`` plus ``scenario``, ``mode`` and ``seed``; a
+        flight that raised has only those three and ``error``.
+
+    The worker processes are started with "spawn" (fresh interpreters), so a
+    script that calls this with ``workers > 1`` needs the usual
+    ``if __name__ == "__main__":`` guard.
     """
     jobs = list(jobs)
     workers = default_workers() if workers is None else workers
@@ -581,11 +585,14 @@ def table1_markdown(table: Table1, *, command: str | None = None) -> str:
     lines = [f"# Table I: state checks and maximum drift on `{scenario.name}`", ""]
     if command:
         lines += [f"Regenerate: `{command}`", ""]
+    flights = sum(row.flights for row in table.rows.values())
+    plural = "s" if len(seeds) != 1 else ""
     lines += [
-        f"{len(seeds)} seed{'s' if len(seeds) != 1 else ''} ({seed_text}) per mode; each seed draws fresh sensor and "
-        f"actuator noise (the `{scenario.name}` wind is the constant d). Ours: mean ± std "
-        f"(worst) over the seeds; the paper flew one run per mode. {sum(r.flights for r in table.rows.values())} "
-        f"flights in {table.wall_time:.0f} s wall time on {table.workers} process(es).", "",
+        f"{len(seeds)} seed{plural} ({seed_text}) per mode; each seed draws fresh sensor "
+        f"and actuator noise (the `{scenario.name}` wind is the constant d). Ours: mean ± "
+        "std (worst) over the seeds; the paper flew one run per mode. "
+        f"{flights} flights in {table.wall_time:.0f} s wall time on {table.workers} "
+        "process(es).", "",
         "| mode | checks (paper) | checks, ours | max drift cm (paper) | max drift cm, ours "
         "| collisions | tube escapes / samples | time over lambda_d (s) | forced checks "
         "| goal reached | mission time (s) |",

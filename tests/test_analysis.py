@@ -50,7 +50,8 @@ def summary(mode, seed, *, checks=10, drift=0.1, clearance=0.1, escapes=0, live=
             mission_time=20.0, **extra):
     values = {
         "scenario": "square", "mode": mode, "seed": seed, "checks": checks,
-        "max_drift_m": drift, "min_clearance_m": clearance, "collided": clearance is not None and clearance <= 0,
+        "max_drift_m": drift, "min_clearance_m": clearance,
+        "collided": clearance is not None and clearance <= 0,
         "liveness_violations": live, "tube_escapes": escapes, "tube_samples_checked": 100,
         "forced_checks": 0, "goal_reached": True, "mission_time_s": mission_time,
         "compute_time_s": 0.1, "worst_state_ratio": 0.9, "worst_position_ratio": 0.8,
