@@ -1,0 +1,425 @@
+"""The self-triggered mission Diagram (Algorithm 1) and its simulation.
+
+``build_mission_diagram`` wires the quadrotor plant (eq. 2), the wind source, the PID
+cascade (Fig. 2), the zero-order-hold open-loop input player and the event-driven
+scheduler into one Drake Diagram::
+
+    wind ─────────────────────────────────────────────┐
+    scheduler ─plan→ player ─u→ (+ actuator noise) ─→ cascade ─ω²→ quadrotor ─state─┐
+        ↑                                                 ↑ (on-board state)        │
+        └──────────── sensor ←────────────────────────────┴─────────────────────────┘
+
+``simulate`` flies it and returns a ``MissionResult``: the logged flight, every check
+the scheduler made, and the numbers of Table I plus the project's live evidence for
+Lemma 1 (tube escapes, collisions, liveness violations, forced checks).
+"""
+
+from __future__ import annotations
+
+import math
+import time as wall_clock
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_reach.ellipsoid import Ellipsoid
+from drake_reach.linear_model import LinearModel
+from drake_reach.scenario import MEASURED, Scenario, load_scenario
+from drake_reach.scheduler import MODES, CheckRecord, SchedulerSettings
+
+#: Error-controlled RK3 at this accuracy (docs/vehicle.md: e(t) within 1e-5 m/s^2
+#: of an RK5 reference at 1e-10). The same accuracy sets the witness isolation
+#: window (0.01 * accuracy), so checks fire within 1 us of their computed time.
+INTEGRATION_ACCURACY = 1e-4
+
+#: sup |e(t)| of the cascade for commands without plan seams (analysis/cascade_error.md:
+#: 0.0472 m/s^2 on the square, 0.0590 with a 1.25x margin). The simulation injects
+#: actuator noise with the rest of the scenario's eta_u budget, so the tube's U
+#: is exercised, not only the cascade's lag.
+CASCADE_ERROR_RADIUS = 0.059
+
+
+def _seeds(seed: int) -> dict:
+    # Independent streams for the wind, the actuator noise and the sensor.
+    values = np.random.SeedSequence(seed).generate_state(3)
+    return dict(zip(("wind", "actuator_noise", "sensor"), (int(v) for v in values)))
+
+
+def actuator_noise_shape(scenario: Scenario) -> np.ndarray:
+    """The shape of the acceleration noise the simulation adds to the commands.
+
+    eta_u of eq. 3 must cover the cascade's tracking error (CASCADE_ERROR_RADIUS) and
+    this injected noise together, so the injected ball has radius
+    ``sqrt(lambda_min(U)) - CASCADE_ERROR_RADIUS`` (zero when U leaves no room).
+    """
+    radius = math.sqrt(max(float(np.linalg.eigvalsh(scenario.uncertainty.input)[0]), 0.0))
+    spare = max(radius - CASCADE_ERROR_RADIUS, 0.0)
+    return spare**2 * np.eye(2)
+
+
+def scheduler_settings(scenario: Scenario, mode: str) -> SchedulerSettings:
+    """The scheduler's settings for ``scenario`` flown in ``mode``."""
+    u, sched, mission = scenario.uncertainty, scenario.schedule, scenario.mission
+    return SchedulerSettings(
+        mode=mode,
+        model=LinearModel.double_integrator(drag=u.drag),
+        dt=scenario.dt,
+        horizon_steps=sched.reach_sets,
+        sensor_shape=u.sensor,
+        input_shape=u.input,
+        wind_bound=Ellipsoid(np.zeros(2), scenario.wind_bound_shape()),
+        goals=mission.goals,
+        obstacles=scenario.obstacles,
+        goal_tolerance=mission.goal_tolerance,
+        deviation_bound=sched.deviation,
+        vehicle_radius=scenario.vehicle.radius,
+        max_speed=mission.max_speed,
+        clearance=mission.clearance,
+        compute_time=None if sched.compute_time == MEASURED else float(sched.compute_time),
+        rate=sched.rate,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class MissionParts:
+    """Handles to the mission Diagram's blocks and loggers."""
+
+    quadrotor: object
+    wind: object
+    actuator_noise: object
+    cascade: object
+    player: object
+    scheduler: object
+    sensor: object
+    state_log: object
+    player_log: object
+    command_log: object
+    saturation_log: object
+
+
+def build_mission_diagram(scenario: Scenario | str, mode: str, seed: int = 0):
+    """Builds the mission Diagram of Algorithm 1.
+
+    Args:
+        scenario: a ``Scenario`` or the name/path of one.
+        mode: one of ``"open-loop"``, ``"safety"``, ``"safety-liveness"``,
+            ``"periodic"`` (Table I's rows).
+        seed: seeds the wind gusts, the actuator noise and the sensor noise.
+
+    Returns:
+        ``(diagram, parts)``: the Diagram and a ``MissionParts`` with its blocks
+        (named ``quadrotor``, ``wind``, ``cascade``, ``player``, ``scheduler``,
+        ``sensor``, ``actuator_noise``) and loggers.
+    """
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import Adder, LogVectorOutput
+
+    from drake_reach.cascade import PidCascade
+    from drake_reach.player import OpenLoopInputPlayer
+    from drake_reach.quadrotor import QuadrotorParameters, QuadrotorPlant
+    from drake_reach.scheduler import SelfTriggeredScheduler
+    from drake_reach.sensor import EllipsoidalSensor
+    from drake_reach.wind import BoundedNoiseSource, WindSource
+
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {', '.join(MODES)}; got {mode!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    seeds = _seeds(int(seed))
+    parameters = QuadrotorParameters.hummingbird()
+    u = scenario.uncertainty
+    dt = scenario.dt
+
+    builder = DiagramBuilder()
+    quadrotor = builder.AddSystem(QuadrotorPlant(parameters, drag=u.drag))
+    quadrotor.set_name("quadrotor")
+    # Every periodic event in this diagram has period dt and offset 0, so all of
+    # them fall on the same instants k * dt (see OpenLoopInputPlayer).
+    wind = builder.AddSystem(WindSource(mean=u.wind, gust_shape=u.gust, seed=seeds["wind"],
+                                        period=dt))
+    wind.set_name("wind")
+    cascade = builder.AddSystem(PidCascade(parameters, altitude=scenario.mission.altitude))
+    cascade.set_name("cascade")
+    player = builder.AddSystem(OpenLoopInputPlayer(dt=dt))
+    player.set_name("player")
+    scheduler = builder.AddSystem(
+        SelfTriggeredScheduler(settings=scheduler_settings(scenario, mode)))
+    scheduler.set_name("scheduler")
+    sensor = builder.AddSystem(EllipsoidalSensor(u.sensor, seed=seeds["sensor"]))
+    sensor.set_name("sensor")
+    # Actuator noise is held for one controller step, like the commands.
+    actuator_noise = builder.AddSystem(BoundedNoiseSource(
+        shape=actuator_noise_shape(scenario), seed=seeds["actuator_noise"], period=dt))
+    actuator_noise.set_name("actuator_noise")
+    command = builder.AddSystem(Adder(2, 2))
+    command.set_name("acceleration_command")
+
+    builder.Connect(wind.get_output_port(), quadrotor.GetInputPort("wind"))
+    builder.Connect(cascade.GetOutputPort("rotor_speeds_squared"),
+                    quadrotor.GetInputPort("rotor_speeds_squared"))
+    builder.Connect(quadrotor.GetOutputPort("state"), cascade.GetInputPort("state"))
+    builder.Connect(quadrotor.GetOutputPort("state"), sensor.GetInputPort("state"))
+    builder.Connect(sensor.GetOutputPort("measurement"),
+                    scheduler.GetInputPort("measurement"))
+    builder.Connect(scheduler.GetOutputPort("plan"), player.GetInputPort("plan"))
+    builder.Connect(player.GetOutputPort("acceleration"), command.get_input_port(0))
+    builder.Connect(actuator_noise.get_output_port(), command.get_input_port(1))
+    builder.Connect(command.get_output_port(), cascade.GetInputPort("acceleration_command"))
+
+    # Logged at every integrator step (no extra periodic events; the steps include
+    # every controller tick, where the tube has its samples).
+    state_log = LogVectorOutput(quadrotor.GetOutputPort("state"), builder)
+    state_log.set_name("state_log")
+    player_log = LogVectorOutput(player.GetOutputPort("acceleration"), builder)
+    player_log.set_name("player_log")
+    command_log = LogVectorOutput(command.get_output_port(), builder)
+    command_log.set_name("command_log")
+    saturation_log = LogVectorOutput(cascade.GetOutputPort("rotor_saturation"), builder)
+    saturation_log.set_name("saturation_log")
+
+    diagram = builder.Build()
+    diagram.set_name(f"mission_{scenario.name}_{mode}")
+    parts = MissionParts(quadrotor, wind, actuator_noise, cascade, player, scheduler,
+                         sensor, state_log, player_log, command_log, saturation_log)
+    return diagram, parts
+
+
+@dataclass(frozen=True, eq=False)
+class MissionResult:
+    """One flown mission: the log, the checks and the numbers of Table I.
+
+    Attributes:
+        scenario: the ``Scenario`` flown.
+        mode, seed: as given to ``simulate``.
+        records: the scheduler's ``CheckRecord``s, in order (the last one ended the
+            mission when ``goal_reached``).
+        times: (T,) logged times (every integrator step).
+        states: (T, 12) the quadrotor's true q.
+        planned_positions: (T, 2) p_tau(t) of the plan in force.
+        commands: (T, 2) the acceleration command (player + actuator noise).
+        player_times, player_commands: the player's output u(t), logged at every
+            step (a logger at t records the value before that instant's events).
+        checks: the number of state checks, the initial one included (open loop: 1).
+        check_times, check_positions: when and where (measured) they were made.
+        max_drift: max_t |p(t) - p_tau(t)| in m.
+        min_clearance: min over t and obstacles of |p - p_o| - radius - vehicle
+            radius, in m (inf without obstacles).
+        collided: min_clearance <= 0.
+        liveness_violation_time: seconds spent with |p - p_tau| > lambda_d.
+        tube_escapes: logged true states at tube sample times inside a certified
+            interval [t_{s+1}, next_time] that lie outside their tube's set.
+        tube_samples_checked: how many such samples were compared.
+        forced_checks: checks at which Lemma 1 could not be kept up to the next one.
+        goal_reached: the mission ended with a measurement within lambda_g of the
+            final goal (open loop: the true final position is within lambda_g).
+        mission_time: the simulated time at the end, s.
+        compute_time: total wall time of the checks (replan + tube + decision), s.
+        wall_time: wall time of ``Simulator.AdvanceTo``, s.
+        saturated_samples: logged samples with a rotor at its limit.
+    """
+
+    scenario: Scenario
+    mode: str
+    seed: int
+    records: tuple
+    times: np.ndarray
+    states: np.ndarray
+    planned_positions: np.ndarray
+    commands: np.ndarray
+    player_times: np.ndarray
+    player_commands: np.ndarray
+    checks: int
+    check_times: np.ndarray
+    check_positions: np.ndarray
+    max_drift: float
+    min_clearance: float
+    collided: bool
+    liveness_violation_time: float
+    tube_escapes: int
+    tube_samples_checked: int
+    forced_checks: int
+    goal_reached: bool
+    mission_time: float
+    compute_time: float
+    wall_time: float
+    saturated_samples: int
+
+    @property
+    def tubes(self) -> list:
+        """The reach tubes computed, one per check that made one."""
+        return [r.tube for r in self.records if r.tube is not None]
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.mission_time / self.wall_time if self.wall_time > 0 else math.inf
+
+    def summary(self) -> dict:
+        """The JSON summary of ``drake-reach simulate --json``."""
+        return {
+            "scenario": self.scenario.name,
+            "mode": self.mode,
+            "seed": self.seed,
+            "checks": self.checks,
+            "check_times_s": [float(t) for t in self.check_times],
+            "max_drift_m": self.max_drift,
+            "min_clearance_m": self.min_clearance,
+            "collided": self.collided,
+            "liveness_violations": self.liveness_violation_time,
+            "tube_escapes": self.tube_escapes,
+            "forced_checks": self.forced_checks,
+            "goal_reached": self.goal_reached,
+            "mission_time_s": self.mission_time,
+            "compute_time_s": self.compute_time,
+            "tube_samples_checked": self.tube_samples_checked,
+            "saturated_samples": self.saturated_samples,
+            "real_time_factor": self.real_time_factor,
+            "wall_time_s": self.wall_time,
+        }
+
+    def plot(self, path) -> None:
+        """Draws path, plan, obstacles, check marks and tubes to ``path``."""
+        from drake_reach.plotting import plot_mission
+
+        plot_mission(self, path)
+
+
+def _time_limit(records, scenario: Scenario, mode: str) -> float:
+    plan = records[0].plan
+    if mode == "open-loop":
+        return plan.times[-1]
+    return 3.0 * plan.trajectory.end_time + 4.0 * scenario.schedule.horizon
+
+
+def simulate(scenario: Scenario | str, mode: str, seed: int = 0) -> MissionResult:
+    """Flies ``scenario`` in ``mode`` and evaluates the flight.
+
+    Args:
+        scenario: a ``Scenario`` or the name/path of one.
+        mode: ``"open-loop"``, ``"safety"``, ``"safety-liveness"`` or ``"periodic"``.
+        seed: seeds the wind gusts, the actuator noise and the sensor noise.
+    """
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    diagram, parts = build_mission_diagram(scenario, mode, seed)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(SimulatorConfig(
+        integration_scheme="runge_kutta3", accuracy=INTEGRATION_ACCURACY,
+        max_step_size=scenario.dt), simulator)
+    context = simulator.get_mutable_context()
+    context.SetAccuracy(INTEGRATION_ACCURACY)
+    quadrotor_context = parts.quadrotor.GetMyContextFromRoot(context)
+    hover = np.zeros(12)
+    hover[:2] = scenario.mission.start
+    hover[2] = scenario.mission.altitude
+    parts.quadrotor.SetState(quadrotor_context, hover)
+
+    started = wall_clock.perf_counter()
+    simulator.Initialize()
+    scheduler_context = parts.scheduler.GetMyContextFromRoot(context)
+    limit = _time_limit(parts.scheduler.records(scheduler_context), scenario, mode)
+    simulator.AdvanceTo(limit)
+    wall_time = wall_clock.perf_counter() - started
+    records = parts.scheduler.records(scheduler_context)
+
+    state_log = parts.state_log.FindLog(context)
+    times, states = state_log.sample_times(), state_log.data().T
+    command_log = parts.command_log.FindLog(context)
+    player_log = parts.player_log.FindLog(context)
+    saturation = parts.saturation_log.FindLog(context).data()
+    return evaluate_flight(
+        scenario, mode, seed, records, times, states,
+        commands=command_log.data().T, player_times=player_log.sample_times(),
+        player_commands=player_log.data().T, mission_time=context.get_time(),
+        wall_time=wall_time, saturated_samples=int(np.sum(np.any(saturation != 0, axis=0))))
+
+
+def _plan_in_force(records, times):
+    """Index into ``records`` of the plan flown at each time (-1 before any)."""
+    starts = np.array([r.plan_start_time if r.plan is not None else math.inf
+                       for r in records])
+    index = np.full(len(times), -1)
+    for i, start in enumerate(starts):
+        if math.isfinite(start):
+            index[times >= start - 1e-9] = i
+    return index
+
+
+def evaluate_flight(scenario: Scenario, mode: str, seed: int, records, times, states, *,
+                    commands, player_times, player_commands, mission_time: float,
+                    wall_time: float,
+                    saturated_samples: int = 0) -> MissionResult:
+    """Turns a logged flight and its check records into a ``MissionResult``."""
+    positions = states[:, :2]
+    planar = states[:, [0, 1, 6, 7]]
+    in_force = _plan_in_force(records, times)
+    planned = np.full((len(times), 2), np.nan)
+    for i in np.unique(in_force[in_force >= 0]):
+        mask = in_force == i
+        planned[mask] = records[i].plan.trajectory.evaluate(times[mask])[0]
+    drift = np.linalg.norm(positions - planned, axis=1)
+    drift = np.where(np.isnan(drift), 0.0, drift)
+
+    obstacles = scenario.obstacles
+    if len(obstacles):
+        gaps = (np.linalg.norm(positions[:, None, :] - obstacles[None, :, :2], axis=2)
+                - obstacles[None, :, 2] - scenario.vehicle.radius)
+        min_clearance = float(gaps.min())
+    else:
+        min_clearance = math.inf
+
+    over = drift > scenario.schedule.deviation
+    intervals = np.diff(times, append=times[-1])
+    liveness_violation_time = float(np.sum(intervals[over]))
+
+    escapes, checked = _tube_escapes(records, times, planar)
+    checks = [r for r in records]
+    check_times = np.array([r.measurement_time for r in checks])
+    check_positions = (np.array([r.measurement[:2] for r in checks]) if checks
+                       else np.zeros((0, 2)))
+    if mode == "open-loop":
+        goal_reached = bool(np.linalg.norm(positions[-1] - scenario.mission.goals[-1])
+                            <= scenario.mission.goal_tolerance)
+    else:
+        goal_reached = bool(records and records[-1].goal_reached)
+    return MissionResult(
+        scenario=scenario, mode=mode, seed=seed, records=tuple(records), times=times,
+        states=states, planned_positions=planned, commands=commands,
+        player_times=player_times, player_commands=player_commands,
+        checks=len(checks), check_times=check_times, check_positions=check_positions,
+        max_drift=float(drift.max()), min_clearance=min_clearance,
+        collided=bool(min_clearance <= 0.0),
+        liveness_violation_time=liveness_violation_time, tube_escapes=escapes,
+        tube_samples_checked=checked,
+        forced_checks=sum(1 for r in records if r.forced), goal_reached=goal_reached,
+        mission_time=float(mission_time),
+        compute_time=float(sum(r.compute_time for r in records)),
+        wall_time=float(wall_time), saturated_samples=saturated_samples)
+
+
+def _tube_escapes(records, times, planar) -> tuple[int, int]:
+    """Counts logged states outside the tube set promised for their time.
+
+    Each tube is promised on [t_{s+1}, next_time] (Lemma 1); the logged samples
+    that fall on its time grid (the controller ticks, where the integrator always
+    stops) are tested for membership in the matching reach set.
+    """
+    escapes = checked = 0
+    for record in records:
+        tube = record.tube
+        if tube is None:
+            continue
+        start, end = tube.times[0], min(record.next_time, tube.times[-1])
+        mask = (times >= start - 1e-9) & (times <= end + 1e-9)
+        if not np.any(mask):
+            continue
+        steps = (times[mask] - start) / tube.dt
+        on_grid = np.abs(steps - np.round(steps)) < 1e-6
+        for k, state in zip(np.round(steps[on_grid]).astype(int), planar[mask][on_grid]):
+            checked += 1
+            if not tube[k].contains(state):
+                escapes += 1
+    return escapes, checked

@@ -1,0 +1,466 @@
+"""The self-triggered scheduler: Algorithm 1 of the paper as a Drake LeafSystem."""
+
+from __future__ import annotations
+
+import math
+import time as wall_clock
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    EventStatus,
+    LeafSystem,
+    UnrestrictedUpdateEvent,
+    WitnessFunctionDirection,
+)
+
+from drake_reach.ellipsoid import Ellipsoid
+from drake_reach.linear_model import LinearModel
+from drake_reach.online_simulation import DEFAULT_GAINS, OpenLoopPlan, replan, simulate_tracking
+from drake_reach.planning import plan_trajectory, remaining_goals
+from drake_reach.player import InputSegment
+from drake_reach.reach_tube import ReachTube, reach_tube
+from drake_reach.scheduling import CheckDecision, next_check
+
+#: The scheduling modes of Table I.
+MODES = ("open-loop", "safety", "safety-liveness", "periodic")
+
+# Plan start times live on the controller grid k * dt; snapping removes round-off.
+_GRID_TOLERANCE = 1e-9
+
+#: The witness's zero is put this long before the check time t_m. Witness isolation
+#: cannot place a zero that falls exactly on a step end (the controller ticks end
+#: steps, and t_m is usually a tick): each bisection sees no trigger at its midpoint
+#: and the step shrinks to one ulp. Strictly inside the step, isolation brackets it
+#: to the window 0.01 * accuracy = 1 us, so the event fires in (t_m - 0.5 us, t_m],
+#: before the player's tick at t_m; the measured set is propagated over that gap.
+WITNESS_LEAD = 0.5e-6
+
+# The Minkowski bound for the short propagations over t_r (closed form: their step
+# lengths vary, and an SDP per length would not be worth its cache entry).
+_PROPAGATION_METHOD = "trace"
+
+
+@dataclass(frozen=True)
+class SchedulerSettings:
+    """Everything Algorithm 1 needs to know, in SI units.
+
+    Args:
+        mode: one of ``MODES``.
+        model: the planning model (eq. 3).
+        dt: the controller step delta t (= T / N).
+        horizon_steps: N, the reach sets per tube (T = N dt).
+        sensor_shape: N_x, the shape of the sensor noise eta_x (4x4).
+        input_shape: U, the shape of the input noise eta_u (2x2).
+        wind_bound: the ellipsoid the wind d stays in, as the tube assumes it.
+        goals: (k, 2) goals in visiting order; the last is p_g.
+        obstacles: (n, 3) discs [x, y, radius].
+        goal_tolerance: lambda_g.
+        deviation_bound: lambda_d.
+        vehicle_radius: added to every obstacle radius.
+        max_speed: v_max of the planner.
+        clearance: the planner's margin beyond obstacle and vehicle radii.
+        compute_time: t_r in seconds, or None for "measured": the wall time of the
+            previous check, rounded up to a whole controller step.
+        rate: the closed-loop baseline's check rate in Hz (mode "periodic").
+        gains: (K_P, K_D) of the tracking law (online simulation and baseline).
+    """
+
+    mode: str
+    model: LinearModel
+    dt: float
+    horizon_steps: int
+    sensor_shape: np.ndarray
+    input_shape: np.ndarray
+    wind_bound: Ellipsoid
+    goals: np.ndarray
+    obstacles: np.ndarray
+    goal_tolerance: float
+    deviation_bound: float
+    vehicle_radius: float
+    max_speed: float
+    clearance: float
+    compute_time: float | None = 0.0
+    rate: float = 40.0
+    gains: tuple[float, float] | None = None
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}; got {self.mode!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class CheckRecord:
+    """What one state check (Algorithm 1, lines 9-17) saw and decided.
+
+    Attributes:
+        measurement_time: t_{s+1} - t_r, when the sensor was read.
+        measurement: y, the measured [x, y, v_x, v_y].
+        plan_start_time: t_{s+1}, when the new plan and tube start.
+        initial_set: the tube's initial set at plan_start_time (eps(y, N_x),
+            propagated through the old inputs over t_r).
+        plan: the new open-loop plan, or None when the mission ended here.
+        tube: its reach tube (None in the open-loop and periodic modes' later checks).
+        decision: the eqs. 4-6 decision on the tube, if any.
+        next_time: the t_{s+1} scheduled for the next check.
+        forced: True when not even the first step of the new tube could be certified
+            (or t_r did not fit before it): Lemma 1 cannot be kept up to next_time.
+        compute_time: wall time of this check's replan + tube + decision, in s.
+        goal_reached: True when this check ended the mission.
+    """
+
+    measurement_time: float
+    measurement: np.ndarray
+    plan_start_time: float
+    initial_set: Ellipsoid | None
+    plan: OpenLoopPlan | None
+    tube: ReachTube | None
+    decision: CheckDecision | None
+    next_time: float
+    forced: bool
+    compute_time: float
+    goal_reached: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class _State:
+    # The scheduler's abstract state: the plan segments the player may need,
+    # the next measurement time, the goals still to visit and the check log.
+    next_measurement_time: float
+    segments: tuple = ()
+    goals: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    records: tuple = ()
+    done: bool = False
+    compute_time: float = 0.0
+
+    def __deepcopy__(self, memo):
+        # Drake deep-copies abstract state whenever it clones a context or state;
+        # this value is immutable, so sharing it is a correct and O(1) copy.
+        return self
+
+
+class SelfTriggeredScheduler(LeafSystem):
+    """Algorithm 1: self-triggered scheduling and trajectory replanning.
+
+    .. pydrake_system::
+
+        name: SelfTriggeredScheduler
+        input_ports:
+        - measurement
+        output_ports:
+        - plan
+
+    At every check (Algorithm 1, lines 9-17) it reads y from ``measurement``,
+    stops if ||y_p - p_g|| <= lambda_g with only the final goal left, otherwise
+    replans a minimum-acceleration trajectory and its open-loop inputs u(t_s : t_s+T)
+    (``replan``), computes the reach tube R (``reach_tube``), decides t_{s+1} by
+    eq. 6 (``next_check``) and hands the inputs to the player through ``plan`` (a
+    tuple of ``InputSegment``: the one in force and the new one).
+
+    The first check is an initialization event at t = 0. The later ones are
+    unrestricted-update events fired by a witness function ``t_m - t`` from
+    inside ``Simulator.AdvanceTo``, where ``t_m = t_{s+1} - t_r``; nothing polls.
+    The witness needs ``context.SetAccuracy``; its isolation window is
+    0.01 * accuracy, so accuracy 1e-4 puts the event within 1 us of t_m.
+
+    Compute time t_r is handled soundly: the measurement is taken at
+    t_{s+1} - t_r while the old plan is still flown (its tube is certified up to
+    t_{s+1}), the measured set eps(y, N_x) is propagated through the old inputs
+    over t_r, and the new plan and tube start from that set at t_{s+1}.
+
+    Modes: ``open-loop`` makes the initial check only and plays the whole mission
+    open loop (Table I, row 1); ``safety`` sets t_{s+1} = t_c or T; ``safety-liveness``
+    uses eq. 6; ``periodic`` is the closed-loop baseline: the state is checked at
+    ``rate`` and the PD law acts on the measurement (Table I, row 4).
+
+    When only the final goal remains, the next check is also capped at the plan's
+    arrival time there, so that the loop condition of Algorithm 1 (line 6) is
+    tested when the goal can be confirmed rather than a horizon later.
+
+    Args:
+        settings: a ``SchedulerSettings``.
+    """
+
+    def __init__(self, *, settings: SchedulerSettings):
+        super().__init__()
+        self._settings = settings
+        self._initial_shape = None
+        self._measurement = self.DeclareVectorInputPort("measurement", 4)
+        self._state_index = self.DeclareAbstractState(AbstractValue.Make(
+            _State(next_measurement_time=math.inf, goals=np.asarray(settings.goals))))
+        self.DeclareAbstractOutputPort(
+            "plan", lambda: AbstractValue.Make(()), self._calc_plan,
+            prerequisites_of_calc={self.abstract_state_ticket(self._state_index)})
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._on_initial_check)
+        if settings.mode == "periodic":
+            # Offset 0 so the ticks coincide exactly with the player's when the
+            # rate is 1/dt; the tick at t = 0 is the initial check's (skipped).
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                1.0 / settings.rate, 0.0, self._on_periodic_check)
+        else:
+            self._witness = self.MakeWitnessFunction(
+                "next check", WitnessFunctionDirection.kPositiveThenNonPositive,
+                self._time_to_check, UnrestrictedUpdateEvent(self._on_check))
+
+    @property
+    def settings(self) -> SchedulerSettings:
+        return self._settings
+
+    def records(self, context) -> tuple:
+        """The ``CheckRecord``s so far, from this system's context."""
+        return self._state(context).records
+
+    def done(self, context) -> bool:
+        return self._state(context).done
+
+    # --- Drake plumbing -------------------------------------------------------
+
+    def DoGetWitnessFunctions(self, context):
+        if self._settings.mode == "periodic":
+            return []
+        return [self._witness]
+
+    def _state(self, context) -> _State:
+        return context.get_abstract_state(self._state_index).get_value()
+
+    def _time_to_check(self, context):
+        next_time = self._state(context).next_measurement_time
+        # A large finite value keeps the witness well defined after the last check.
+        return ((next_time if math.isfinite(next_time) else 1e9) - WITNESS_LEAD
+                - context.get_time())
+
+    def _calc_plan(self, context, output):
+        output.set_value(self._state(context).segments)
+
+    def _write(self, state, new_state: _State):
+        state.get_mutable_abstract_state(self._state_index).set_value(new_state)
+        if new_state.done:
+            return EventStatus.ReachedTermination(self, "final goal reached")
+        return EventStatus.Succeeded()
+
+    # --- Algorithm 1 ----------------------------------------------------------
+
+    def _on_initial_check(self, context, state):
+        # Lines 1-5: the first measurement at t = 0 plans from the start.
+        return self._write(state, self._check(context, self._state(context)))
+
+    def _on_check(self, context, event, state):
+        # Lines 9-17, at t = t_{s+1} - t_r.
+        return self._write(state, self._check(context, self._state(context)))
+
+    def _on_periodic_check(self, context, state):
+        old = self._state(context)
+        if old.done or old.records[-1].measurement_time >= context.get_time():
+            return EventStatus.DidNothing()
+        return self._write(state, self._closed_loop_check(context, self._state(context)))
+
+    def _check(self, context, old: _State) -> _State:
+        s = self._settings
+        started = wall_clock.perf_counter()
+        now = context.get_time()
+        y = np.array(self._measurement.Eval(context), dtype=float)
+        first = not old.records
+        measured_set = Ellipsoid(y, s.sensor_shape)
+
+        compute_time = self._compute_time(old)
+        plan_start = self._snap(now + compute_time) if not first else 0.0
+        initial_set = self._covering_shape(self._propagate(measured_set, old, now, plan_start))
+        goals = old.goals if first else remaining_goals(
+            old.goals, old.records[-1].plan, plan_start, y[:2], s.goal_tolerance)
+
+        if self._final_goal_confirmed(goals):
+            record = CheckRecord(now, y, plan_start, initial_set, None, None, None,
+                                 math.inf, False, wall_clock.perf_counter() - started,
+                                 goal_reached=True)
+            return replace(old, next_measurement_time=math.inf, goals=goals,
+                           records=old.records + (record,), done=True)
+
+        whole_mission = s.mode in ("open-loop", "periodic")
+        previous = old.records[-1].plan if old.records else None
+        plan = self._replan(initial_set.center, goals, plan_start, whole_mission,
+                            previous, self._commanded(old, plan_start))
+        segment = InputSegment(plan_start, s.dt, plan.inputs, hold_last=False)
+
+        tube = decision = None
+        forced = False
+        if whole_mission:
+            next_time = math.inf
+        else:
+            tube = reach_tube(s.model, initial_set, plan.inputs, s.dt, s.input_shape,
+                              disturbance=s.wind_bound, start_time=plan_start)
+            decision = next_check(tube, plan.planned_positions, s.obstacles,
+                                  s.deviation_bound, vehicle_radius=s.vehicle_radius,
+                                  liveness=s.mode == "safety-liveness",
+                                  plan_acceleration_bound=plan.plan_acceleration_bound)
+            next_time = decision.next_time
+            if next_time <= plan_start + _GRID_TOLERANCE:
+                # Not even [t_{s+1}, t_{s+1} + dt] is certified: check again after
+                # one step, and report that Lemma 1 could not be kept here.
+                forced, next_time = True, plan_start + s.dt
+            next_time = self._cap_at_goal_arrival(next_time, plan, goals, plan_start)
+
+        elapsed = wall_clock.perf_counter() - started
+        next_time = self._snap(next_time)
+        next_measurement = self._snap(next_time - self._compute_time(old, elapsed))
+        if next_measurement < plan_start - _GRID_TOLERANCE:
+            # t_r does not fit inside the certified interval: measure when the plan
+            # starts; the gap (next_time, plan_start + t_r] is uncertified.
+            forced, next_measurement = True, plan_start
+        next_measurement = max(next_measurement, now + 1e-9)
+        record = CheckRecord(now, y, plan_start, initial_set, plan, tube, decision,
+                             next_time, forced, elapsed)
+        segments = tuple(seg for seg in old.segments
+                         if seg.end_time > plan_start - _GRID_TOLERANCE)[-1:] + (segment,)
+        return replace(old, next_measurement_time=next_measurement, segments=segments,
+                       goals=goals, records=old.records + (record,),
+                       compute_time=old.compute_time + elapsed)
+
+    def _closed_loop_check(self, context, old: _State) -> _State:
+        # Table I, row 4: y is read at `rate` and u = a_tau + K_P (p_tau - y_p)
+        # + K_D (v_tau - y_v) is held until the next sample.
+        s = self._settings
+        started = wall_clock.perf_counter()
+        now = context.get_time()
+        y = np.array(self._measurement.Eval(context), dtype=float)
+        plan = old.records[0].plan
+        # The one plan runs through all the goals.
+        goals = remaining_goals(s.goals, plan, now, y[:2], s.goal_tolerance)
+        if self._final_goal_confirmed(goals):
+            record = CheckRecord(now, y, now, None, None, None, None, math.inf, False,
+                                 wall_clock.perf_counter() - started, goal_reached=True)
+            return replace(old, goals=goals, records=old.records + (record,), done=True)
+        p_tau, v_tau, a_tau = (value[0] for value in plan.trajectory.evaluate([now]))
+        k_p, k_d = plan.gains
+        command = a_tau + k_p * (p_tau - y[:2]) + k_d * (v_tau - y[2:])
+        segment = InputSegment(self._snap(now), s.dt, command[None, :], hold_last=True)
+        elapsed = wall_clock.perf_counter() - started
+        record = CheckRecord(now, y, now, None, None, None, None, now + 1.0 / s.rate,
+                             False, elapsed)
+        return replace(old, segments=(segment,), goals=goals,
+                       records=old.records + (record,),
+                       compute_time=old.compute_time + elapsed)
+
+    # --- helpers ----------------------------------------------------------------
+
+    def _snap(self, time: float) -> float:
+        """``time``, moved onto the controller grid k dt if it is within 2 us of it.
+
+        Drake times a periodic event at exactly ``k * period``; a witness zero a
+        few ulps or a fraction of the isolation window away from such a tick
+        makes witness isolation fail (simulator.cc: "t0 < ti && ti < tf"), and a
+        zero exactly on it is handled. 2 us is twice the isolation window.
+        """
+        if not math.isfinite(time):
+            return time
+        dt = self._settings.dt
+        steps = round(time / dt)
+        return steps * dt if abs(time - steps * dt) < 2e-6 else time
+
+    def _compute_time(self, old: _State, elapsed: float | None = None) -> float:
+        """t_r: the scenario's value, or the measured wall time rounded up to steps."""
+        s = self._settings
+        if s.compute_time is not None:
+            return s.compute_time
+        if elapsed is None:
+            elapsed = old.records[-1].compute_time if old.records else 0.0
+        return math.ceil(elapsed / s.dt - 1e-9) * s.dt
+
+    def _propagate(self, measured: Ellipsoid, old: _State, now: float,
+                   plan_start: float) -> Ellipsoid:
+        """eps(y, N_x) carried from t_{s+1} - t_r to t_{s+1} through the old inputs."""
+        s = self._settings
+        if plan_start <= now + _GRID_TOLERANCE:
+            return measured
+        segment = old.segments[-1]
+        sets = measured
+        time = now
+        # The old inputs are held on the old plan's grid; split [now, plan_start]
+        # at its hold boundaries (a partial first step, then whole steps).
+        boundaries = [plan_start]
+        step_end = segment.start_time + math.ceil(
+            (now - segment.start_time) / s.dt - 1e-9) * s.dt
+        if step_end < plan_start - _GRID_TOLERANCE and step_end > now + _GRID_TOLERANCE:
+            boundaries = [step_end] + [
+                step_end + k * s.dt for k in range(1, round((plan_start - step_end) / s.dt))
+            ] + [plan_start]
+        for end in boundaries:
+            step = end - time
+            if step <= _GRID_TOLERANCE:
+                continue
+            tube = reach_tube(s.model, sets, segment.input_at(time)[None, :], step,
+                              s.input_shape, disturbance=s.wind_bound, start_time=time,
+                              method=_PROPAGATION_METHOD)
+            sets, time = tube[1], end
+        return sets
+
+    def _commanded(self, old: _State, plan_start: float) -> np.ndarray:
+        """The acceleration commanded just before ``plan_start`` (zero at hover).
+
+        The new plan starts from it, so the command has no step at the seam: the
+        cascade's lag turns any step into tracking error that eta_u must cover.
+        """
+        if not old.segments:
+            return np.zeros(2)
+        return old.segments[-1].input_at(plan_start - self._settings.dt)
+
+    def _covering_shape(self, initial: Ellipsoid) -> Ellipsoid:
+        """``initial`` with its shape replaced by a fixed one that contains it.
+
+        The propagated initial shape differs in its last digits from check to
+        check (the measurement lands up to 1 us before t_m, see WITNESS_LEAD), and
+        every new shape is a new tube configuration whose shapes cost an SDP per
+        step. A larger initial set gives a larger, still sound tube (every
+        Minkowski outer bound of a superset bounds the subset), so we reuse a shape
+        inflated by 0.1% for as long as it contains the exact one.
+        """
+        shape = initial.shape
+        cover = self._initial_shape
+        if cover is not None:
+            factor = np.linalg.cholesky(cover)
+            relative = np.linalg.solve(factor, np.linalg.solve(factor, shape).T)
+            if np.linalg.eigvalsh(0.5 * (relative + relative.T))[-1] <= 1.0:
+                return Ellipsoid(initial.center, cover)
+        # A new cover: 0.1% larger, and positive definite so that it can be factored.
+        scale = max(float(np.max(np.abs(shape))), 1e-300)
+        cover = 1.001 * shape + 1e-12 * scale * np.eye(len(shape))
+        self._initial_shape = cover
+        return Ellipsoid(initial.center, cover)
+
+    def _replan(self, state, goals, start_time, whole_mission, previous,
+                start_acceleration) -> OpenLoopPlan:
+        s = self._settings
+        gains = DEFAULT_GAINS if s.gains is None else s.gains
+        drag = tuple(np.diag(s.model.G[2:, :]))
+        if not whole_mission:
+            return replan(state, goals, s.obstacles, start_time=start_time,
+                          horizon_steps=s.horizon_steps, dt=s.dt, max_speed=s.max_speed,
+                          clearance=s.clearance, vehicle_radius=s.vehicle_radius,
+                          drag=drag, gains=gains, previous=previous,
+                          start_acceleration=start_acceleration)
+        # One plan for the whole mission: to the final goal's arrival, plus a
+        # second of hover.
+        trajectory = plan_trajectory(
+            state[:2], state[2:], goals, s.obstacles, max_speed=s.max_speed,
+            clearance=s.clearance, vehicle_radius=s.vehicle_radius,
+            start_time=start_time, start_acceleration=start_acceleration)
+        steps = math.ceil((trajectory.end_time - start_time) / s.dt - 1e-9)
+        return simulate_tracking(trajectory, state, start_time=start_time,
+                                 horizon_steps=steps + round(1.0 / s.dt), dt=s.dt,
+                                 model=s.model, gains=gains)
+
+    @staticmethod
+    def _final_goal_confirmed(goals) -> bool:
+        # remaining_goals retires the final goal only when the measurement is
+        # within lambda_g of it: Algorithm 1's loop condition (line 6) fails.
+        return len(goals) == 0
+
+    def _cap_at_goal_arrival(self, next_time, plan, goals, plan_start) -> float:
+        if len(goals) != 1:
+            return next_time
+        arrival = plan.trajectory.goal_times[-1]
+        if arrival <= plan_start + self._settings.dt:
+            return next_time
+        steps = math.ceil((arrival - plan_start) / self._settings.dt - 1e-9)
+        return min(next_time, plan_start + steps * self._settings.dt)
