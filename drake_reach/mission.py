@@ -32,11 +32,38 @@ from drake_reach.scheduler import MODES, CheckRecord, SchedulerSettings
 #: window (0.01 * accuracy), so checks fire within 1 us of their computed time.
 INTEGRATION_ACCURACY = 1e-4
 
-#: sup |e(t)| of the cascade for commands without plan seams (analysis/cascade_error.md:
-#: 0.0472 m/s^2 on the square, 0.0590 with a 1.25x margin). The simulation injects
-#: actuator noise with the rest of the scenario's eta_u budget, so the tube's U
-#: is exercised, not only the cascade's lag.
-CASCADE_ERROR_RADIUS = 0.059
+#: The part of the eta_u radius reserved for the cascade's lag behind the commands
+#: (m/s^2); the simulation injects actuator noise with the rest of the budget, so
+#: the tube's U is exercised, not only the lag. Each plan's lag is certified by
+#: ``cascade.lag_error_bound`` before its tube is computed (see scheduler.py).
+CASCADE_LAG_ALLOWANCE = 0.06
+
+#: Factor on the linear lag prediction, for the cascade's nonlinearity (the
+#: prediction was never exceeded by more than 1.2e-6 m/s^2 in
+#: analysis/cascade_error.md; 25% leaves room for tilts and thrust coupling).
+LAG_MARGIN = 1.25
+
+
+def _budget(scenario: Scenario) -> tuple[float, float]:
+    """(lag allowance, injected noise radius): the two parts of eta_u's radius."""
+    radius = math.sqrt(max(float(np.linalg.eigvalsh(scenario.uncertainty.input)[0]), 0.0))
+    allowance = min(CASCADE_LAG_ALLOWANCE, radius)
+    return allowance, radius - allowance
+
+
+def jerk_limit(scenario: Scenario, attitude_frequency: float) -> float:
+    """The planner's jerk limit that keeps the cascade's lag inside its allowance.
+
+    A command ramp of jerk j lags by about j * dt * sum_k g(k dt) (0.11 j at
+    omega_n = 20 rad/s and dt = 1/40 s); 80% of the allowance leaves room for the
+    online simulation's PD corrections on top of the trajectory's jerk.
+    """
+    from drake_reach.cascade import lag_error_bound
+
+    allowance, _ = _budget(scenario)
+    ramp = np.outer(np.arange(400) * scenario.dt, [1.0, 0.0])
+    lag_per_jerk = float(lag_error_bound(ramp, scenario.dt, attitude_frequency).max())
+    return 0.8 * allowance / (LAG_MARGIN * lag_per_jerk)
 
 
 def _seeds(seed: int) -> dict:
@@ -48,18 +75,22 @@ def _seeds(seed: int) -> dict:
 def actuator_noise_shape(scenario: Scenario) -> np.ndarray:
     """The shape of the acceleration noise the simulation adds to the commands.
 
-    eta_u of eq. 3 must cover the cascade's tracking error (CASCADE_ERROR_RADIUS) and
-    this injected noise together, so the injected ball has radius
-    ``sqrt(lambda_min(U)) - CASCADE_ERROR_RADIUS`` (zero when U leaves no room).
+    eta_u of eq. 3 must cover the cascade's lag (at most CASCADE_LAG_ALLOWANCE,
+    certified per plan) and this injected noise together, so the injected ball has
+    radius ``sqrt(lambda_min(U)) - CASCADE_LAG_ALLOWANCE`` (zero when U leaves no
+    room). The cascade low-passes the noise with a positive, unit-gain impulse
+    response, so what it adds to the acceleration stays in the same ball.
     """
-    radius = math.sqrt(max(float(np.linalg.eigvalsh(scenario.uncertainty.input)[0]), 0.0))
-    spare = max(radius - CASCADE_ERROR_RADIUS, 0.0)
-    return spare**2 * np.eye(2)
+    return _budget(scenario)[1] ** 2 * np.eye(2)
 
 
 def scheduler_settings(scenario: Scenario, mode: str) -> SchedulerSettings:
     """The scheduler's settings for ``scenario`` flown in ``mode``."""
+    from drake_reach.cascade import CascadeGains
+
     u, sched, mission = scenario.uncertainty, scenario.schedule, scenario.mission
+    frequency = CascadeGains().attitude_frequency
+    allowance, injected = _budget(scenario)
     return SchedulerSettings(
         mode=mode,
         model=LinearModel.double_integrator(drag=u.drag),
@@ -77,6 +108,11 @@ def scheduler_settings(scenario: Scenario, mode: str) -> SchedulerSettings:
         clearance=mission.clearance,
         compute_time=None if sched.compute_time == MEASURED else float(sched.compute_time),
         rate=sched.rate,
+        attitude_frequency=frequency,
+        lag_allowance=allowance,
+        lag_margin=LAG_MARGIN,
+        injected_noise_radius=injected,
+        jerk_limit=jerk_limit(scenario, frequency),
     )
 
 

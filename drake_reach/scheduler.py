@@ -20,7 +20,8 @@ from drake_reach.ellipsoid import Ellipsoid
 from drake_reach.linear_model import LinearModel
 from drake_reach.online_simulation import DEFAULT_GAINS, OpenLoopPlan, replan, simulate_tracking
 from drake_reach.planning import plan_trajectory, remaining_goals
-from drake_reach.player import InputSegment
+from drake_reach.cascade import lag_error_bound
+from drake_reach.player import InputSegment, active_segment
 from drake_reach.reach_tube import ReachTube, reach_tube
 from drake_reach.scheduling import CheckDecision, next_check
 
@@ -66,6 +67,12 @@ class SchedulerSettings:
             previous check, rounded up to a whole controller step.
         rate: the closed-loop baseline's check rate in Hz (mode "periodic").
         gains: (K_P, K_D) of the tracking law (online simulation and baseline).
+        attitude_frequency: omega_n of the cascade's roll/pitch loops (rad/s), for
+            the lag certificate; None skips it (U is then trusted as given).
+        lag_allowance: the radius of U reserved for the cascade's lag (m/s^2).
+        lag_margin: factor on the linear lag prediction.
+        injected_noise_radius: the rest of U's radius (actuator noise).
+        jerk_limit: the planner's jerk limit (m/s^3), or None for its default.
     """
 
     mode: str
@@ -85,6 +92,11 @@ class SchedulerSettings:
     compute_time: float | None = 0.0
     rate: float = 40.0
     gains: tuple[float, float] | None = None
+    attitude_frequency: float | None = None
+    lag_allowance: float = 0.0
+    lag_margin: float = 1.25
+    injected_noise_radius: float = 0.0
+    jerk_limit: float | None = None
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -109,6 +121,10 @@ class CheckRecord:
             (or t_r did not fit before it): Lemma 1 cannot be kept up to next_time.
         compute_time: wall time of this check's replan + tube + decision, in s.
         goal_reached: True when this check ended the mission.
+        lag_bound: the certified bound on the cascade's lag over the new plan
+            (m/s^2), or None.
+        input_shape: the U its tube used: the scenario's, or larger when the
+            plan's certified lag exceeds the allowance.
     """
 
     measurement_time: float
@@ -122,6 +138,8 @@ class CheckRecord:
     forced: bool
     compute_time: float
     goal_reached: bool = False
+    lag_bound: float | None = None
+    input_shape: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -132,6 +150,7 @@ class _State:
     segments: tuple = ()
     goals: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     records: tuple = ()
+    history: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     done: bool = False
     compute_time: float = 0.0
 
@@ -285,10 +304,12 @@ class SelfTriggeredScheduler(LeafSystem):
 
         tube = decision = None
         forced = False
+        history = self._command_history(old, plan_start)
+        lag, input_shape = self._lag_certificate(history, plan.inputs)
         if whole_mission:
             next_time = math.inf
         else:
-            tube = reach_tube(s.model, initial_set, plan.inputs, s.dt, s.input_shape,
+            tube = reach_tube(s.model, initial_set, plan.inputs, s.dt, input_shape,
                               disturbance=s.wind_bound, start_time=plan_start)
             decision = next_check(tube, plan.planned_positions, s.obstacles,
                                   s.deviation_bound, vehicle_radius=s.vehicle_radius,
@@ -310,11 +331,12 @@ class SelfTriggeredScheduler(LeafSystem):
             forced, next_measurement = True, plan_start
         next_measurement = max(next_measurement, now + 1e-9)
         record = CheckRecord(now, y, plan_start, initial_set, plan, tube, decision,
-                             next_time, forced, elapsed)
+                             next_time, forced, elapsed, lag_bound=lag,
+                             input_shape=input_shape)
         segments = tuple(seg for seg in old.segments
                          if seg.end_time > plan_start - _GRID_TOLERANCE)[-1:] + (segment,)
         return replace(old, next_measurement_time=next_measurement, segments=segments,
-                       goals=goals, records=old.records + (record,),
+                       goals=goals, records=old.records + (record,), history=history,
                        compute_time=old.compute_time + elapsed)
 
     def _closed_loop_check(self, context, old: _State) -> _State:
@@ -395,6 +417,43 @@ class SelfTriggeredScheduler(LeafSystem):
             sets, time = tube[1], end
         return sets
 
+    def _command_history(self, old: _State, plan_start: float) -> np.ndarray:
+        """The last second of commands held before ``plan_start`` (40 steps at 40 Hz).
+
+        The cascade's lag at a seam depends on the steps it is still recovering
+        from; g(1 s) < 1e-7, so older steps do not matter (and counting the first
+        kept step from zero over-estimates, which is safe).
+        """
+        s = self._settings
+        count = math.ceil(1.0 / s.dt)
+        if not old.segments:
+            return np.zeros((0, 2))
+        last = old.records[-1].plan_start_time
+        steps = round((plan_start - last) / s.dt)
+        played = np.array([active_segment(old.segments, last + k * s.dt).input_at(
+            last + k * s.dt) for k in range(steps)]).reshape(-1, 2)
+        return np.vstack([old.history, played])[-count:]
+
+    def _lag_certificate(self, history: np.ndarray, inputs: np.ndarray):
+        """(certified lag, U for the tube) for a plan flown after ``history``.
+
+        eta_u's radius splits into the cascade's lag and the injected actuator
+        noise. If the plan's certified lag fits its allowance, the scenario's U is
+        sound; otherwise the tube uses a ball whose radius covers the certified
+        lag plus the noise, rounded up to 5 mm/s^2 so such tubes share a few
+        cached configurations.
+        """
+        s = self._settings
+        if s.attitude_frequency is None:
+            return None, s.input_shape
+        commands = np.vstack([history, inputs])
+        lag = s.lag_margin * float(lag_error_bound(commands, s.dt, s.attitude_frequency)
+                                   [len(history):].max())
+        if lag <= s.lag_allowance:
+            return lag, s.input_shape
+        radius = math.ceil((lag + s.injected_noise_radius) / 0.005) * 0.005
+        return lag, radius**2 * np.eye(2)
+
     def _commanded(self, old: _State, plan_start: float) -> np.ndarray:
         """The acceleration commanded just before ``plan_start`` (zero at hover).
 
@@ -433,18 +492,19 @@ class SelfTriggeredScheduler(LeafSystem):
         s = self._settings
         gains = DEFAULT_GAINS if s.gains is None else s.gains
         drag = tuple(np.diag(s.model.G[2:, :]))
+        limits = {} if s.jerk_limit is None else {"jerk_limit": s.jerk_limit}
         if not whole_mission:
             return replan(state, goals, s.obstacles, start_time=start_time,
                           horizon_steps=s.horizon_steps, dt=s.dt, max_speed=s.max_speed,
                           clearance=s.clearance, vehicle_radius=s.vehicle_radius,
                           drag=drag, gains=gains, previous=previous,
-                          start_acceleration=start_acceleration)
+                          start_acceleration=start_acceleration, **limits)
         # One plan for the whole mission: to the final goal's arrival, plus a
         # second of hover.
         trajectory = plan_trajectory(
             state[:2], state[2:], goals, s.obstacles, max_speed=s.max_speed,
             clearance=s.clearance, vehicle_radius=s.vehicle_radius,
-            start_time=start_time, start_acceleration=start_acceleration)
+            start_time=start_time, start_acceleration=start_acceleration, **limits)
         steps = math.ceil((trajectory.end_time - start_time) / s.dt - 1e-9)
         return simulate_tracking(trajectory, state, start_time=start_time,
                                  horizon_steps=steps + round(1.0 / s.dt), dt=s.dt,
