@@ -19,7 +19,7 @@ from pydrake.systems.framework import (
 from drake_reach.ellipsoid import Ellipsoid
 from drake_reach.linear_model import LinearModel
 from drake_reach.online_simulation import DEFAULT_GAINS, OpenLoopPlan, replan, simulate_tracking
-from drake_reach.planning import plan_trajectory, remaining_goals
+from drake_reach.planning import NoFeasibleTrajectoryError, plan_trajectory, remaining_goals
 from drake_reach.cascade import lag_error_bound
 from drake_reach.player import InputSegment, active_segment
 from drake_reach.reach_tube import ReachTube, reach_tube
@@ -489,6 +489,22 @@ class SelfTriggeredScheduler(LeafSystem):
 
     def _replan(self, state, goals, start_time, whole_mission, previous,
                 start_acceleration) -> OpenLoopPlan:
+        """Algorithm 1, lines 13-14, with the planner's clearance margin relaxed
+        (to half, then none) when no trajectory keeps the full margin: a drifted
+        vehicle close to an obstacle may have no room for it. The margin is the
+        planner's; safety is the tube's to certify against radius + vehicle radius
+        alone, so a relaxed plan is only checked sooner."""
+        s = self._settings
+        for clearance in (s.clearance, 0.5 * s.clearance, 0.0):
+            try:
+                return self._plan(state, goals, start_time, whole_mission, previous,
+                                  start_acceleration, clearance)
+            except NoFeasibleTrajectoryError:
+                if clearance == 0.0:
+                    raise
+
+    def _plan(self, state, goals, start_time, whole_mission, previous,
+              start_acceleration, clearance) -> OpenLoopPlan:
         s = self._settings
         gains = DEFAULT_GAINS if s.gains is None else s.gains
         drag = tuple(np.diag(s.model.G[2:, :]))
@@ -496,14 +512,14 @@ class SelfTriggeredScheduler(LeafSystem):
         if not whole_mission:
             return replan(state, goals, s.obstacles, start_time=start_time,
                           horizon_steps=s.horizon_steps, dt=s.dt, max_speed=s.max_speed,
-                          clearance=s.clearance, vehicle_radius=s.vehicle_radius,
+                          clearance=clearance, vehicle_radius=s.vehicle_radius,
                           drag=drag, gains=gains, previous=previous,
                           start_acceleration=start_acceleration, **limits)
         # One plan for the whole mission: to the final goal's arrival, plus a
         # second of hover.
         trajectory = plan_trajectory(
             state[:2], state[2:], goals, s.obstacles, max_speed=s.max_speed,
-            clearance=s.clearance, vehicle_radius=s.vehicle_radius,
+            clearance=clearance, vehicle_radius=s.vehicle_radius,
             start_time=start_time, start_acceleration=start_acceleration, **limits)
         steps = math.ceil((trajectory.end_time - start_time) / s.dt - 1e-9)
         return simulate_tracking(trajectory, state, start_time=start_time,
