@@ -541,6 +541,14 @@ def _continued_route(previous, start, velocity, acceleration, start_time, goals,
         inside = min(time - route_times[segment], route_times[segment + 1] - time)
         if inside >= _MIN_DURATION and (which == 1 or len(free_times) == 2):
             kept[which] = float((time - route_times[segment]) / durations[segment])
+    if kept[0] is not None and _absorbing_jerk(
+            previous, start, velocity, acceleration, start_time,
+            free_times[0] - start_time) > jerk_limit:
+        # The old start ramp ends too soon to absorb the start's deviation within the
+        # jerk limit; its fraction would stay fixed while the timing stretches the
+        # whole route segment to lengthen it (176 s of delay measured a step before
+        # the knot): start a new ramp instead.
+        kept[0] = None
     return points, goal_index, durations, tuple(kept)
 
 

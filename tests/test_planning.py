@@ -620,3 +620,23 @@ def test_planned_trajectory_is_frozen(square):
         square.max_speed = 1.0
     with pytest.raises(ValueError):
         square.goal_times[0] = 0.0
+
+
+def test_perturbed_replan_just_before_the_start_free_knot_starts_a_new_ramp():
+    # A warm replan one controller step before the old start free knot, from a
+    # state 1.25 cm and 1.25 cm/s off: keeping that knot (at 0.7 % of its route
+    # segment) made the stretch-only timing lengthen the whole segment 40-fold
+    # (the corner arrived 176 s late at this jerk limit, the mission's 0.341).
+    jerk_limit = 0.341
+    old = plan(SQUARE, start_acceleration=(0.0, 0.0), jerk_limit=jerk_limit)
+    free_time = old.knot_times[old.free_knots][0]
+    t = free_time - 0.025
+    position, velocity, acceleration = (value[0] for value in old.evaluate([t]))
+    offset = 0.0125 * np.array([np.sqrt(0.5), -np.sqrt(0.5)])
+    new = plan(dict(SQUARE, start=position + offset), velocity=velocity + offset,
+               start_time=t, previous=old, start_acceleration=acceleration,
+               jerk_limit=jerk_limit)
+    assert new.max_jerk <= jerk_limit * (1.0 + 1e-12)
+    np.testing.assert_allclose(new.start_acceleration, acceleration, atol=1e-12)
+    delay = new.goal_times[0] - old.goal_times[0]
+    assert delay < 2.0, delay
