@@ -36,7 +36,7 @@ INTEGRATION_ACCURACY = 1e-4
 #: (m/s^2); the simulation injects actuator noise with the rest of the budget, so
 #: the tube's U is exercised, not only the lag. Each plan's lag is certified by
 #: ``cascade.lag_error_bound`` before its tube is computed (see scheduler.py).
-CASCADE_LAG_ALLOWANCE = 0.06
+CASCADE_LAG_ALLOWANCE = 0.12
 
 #: Factor on the linear lag prediction, for the cascade's nonlinearity (the
 #: prediction was never exceeded by more than 1.2e-6 m/s^2 in
@@ -44,8 +44,8 @@ CASCADE_LAG_ALLOWANCE = 0.06
 LAG_MARGIN = 1.25
 
 
-def _budget(scenario: Scenario) -> tuple[float, float]:
-    """(lag allowance, injected noise radius): the two parts of eta_u's radius."""
+def input_budget(scenario: Scenario) -> tuple[float, float]:
+    """(lag allowance, injected noise radius): the two parts of eta_u's radius, m/s^2."""
     radius = math.sqrt(max(float(np.linalg.eigvalsh(scenario.uncertainty.input)[0]), 0.0))
     allowance = min(CASCADE_LAG_ALLOWANCE, radius)
     return allowance, radius - allowance
@@ -60,7 +60,7 @@ def jerk_limit(scenario: Scenario, attitude_frequency: float) -> float:
     """
     from drake_reach.cascade import lag_error_bound
 
-    allowance, _ = _budget(scenario)
+    allowance, _ = input_budget(scenario)
     ramp = np.outer(np.arange(400) * scenario.dt, [1.0, 0.0])
     lag_per_jerk = float(lag_error_bound(ramp, scenario.dt, attitude_frequency).max())
     return 0.8 * allowance / (LAG_MARGIN * lag_per_jerk)
@@ -81,7 +81,7 @@ def actuator_noise_shape(scenario: Scenario) -> np.ndarray:
     room). The cascade low-passes the noise with a positive, unit-gain impulse
     response, so what it adds to the acceleration stays in the same ball.
     """
-    return _budget(scenario)[1] ** 2 * np.eye(2)
+    return input_budget(scenario)[1] ** 2 * np.eye(2)
 
 
 def scheduler_settings(scenario: Scenario, mode: str) -> SchedulerSettings:
@@ -90,7 +90,7 @@ def scheduler_settings(scenario: Scenario, mode: str) -> SchedulerSettings:
 
     u, sched, mission = scenario.uncertainty, scenario.schedule, scenario.mission
     frequency = CascadeGains().attitude_frequency
-    allowance, injected = _budget(scenario)
+    allowance, injected = input_budget(scenario)
     return SchedulerSettings(
         mode=mode,
         model=LinearModel.double_integrator(drag=u.drag),
@@ -325,7 +325,9 @@ def _time_limit(records, scenario: Scenario, mode: str) -> float:
     plan = records[0].plan
     if mode == "open-loop":
         return plan.times[-1]
-    return 3.0 * plan.trajectory.end_time + 4.0 * scenario.schedule.horizon
+    # Replans can delay the arrival (a jerk-limited correction near a corner):
+    # a generous limit, so that a mission that does not end is reported, not hung.
+    return 5.0 * plan.trajectory.end_time + 4.0 * scenario.schedule.horizon
 
 
 def simulate(scenario: Scenario | str, mode: str, seed: int = 0) -> MissionResult:

@@ -553,17 +553,17 @@ def table1_shape(table: Table1) -> list[ShapeClaim]:
 
 
 def _scenario_values(scenario: Scenario) -> str:
-    from drake_reach.mission import CASCADE_ERROR_RADIUS, actuator_noise_shape
+    from drake_reach.mission import input_budget
     from drake_reach.online_simulation import DEFAULT_GAINS
 
     u, s, m = scenario.uncertainty, scenario.schedule, scenario.mission
     sensor = float(np.sqrt(np.linalg.eigvalsh(u.sensor)[-1]))
     input_radius = float(np.sqrt(np.linalg.eigvalsh(u.input)[-1]))
-    injected = float(np.sqrt(np.linalg.eigvalsh(actuator_noise_shape(scenario))[-1]))
+    lag_allowance, injected = input_budget(scenario)
     return (f"sensor noise eta_x in a ball of radius {100 * sensor:.1f} cm, cm/s "
             f"(N_x); input noise eta_u in a ball of {input_radius:.3f} m/s^2 (U), of which "
-            f"{CASCADE_ERROR_RADIUS} m/s^2 covers the PID cascade's measured tracking "
-            f"error and {injected:.3f} m/s^2 is injected actuator noise; wind d = "
+            f"{lag_allowance:.3f} m/s^2 is allowed for the PID cascade's lag (certified "
+            f"per plan) and {injected:.3f} m/s^2 is injected actuator noise; wind d = "
             f"{list(map(float, u.wind))} m/s with gust shape "
             f"{float(np.linalg.eigvalsh(u.gust)[-1]):g} I; drag k = "
             f"{list(map(float, u.drag))} 1/s; horizon T = {s.horizon:g} s with N = "
@@ -858,13 +858,14 @@ def _distribution(values, scale: float = 1.0, digits: int = 1) -> str:
 def _input_noise_reading(rows, scenario) -> list[str]:
     """A measured paragraph on eta_u against U, split by tube escapes."""
     bound = float(np.sqrt(np.linalg.eigvalsh(scenario.uncertainty.input)[-1]))
-    from drake_reach.mission import CASCADE_ERROR_RADIUS
+    from drake_reach.mission import input_budget
 
+    lag_allowance, _ = input_budget(scenario)
     lines = ["## Realized input noise against the tube's bound", "",
              "The tube assumes v' = u + eta_u + k d with eta_u in E(0, U), |eta_u| <= "
-             f"{bound:.3f} m/s^2 here, of which {CASCADE_ERROR_RADIUS} m/s^2 is the PID "
-             "cascade's tracking error measured on the nominal square "
-             "(analysis/results/cascade_error.md). The realized step mean of eta_u "
+             f"{bound:.3f} m/s^2 here, of which {lag_allowance:.3f} m/s^2 is allowed for the "
+             "PID cascade's lag behind the commands, certified per plan by "
+             "cascade.lag_error_bound (docs/vehicle.md). The realized step mean of eta_u "
              "((v(t_k + dt) - v(t_k)) / dt - u_k - k d, from the log) is:", ""]
     for mode, row in rows.items():
         if not row.flights:

@@ -510,11 +510,27 @@ class SelfTriggeredScheduler(LeafSystem):
         drag = tuple(np.diag(s.model.G[2:, :]))
         limits = {} if s.jerk_limit is None else {"jerk_limit": s.jerk_limit}
         if not whole_mission:
-            return replan(state, goals, s.obstacles, start_time=start_time,
-                          horizon_steps=s.horizon_steps, dt=s.dt, max_speed=s.max_speed,
-                          clearance=clearance, vehicle_radius=s.vehicle_radius,
-                          drag=drag, gains=gains, previous=previous,
-                          start_acceleration=start_acceleration, **limits)
+            # The plan that continues the one in force keeps its route and only
+            # stretches its timing, which after several replans near a corner can
+            # stretch very far; a fresh plan re-times from scratch. Both are
+            # certified plans from the same state and seam acceleration: fly the one
+            # that arrives first.
+            candidates = []
+            for warm_start in ((previous, None) if previous is not None else (None,)):
+                try:
+                    candidates.append(replan(
+                        state, goals, s.obstacles, start_time=start_time,
+                        horizon_steps=s.horizon_steps, dt=s.dt, max_speed=s.max_speed,
+                        clearance=clearance, vehicle_radius=s.vehicle_radius, drag=drag,
+                        gains=gains, previous=warm_start,
+                        start_acceleration=start_acceleration, **limits))
+                except NoFeasibleTrajectoryError:
+                    continue
+            if not candidates:
+                raise NoFeasibleTrajectoryError(
+                    f"no trajectory from {state} to {goals.tolist()} keeps clearance "
+                    f"{clearance} m")
+            return min(candidates, key=lambda plan: plan.trajectory.end_time)
         # One plan for the whole mission: to the final goal's arrival, plus a
         # second of hover.
         trajectory = plan_trajectory(

@@ -231,7 +231,8 @@ def test_realized_input_noise_recovers_a_known_acceleration_error():
     dt = square.dt
     times = np.arange(0.0, 2.0 + 1e-9, dt / 4)
     command = np.array([0.3, -0.2])
-    eta = np.array([0.06, 0.08])  # |eta| = 0.1, on the boundary of U = 0.01 I
+    radius = float(np.sqrt(square.uncertainty.input[0, 0]))
+    eta = radius * np.array([0.6, 0.8])  # on the boundary of U = radius^2 I
     drag_wind = np.asarray(square.uncertainty.drag) * square.uncertainty.wind
     states = np.zeros((len(times), 12))
     states[:, 6:8] = np.outer(times, command + eta + drag_wind)
@@ -239,8 +240,8 @@ def test_realized_input_noise_recovers_a_known_acceleration_error():
                                  player_times=times,
                                  player_commands=np.tile(command, (len(times), 1)))
     noise = realized_input_noise(fake)
-    assert noise["input_noise_peak"] == pytest.approx(0.1, rel=1e-9)
-    assert noise["input_noise_bound"] == pytest.approx(0.1)
+    assert noise["input_noise_peak"] == pytest.approx(radius, rel=1e-9)
+    assert noise["input_noise_bound"] == pytest.approx(radius)
     assert noise["command_peak"] == pytest.approx(np.linalg.norm(command))
     states[:, 6:8] = np.outer(times, command + 1.5 * eta + drag_wind)
     assert realized_input_noise(fake)["input_noise_over_steps"] == 1.0

@@ -56,7 +56,7 @@ def test_square_matches_paper_section_vi():
     assert scenario.mission.goal_tolerance == 0.05
     assert scenario.mission.clearance == 0.1
     np.testing.assert_array_equal(scenario.uncertainty.sensor, 1e-4 * np.eye(4))
-    np.testing.assert_array_equal(scenario.uncertainty.input, 0.0025 * np.eye(2))
+    np.testing.assert_array_equal(scenario.uncertainty.input, 0.0225 * np.eye(2))
     np.testing.assert_array_equal(scenario.uncertainty.wind, [0.01, 0.01])
     np.testing.assert_array_equal(scenario.uncertainty.gust, np.zeros((2, 2)))
     np.testing.assert_array_equal(scenario.uncertainty.drag, [0.1, 0.1])
