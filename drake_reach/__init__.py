@@ -24,19 +24,30 @@ _EXPORTS = {
     # Plant, wind, sensor, cascade.
     "QuadrotorParameters": "quadrotor",
     "QuadrotorPlant": "quadrotor",
+    "PidCascade": "cascade",
+    "CascadeGains": "cascade",
+    "WindSource": "wind",
+    "BoundedNoiseSource": "wind",
+    "EllipsoidalSensor": "sensor",
     # Replanning.
     "plan_trajectory": "planning",
+    "PlannedTrajectory": "planning",
+    "remaining_goals": "planning",
     "OpenLoopPlan": "online_simulation",
     "simulate_tracking": "online_simulation",
     "replan": "online_simulation",
     # Mission.
     "Scenario": "scenario",
     "load_scenario": "scenario",
+    "builtin_scenarios": "scenario",
+    "InputSegment": "player",
     "OpenLoopInputPlayer": "player",
     "SelfTriggeredScheduler": "scheduler",
     "MissionResult": "mission",
     "build_mission_diagram": "mission",
     "simulate": "mission",
+    "minkowski_outer": "minkowski",
+    "render_diagram": "rendering",
 }
 
 __all__ = sorted(_EXPORTS)
