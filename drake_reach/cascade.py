@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_reach._lazy import lazy_attributes
 from drake_reach.quadrotor import GRAVITY, QuadrotorParameters
 from drake_reach.validation import as_finite_array, as_positive
 
@@ -651,18 +652,9 @@ def _selector(size: int, indices) -> np.ndarray:
     return matrix
 
 
-_cascade_class = None
+__getattr__ = lazy_attributes(
+    __name__, lambda: {"PidCascade": _make_pid_cascade_class()}, ("PidCascade",))
 
 
 def _pid_cascade_class():
-    global _cascade_class
-    if _cascade_class is None:
-        _cascade_class = _make_pid_cascade_class()
-    return _cascade_class
-
-
-def __getattr__(name):
-    # PidCascade is built on first use (PEP 562) so the module imports cheaply.
-    if name == "PidCascade":
-        return _pid_cascade_class()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return __getattr__("PidCascade")

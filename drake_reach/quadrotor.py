@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_reach._lazy import lazy_attributes
 from drake_reach.validation import as_finite_array, as_positive
 
 #: Gravitational acceleration in m/s^2 (the value of Drake's QuadrotorPlant).
@@ -259,14 +260,5 @@ def _make_quadrotor_plant_class():
     return QuadrotorPlant
 
 
-_plant_class = None
-
-
-def __getattr__(name):
-    # QuadrotorPlant is built on first use (PEP 562) so the module imports cheaply.
-    global _plant_class
-    if name == "QuadrotorPlant":
-        if _plant_class is None:
-            _plant_class = _make_quadrotor_plant_class()
-        return _plant_class
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_attributes(
+    __name__, lambda: {"QuadrotorPlant": _make_quadrotor_plant_class()}, ("QuadrotorPlant",))

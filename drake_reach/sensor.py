@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from drake_reach._lazy import lazy_attributes
 from drake_reach.validation import as_positive, as_shape_matrix
 from drake_reach.wind import _SAMPLE_RADIUS_FACTOR, _as_seed, ellipsoid_factor, \
     uniform_in_ellipsoid
@@ -120,14 +121,5 @@ def _make_sensor_class():
     return EllipsoidalSensor
 
 
-_sensor_class = None
-
-
-def __getattr__(name):
-    # EllipsoidalSensor is defined on first use (PEP 562): cheap module import.
-    global _sensor_class
-    if name == "EllipsoidalSensor":
-        if _sensor_class is None:
-            _sensor_class = _make_sensor_class()
-        return _sensor_class
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_attributes(
+    __name__, lambda: {"EllipsoidalSensor": _make_sensor_class()}, ("EllipsoidalSensor",))

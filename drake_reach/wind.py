@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from drake_reach._lazy import lazy_attributes
 from drake_reach.validation import as_finite_array, as_positive, as_shape_matrix
 
 #: Samples are drawn in the ellipsoid shrunk by this factor in radius (see above).
@@ -238,14 +239,5 @@ def _make_source_class():
             "BoundedNoiseSource": BoundedNoiseSource}
 
 
-_classes = None
-
-
-def __getattr__(name):
-    # The LeafSystems are defined on first use (PEP 562) so the module imports cheaply.
-    global _classes
-    if name in ("BoundedRandomSource", "WindSource", "BoundedNoiseSource"):
-        if _classes is None:
-            _classes = _make_source_class()
-        return _classes[name]
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, _make_source_class,
+                              ("BoundedRandomSource", "WindSource", "BoundedNoiseSource"))
