@@ -67,7 +67,47 @@ def measure(seeds: int) -> list[dict]:
     return rows
 
 
-def markdown(rows, seeds) -> str:
+def replan_at_mission_settings(runs: int = 60) -> dict:
+    """Median of one ``replan`` (trajectory + 200-step inputs) at the mission's
+    jerk limit, from hover and from a perturbed state continuing that plan, next
+    to the planner's default jerk limit (the case of analysis/bench_replan.py)."""
+    from drake_reach.cascade import CascadeGains
+    from drake_reach.mission import jerk_limit
+    from drake_reach.online_simulation import replan
+
+    square = load_scenario("square")
+    m = square.mission
+    common = dict(obstacles=square.obstacles, horizon_steps=square.schedule.reach_sets,
+                  dt=square.dt, max_speed=m.max_speed, clearance=m.clearance,
+                  vehicle_radius=square.vehicle.radius, drag=square.uncertainty.drag)
+    limit = jerk_limit(square, CascadeGains().attitude_frequency)
+    start = np.array([*m.start, 0.0, 0.0])
+    result = {"jerk_limit": limit}
+    for label, limits in (("mission", {"jerk_limit": limit}), ("default", {})):
+        first = replan(start, m.goals, start_time=0.0, start_acceleration=np.zeros(2),
+                       **common, **limits)
+        perturbed = first.states[120] + np.array([0.014, -0.014, 0.01, 0.01])
+        seam = first.input_at(first.times[120] - square.dt)
+        for case, call in (
+                ("from hover", lambda: replan(start, m.goals, start_time=0.0,
+                                              start_acceleration=np.zeros(2),
+                                              **common, **limits)),
+                ("perturbed, warm", lambda: replan(
+                    perturbed, m.goals, start_time=first.times[120], previous=first,
+                    start_acceleration=seam, **common, **limits)),
+                ("perturbed, fresh", lambda: replan(
+                    perturbed, m.goals, start_time=first.times[120],
+                    start_acceleration=seam, **common, **limits))):
+            times = []
+            for _ in range(runs):
+                started = time.perf_counter()
+                call()
+                times.append(time.perf_counter() - started)
+            result[(label, case)] = statistics.median(times)
+    return result
+
+
+def markdown(rows, seeds, replans) -> str:
     lines = [
         "# Benchmark: the mission Diagram on `square`",
         "",
@@ -93,7 +133,20 @@ def markdown(rows, seeds) -> str:
     target = next(r for r in rows if r["mode"] == "safety-liveness")
     lines += ["", f"Target (issue 5): `square` in safety-liveness >= 20x real time: "
               f"**{target['rtf']:.0f}x** (warm median), {target['first_rtf']:.0f}x for "
-              "the first flight of a process.", ""]
+              "the first flight of a process.", "",
+              "## One replan at the mission's settings", "",
+              f"The mission plans with jerk limit {replans['jerk_limit']:.3f} m/s^3 "
+              "(`mission.jerk_limit`: the cascade's lag must fit its share of eta_u), and "
+              "at every check it plans twice, continuing the plan in force and afresh, "
+              "and flies the earlier arrival. Median of 60 calls of `replan` "
+              "(trajectory + 200-step inputs) on `square`, with the planner's default "
+              "jerk limit beside it:", "",
+              "| case | mission jerk limit (ms) | default jerk limit (ms) |",
+              "|---|---|---|"]
+    for case in ("from hover", "perturbed, warm", "perturbed, fresh"):
+        lines.append(f"| {case} | {1e3 * replans[('mission', case)]:.2f} | "
+                     f"{1e3 * replans[('default', case)]:.2f} |")
+    lines.append("")
     return "\n".join(lines)
 
 
@@ -103,7 +156,7 @@ def main(argv=None):
     parser.add_argument("--out", type=pathlib.Path, default=RESULTS)
     args = parser.parse_args(argv)
     rows = measure(args.seeds)
-    text = markdown(rows, args.seeds)
+    text = markdown(rows, args.seeds, replan_at_mission_settings())
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
     print(text)
