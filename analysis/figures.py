@@ -27,7 +27,6 @@ from drake_reach.plotting import (
     draw_tube_positions,
     draw_tube_velocities,
     pyplot,
-    tube_interval,
 )
 from drake_reach.reproduction import MODE_NAMES, PAPER_TABLE1
 from drake_reach.scenario import load_scenario
@@ -49,6 +48,10 @@ def _inside(tube, times, states, until):
         position_inside += bool(tube.position(k).contains(state[:2]))
         state_inside += bool(tube[k].contains(state))
     return position_inside, state_inside, total
+
+
+def _count(number: int, noun: str) -> str:
+    return f"{number} {noun}{'' if number == 1 else 's'}"
 
 
 def _small_check_marks(axes, result, threshold: int = 50):
@@ -133,9 +136,10 @@ def figure5(out_dir: Path = RESULTS, seed: int = 0) -> Path:
         result = simulate("square", mode, seed)
         paper_checks, paper_drift = PAPER_TABLE1[mode]
         draw_mission(axes, result, tubes=False, title=(
-            f"({letter}) {MODE_NAMES[mode]}: {result.checks} checks, max drift "
-            f"{100 * result.max_drift:.1f} cm\n(paper: {paper_checks} checks, "
-            f"{paper_drift:.2f} cm); min clearance {100 * result.min_clearance:.1f} cm"))
+            f"({letter}) {MODE_NAMES[mode]}: {_count(result.checks, 'check')}, max drift "
+            f"{100 * result.max_drift:.1f} cm\n(paper: {_count(paper_checks, 'check')}, "
+            f"{paper_drift:.2f} cm); min clearance {100 * result.min_clearance:.1f} cm, "
+            f"{result.mission_time:.1f} s"))
         _small_check_marks(axes, result)
         axes.legend(loc="center", fontsize=8)
     figure.suptitle(f"Fig. 5: square, seed {seed} (red: desired p_tau, blue: actual, "
@@ -150,9 +154,9 @@ def figure5(out_dir: Path = RESULTS, seed: int = 0) -> Path:
 def figure6(out_dir: Path = RESULTS, seed: int = 0) -> Path:
     """Fig. 6: the safety run's tubes projected on x, y, v_x and v_y against time.
 
-    Each tube is drawn over the interval it was trusted for, [t_{s+1}, next check];
-    its remainder up to t_s + T, never used, is outlined. The different lengths
-    and widths show that the checks are aperiodic.
+    Each tube is drawn only over the interval it was trusted for, [t_{s+1}, next
+    check]; its remainder up to t_s + T is never used and is not drawn. The
+    different lengths and widths show that the checks are aperiodic.
     """
     result = simulate("square", "safety", seed)
     records = [r for r in result.records if r.tube is not None]
@@ -165,14 +169,8 @@ def figure6(out_dir: Path = RESULTS, seed: int = 0) -> Path:
         end = min(record.next_time, record.tube.times[-1])
         for dimension, axes in enumerate(axes_column):
             draw_tube_interval(axes, record.tube, dimension, until=end, color=colors[i % 2],
-                               label="reach tube (trusted part)" if i == 0 else None)
-            times = record.tube.times
-            rest = times >= end - 1e-9
-            if np.count_nonzero(rest) > 1:
-                t, lower, upper = tube_interval(record.tube, dimension)
-                axes.plot(t[rest], lower[rest], color=colors[i % 2], linewidth=0.5, alpha=0.6)
-                axes.plot(t[rest], upper[rest], color=colors[i % 2], linewidth=0.5, alpha=0.6,
-                          label="unused rest of the tube" if i == 0 else None)
+                               label=("reach tube over its certified interval "
+                                      "[t_(s+1), next check]") if i == 0 else None)
     for dimension, axes in enumerate(axes_column):
         axes.plot(result.times, result.states[:, state_columns[dimension]], color="tab:blue",
                   linewidth=1.2, label="actual")
@@ -181,7 +179,7 @@ def figure6(out_dir: Path = RESULTS, seed: int = 0) -> Path:
                          label="state checks" if j == 0 else None)
         axes.set_ylabel(labels[dimension])
         axes.grid(True, linewidth=0.3)
-    axes_column[0].legend(loc="upper right", fontsize=8, ncols=2)
+    axes_column[0].legend(loc="upper right", fontsize=8, ncols=3)
     axes_column[-1].set_xlabel("t (s)")
     intervals = np.diff(result.check_times)
     shown = ", ".join(f"{value:.2f}" for value in intervals)
@@ -205,17 +203,22 @@ def figure9(out_dir: Path = RESULTS, seed: int = 0) -> Path:
         result = simulate(scenario, mode, seed)
         for x, y, radius in scenario.obstacles:
             axes.add_patch(plt.Circle((x, y), radius, color="gray", alpha=0.4,
-                                      label=f"obstacle disc (radius {radius:g} m)"))
+                                      label=f"obstacle disc (r = {radius:g} m)"))
+        goal = scenario.mission.goals[-1]
+        tolerance = scenario.mission.goal_tolerance
+        axes.add_patch(plt.Circle(goal, tolerance, fill=False, color="green",
+                                  linestyle="--", linewidth=0.8,
+                                  label=f"goal tolerance lambda_g = {tolerance:g} m"))
         first = result.records[0].plan
         axes.plot(first.planned_positions[:, 0], first.planned_positions[:, 1], "--",
                   color="gray", linewidth=1.0, label="initial plan")
         draw_mission(axes, result, tubes=False, title=(
-            f"({letter}) {MODE_NAMES[mode]}: {result.checks} checks, max drift "
+            f"({letter}) {MODE_NAMES[mode]}: {_count(result.checks, 'check')}, max drift "
             f"{100 * result.max_drift:.1f} cm,\nmin clearance "
             f"{100 * result.min_clearance:.1f} cm, goal reached: "
             f"{'yes' if result.goal_reached else 'no'}"))
         _small_check_marks(axes, result)
-        axes.legend(loc="lower right", fontsize=8)
+        axes.legend(loc="lower left", fontsize=8)
     figure.suptitle(f"Fig. 9-like: experiment (0.4, -1.75) -> (0.4, 1.75), seed {seed}; "
                     "paper (b): 13 checks, drift about 0.5 m")
     figure.tight_layout()

@@ -15,8 +15,11 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from drake_reach.plotting import plot_histograms
 from drake_reach.reproduction import (
+    LATE_SAMPLE_TIME,
     MONTE_CARLO_FIRST_SEED,
     SELF_TRIGGERED_MODES,
     ProgressBar,
@@ -28,20 +31,31 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def plot(result, path: Path) -> None:
-    """Histograms of checks, max drift, min clearance and worst rho per mode."""
+    """Histograms of checks, mission time, max drift, min clearance and worst rho
+    (over all tube samples, and over samples late in their tube) per mode."""
     rows = result.rows
     deviation = 100 * result.scenario.schedule.deviation
+    late = LATE_SAMPLE_TIME
+    # One bin range for both rho panels, wide enough to show any escape (rho > 1).
+    top = max([1.1] + [1.02 * float(row.worst_state_ratio.max())
+                       for row in rows.values() if row.flights])
+    rho_bins = np.linspace(0.0, top, 45)
     plot_histograms(path, [
         {"series": {mode: row.checks for mode, row in rows.items()}, "integer": True,
          "xlabel": "state checks per flight"},
+        {"series": {mode: row.mission_time for mode, row in rows.items()},
+         "xlabel": "mission time (s)"},
         {"series": {mode: 100 * row.max_drift for mode, row in rows.items()},
          "xlabel": "max drift |p - p_tau| (cm)",
          "lines": {f"lambda_d = {deviation:g} cm": deviation}},
         {"series": {mode: 100 * row.min_clearance for mode, row in rows.items()},
          "xlabel": "min clearance to an obstacle (cm)", "lines": {"collision": 0.0}},
         {"series": {mode: row.worst_state_ratio for mode, row in rows.items()},
-         "xlabel": "worst rho of the true state in its reach set",
-         "lines": {"set boundary (rho = 1)": 1.0}},
+         "xlabel": "worst rho of the true state in its reach set (all samples)",
+         "bins": rho_bins, "lines": {"set boundary (rho = 1)": 1.0}},
+        {"series": {mode: row.worst_late_state_ratio for mode, row in rows.items()},
+         "xlabel": f"worst rho at samples >= {late:g} s into their tube",
+         "bins": rho_bins, "lines": {"set boundary (rho = 1)": 1.0}},
     ], title=(f"Monte Carlo on {result.scenario.name}: {len(result.seeds)} random-wind "
               "runs per mode"))
 

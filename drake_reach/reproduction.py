@@ -13,7 +13,11 @@ functions serve ``drake-reach table1``, ``analysis/table1.py`` and
   the shape of the paper's table (``table1_shape``);
 - ``gusty_variant(scenario, seed)`` is the random-wind scenario of one Monte Carlo
   run; ``monte_carlo(runs)`` flies them and ``monte_carlo_markdown`` reports the
-  counts Lemma 1 says must be zero and the distributions of checks and drift.
+  counts Lemma 1 says must be zero and the distributions of checks and drift;
+- per flight, ``tube_margins`` (how deep inside its reach sets the true state
+  stayed), ``realized_input_noise`` (eta_u from the log against the U of the tube
+  in force) and ``replan_delays`` (how much the replans postponed the arrival)
+  explain the numbers the tables print.
 
 Nothing here tunes a scenario: the numbers are those of the scenario files
 (``docs/scenarios.md``) and the mission Diagram (``docs/design.md``).
@@ -61,6 +65,20 @@ _WIND_VARIANT_STREAM = 7919
 # Ellipsoid.contains's default relative tolerance.
 _INSIDE_TOLERANCE = 1e-9
 
+#: Tube samples at least this long after their tube's start are "late" in
+#: ``tube_margins``: the first samples sit in E(y, N_x) widened by a few steps, so
+#: their rho is the sensor noise's draw, near 1 by chance; later ones show how much
+#: room the propagated tube left.
+LATE_SAMPLE_TIME = 0.5
+
+#: A replan that moves the arrival at the final goal later by more than this (s)
+#: counts as late in ``replan_delays``.
+LATE_REPLAN_DELAY = 1.0
+
+#: A late replan measured within this distance (m) of the goal its plan must pass
+#: next (a corner of the square, or the final goal) counts as "near a goal".
+NEAR_GOAL_DISTANCE = 0.5
+
 
 @dataclass(frozen=True)
 class MissionJob:
@@ -82,6 +100,7 @@ def _fly(job: MissionJob) -> dict:
         summary = dict(result.summary())
         summary.update(tube_margins(result))
         summary.update(realized_input_noise(result))
+        summary.update(replan_delays(result))
     except Exception as error:  # noqa: BLE001 - reported in the tables
         summary = {"error": f"{type(error).__name__}: {' '.join(str(error).split())}"}
     summary.update(scenario=job.scenario.name, mode=job.mode, seed=job.seed)
@@ -99,14 +118,16 @@ def tube_margins(result) -> dict:
 
     Returns:
         A dict with ``worst_state_ratio`` and ``worst_position_ratio`` (max rho;
-        0 without tubes), ``state_escapes`` and ``position_escapes`` (samples with
-        rho > 1 and rho_p > 1), and
-        ``worst_state_time_after_plan`` / ``worst_state_check_time`` (when the
-        worst rho happened, in s after its tube's start, and that tube's check).
+        0 without tubes), ``worst_late_state_ratio`` (max rho over the samples at
+        least ``LATE_SAMPLE_TIME`` after their tube's start; 0 without any),
+        ``state_escapes`` and ``position_escapes`` (samples with rho > 1 and
+        rho_p > 1), and ``worst_state_time_after_plan`` /
+        ``worst_state_check_time`` (when the worst rho happened, in s after its
+        tube's start, and that tube's check).
     """
     planar = result.states[:, [0, 1, 6, 7]]
     times = result.times
-    worst_state = worst_position = 0.0
+    worst_state = worst_position = worst_late = 0.0
     position_escapes = state_escapes = 0
     worst_after = worst_check = None
     for record in result.records:
@@ -134,13 +155,17 @@ def tube_margins(result) -> dict:
         position_escapes += int(np.sum(position_ratio**2 > 1.0 + _INSIDE_TOLERANCE))
         state_escapes += int(np.sum(state_ratio**2 > 1.0 + _INSIDE_TOLERANCE))
         worst_position = max(worst_position, float(position_ratio.max()))
+        late = k * tube.dt >= LATE_SAMPLE_TIME - 1e-9
+        if np.any(late):
+            worst_late = max(worst_late, float(state_ratio[late].max()))
         i = int(np.argmax(state_ratio))
         if state_ratio[i] > worst_state:
             worst_state = float(state_ratio[i])
             worst_after = float(tube.times[k[i]] - start)
             worst_check = float(record.measurement_time)
     return {"worst_state_ratio": worst_state, "worst_position_ratio": worst_position,
-            "position_escapes": position_escapes, "state_escapes": state_escapes,
+            "worst_late_state_ratio": worst_late, "position_escapes": position_escapes,
+            "state_escapes": state_escapes,
             "worst_state_time_after_plan": worst_after,
             "worst_state_check_time": worst_check}
 
@@ -154,18 +179,45 @@ def realized_input_noise(result) -> dict:
     k d_mean`` is the step mean of eta_u (plus ``k (d(t) - d_mean)``, at most
     drag x gust radius). A step mean outside U means eta_u left U in that step.
 
+    U is the one the tube of the plan in force used (``CheckRecord.input_shape``):
+    the scenario's, or a larger ball when that plan's certified cascade lag
+    exceeded the allowance. Steps are also compared with the scenario's U.
+
     Returns:
         A dict with ``input_noise_peak`` (max step-mean |eta_u|, m/s^2),
-        ``input_noise_bound`` (sqrt(lambda_max(U))), ``input_noise_over_steps``
-        (fraction of steps whose mean is outside U) and ``command_peak`` (max |u|).
+        ``input_noise_bound`` (sqrt(lambda_max(U)) of the scenario),
+        ``input_noise_over_steps`` (fraction of steps whose mean is outside the U
+        of the plan in force: Lemma 1's premise failed there),
+        ``input_noise_over_scenario_steps`` (fraction outside the scenario's U),
+        ``command_peak`` (max |u|), ``enlarged_input_plans`` (plans whose tube
+        used a U larger than the scenario's), ``largest_input_radius``
+        (sqrt(lambda_max) of the largest U used; the scenario's without plans) and
+        ``largest_lag_bound`` (the largest certified lag of a plan, m/s^2; 0 when
+        none was certified).
     """
     scenario = result.scenario
     dt = scenario.dt
     times = result.times
+    scenario_shape = np.asarray(scenario.uncertainty.input, dtype=float)
+    scenario_radius = float(np.sqrt(np.linalg.eigvalsh(scenario_shape)[-1]))
+    records = [r for r in getattr(result, "records", ()) if r.plan is not None]
+    shapes = [scenario_shape if r.input_shape is None else np.asarray(r.input_shape)
+              for r in records]
+    lags = [r.lag_bound for r in records if r.lag_bound is not None]
+    plan_diagnostics = {
+        "enlarged_input_plans": int(sum(
+            np.linalg.eigvalsh(shape)[-1] > np.linalg.eigvalsh(scenario_shape)[-1] * (1 + 1e-12)
+            for shape in shapes)),
+        "largest_input_radius": float(max(
+            [scenario_radius] + [np.sqrt(np.linalg.eigvalsh(shape)[-1]) for shape in shapes])),
+        "largest_lag_bound": float(max(lags, default=0.0)),
+    }
     grid = np.arange(0.0, times[-1] - dt + 1e-9, dt)
     if len(grid) == 0:
         return {"input_noise_peak": 0.0, "input_noise_over_steps": 0.0,
-                "input_noise_bound": 0.0, "command_peak": 0.0}
+                "input_noise_over_scenario_steps": 0.0,
+                "input_noise_bound": scenario_radius, "command_peak": 0.0,
+                **plan_diagnostics}
     velocity = result.states[:, 6:8]
     start = np.stack([np.interp(grid, times, velocity[:, i]) for i in range(2)], axis=1)
     end = np.stack([np.interp(grid + dt, times, velocity[:, i]) for i in range(2)], axis=1)
@@ -175,13 +227,59 @@ def realized_input_noise(result) -> dict:
     drag_acceleration = np.asarray(scenario.uncertainty.drag) * np.asarray(
         scenario.uncertainty.wind)
     noise = (end - start) / dt - command - drag_acceleration
-    inverse = np.linalg.pinv(scenario.uncertainty.input, hermitian=True)
-    ratio = np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", noise, inverse, noise), 0.0))
+
+    def ratio(inverses):
+        return np.sqrt(np.maximum(np.einsum("ki,kij,kj->k", noise, inverses, noise), 0.0))
+
+    scenario_inverse = np.linalg.pinv(scenario_shape, hermitian=True)
+    step_inverses = np.broadcast_to(scenario_inverse, (len(grid), 2, 2)).copy()
+    if records:
+        # The plan in force in step k: the last one started by mid-step.
+        starts = np.array([r.plan_start_time for r in records])
+        index = np.searchsorted(starts, grid + 0.5 * dt, side="right") - 1
+        inverses = np.array([np.linalg.pinv(shape, hermitian=True) for shape in shapes])
+        flown = index >= 0
+        step_inverses[flown] = inverses[index[flown]]
     return {"input_noise_peak": float(np.linalg.norm(noise, axis=1).max()),
-            "input_noise_bound": float(np.sqrt(np.linalg.eigvalsh(
-                scenario.uncertainty.input)[-1])),
-            "input_noise_over_steps": float(np.mean(ratio > 1.0)),
-            "command_peak": float(np.linalg.norm(command, axis=1).max())}
+            "input_noise_bound": scenario_radius,
+            "input_noise_over_steps": float(np.mean(ratio(step_inverses) > 1.0)),
+            "input_noise_over_scenario_steps": float(np.mean(
+                ratio(np.broadcast_to(scenario_inverse, (len(grid), 2, 2))) > 1.0)),
+            "command_peak": float(np.linalg.norm(command, axis=1).max()),
+            **plan_diagnostics}
+
+
+def replan_delays(result) -> dict:
+    """How much the replans postponed the arrival at the final goal.
+
+    Each plan arrives at the final goal at ``plan.trajectory.end_time``. A replan
+    that must take up a deviation with bounded jerk close to a goal it has to hit
+    (within lambda_g) turns slowly or overshoots and comes back, which moves the
+    arrival later (docs/planning.md, "Known cost").
+
+    Returns:
+        A dict with ``first_arrival_s`` (the first plan's arrival; NaN without
+        plans), ``final_arrival_s`` (the last plan's), ``late_replans`` (replans
+        that moved the arrival more than ``LATE_REPLAN_DELAY`` later),
+        ``late_replans_near_goal`` (those measured within ``NEAR_GOAL_DISTANCE``
+        of the goal their plan passes next), and ``late_replan_delay_s`` /
+        ``late_replan_delay_near_goal_s`` (the arrival time they added).
+    """
+    plans = [r for r in getattr(result, "records", ()) if r.plan is not None]
+    if not plans:
+        return {"first_arrival_s": math.nan, "final_arrival_s": math.nan,
+                "late_replans": 0, "late_replans_near_goal": 0,
+                "late_replan_delay_s": 0.0, "late_replan_delay_near_goal_s": 0.0}
+    arrivals = np.array([float(r.plan.trajectory.end_time) for r in plans])
+    delays = np.diff(arrivals)
+    distances = np.array([float(np.linalg.norm(np.asarray(r.plan.trajectory.goals)[0]
+                                               - r.measurement[:2])) for r in plans[1:]])
+    late = delays > LATE_REPLAN_DELAY
+    near = late & (distances <= NEAR_GOAL_DISTANCE)
+    return {"first_arrival_s": float(arrivals[0]), "final_arrival_s": float(arrivals[-1]),
+            "late_replans": int(late.sum()), "late_replans_near_goal": int(near.sum()),
+            "late_replan_delay_s": float(delays[late].sum()),
+            "late_replan_delay_near_goal_s": float(delays[near].sum())}
 
 
 class ProgressBar:
@@ -319,9 +417,15 @@ class ModeStatistics:
         worst_state_ratio, worst_position_ratio: (S,) max normalized radius of the
             true state in its reach set, and of the position in R_p (``tube_margins``;
             > 1 is outside).
+        worst_late_state_ratio: (S,) the same over samples at least
+            ``LATE_SAMPLE_TIME`` into their tube.
         position_escapes: (S,) tube samples whose position left R_p.
-        input_noise_peak, input_noise_over_steps, command_peak: (S,) from
-            ``realized_input_noise``.
+        input_noise_peak, input_noise_over_steps, input_noise_over_scenario_steps,
+            command_peak, enlarged_input_plans, largest_input_radius,
+            largest_lag_bound: (S,) from ``realized_input_noise``.
+        first_arrival, final_arrival, late_replans, late_replans_near_goal,
+            late_replan_delay, late_replan_delay_near_goal: (S,) from
+            ``replan_delays`` (times in s).
         worst_state_check_time, worst_state_time_after_plan: (S,) where the worst
             normalized radius was (NaN without tubes).
         failures: ((seed, message), ...) flights that raised.
@@ -341,10 +445,21 @@ class ModeStatistics:
     compute_time: np.ndarray
     worst_state_ratio: np.ndarray
     worst_position_ratio: np.ndarray
+    worst_late_state_ratio: np.ndarray
     position_escapes: np.ndarray
     input_noise_peak: np.ndarray
     input_noise_over_steps: np.ndarray
+    input_noise_over_scenario_steps: np.ndarray
     command_peak: np.ndarray
+    enlarged_input_plans: np.ndarray
+    largest_input_radius: np.ndarray
+    largest_lag_bound: np.ndarray
+    first_arrival: np.ndarray
+    final_arrival: np.ndarray
+    late_replans: np.ndarray
+    late_replans_near_goal: np.ndarray
+    late_replan_delay: np.ndarray
+    late_replan_delay_near_goal: np.ndarray
     worst_state_check_time: np.ndarray
     worst_state_time_after_plan: np.ndarray
     failures: tuple = ()
@@ -375,10 +490,21 @@ class ModeStatistics:
             compute_time=column("compute_time_s"),
             worst_state_ratio=column("worst_state_ratio"),
             worst_position_ratio=column("worst_position_ratio"),
+            worst_late_state_ratio=column("worst_late_state_ratio"),
             position_escapes=column("position_escapes", int),
             input_noise_peak=column("input_noise_peak"),
             input_noise_over_steps=column("input_noise_over_steps"),
+            input_noise_over_scenario_steps=column("input_noise_over_scenario_steps"),
             command_peak=column("command_peak"),
+            enlarged_input_plans=column("enlarged_input_plans", int),
+            largest_input_radius=column("largest_input_radius"),
+            largest_lag_bound=column("largest_lag_bound"),
+            first_arrival=column("first_arrival_s"),
+            final_arrival=column("final_arrival_s"),
+            late_replans=column("late_replans", int),
+            late_replans_near_goal=column("late_replans_near_goal", int),
+            late_replan_delay=column("late_replan_delay_s"),
+            late_replan_delay_near_goal=column("late_replan_delay_near_goal_s"),
             worst_state_check_time=np.array([
                 np.nan if s["worst_state_check_time"] is None else s["worst_state_check_time"]
                 for s in flown], dtype=float),
@@ -553,24 +679,28 @@ def table1_shape(table: Table1) -> list[ShapeClaim]:
 
 
 def _scenario_values(scenario: Scenario) -> str:
-    from drake_reach.mission import input_budget
+    from drake_reach.cascade import CascadeGains
+    from drake_reach.mission import input_budget, jerk_limit
     from drake_reach.online_simulation import DEFAULT_GAINS
 
     u, s, m = scenario.uncertainty, scenario.schedule, scenario.mission
     sensor = float(np.sqrt(np.linalg.eigvalsh(u.sensor)[-1]))
     input_radius = float(np.sqrt(np.linalg.eigvalsh(u.input)[-1]))
     lag_allowance, injected = input_budget(scenario)
+    jerk = jerk_limit(scenario, CascadeGains().attitude_frequency)
     return (f"sensor noise eta_x in a ball of radius {100 * sensor:.1f} cm, cm/s "
-            f"(N_x); input noise eta_u in a ball of {input_radius:.3f} m/s^2 (U), of which "
-            f"{lag_allowance:.3f} m/s^2 is allowed for the PID cascade's lag (certified "
-            f"per plan) and {injected:.3f} m/s^2 is injected actuator noise; wind d = "
-            f"{list(map(float, u.wind))} m/s with gust shape "
+            f"(N_x); input noise eta_u in a ball of {input_radius:.3f} m/s^2 (U = "
+            f"{input_radius**2:g} I), of which {lag_allowance:.3f} m/s^2 is allowed for the "
+            "PID cascade's lag behind the commands (certified per plan by "
+            f"cascade.lag_error_bound) and {injected:.3f} m/s^2 is injected actuator noise; "
+            f"planner jerk limit {jerk:.3f} m/s^3 (mission.jerk_limit: keeps the lag inside "
+            f"its allowance); wind d = {list(map(float, u.wind))} m/s with gust shape "
             f"{float(np.linalg.eigvalsh(u.gust)[-1]):g} I; drag k = "
             f"{list(map(float, u.drag))} 1/s; horizon T = {s.horizon:g} s with N = "
             f"{s.reach_sets} reach sets (dt = {scenario.dt:g} s); lambda_d = "
-            f"{s.deviation:g} m; t_r = {s.compute_time}; v_max = {m.max_speed:g} m/s; "
-            f"vehicle radius {scenario.vehicle.radius:g} m; planner clearance "
-            f"{m.clearance:g} m; PD gains (K_P, K_D) = {DEFAULT_GAINS}")
+            f"{s.deviation:g} m; lambda_g = {m.goal_tolerance:g} m; t_r = {s.compute_time}; "
+            f"v_max = {m.max_speed:g} m/s; vehicle radius {scenario.vehicle.radius:g} m; "
+            f"planner clearance {m.clearance:g} m; PD gains (K_P, K_D) = {DEFAULT_GAINS}")
 
 
 def table1_markdown(table: Table1, *, command: str | None = None) -> str:
@@ -660,9 +790,66 @@ def table1_markdown(table: Table1, *, command: str | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _range(values, digits: int = 1) -> str:
+    values = np.asarray(values, dtype=float)
+    return (f"{values.mean():.{digits}f} ± {values.std():.{digits}f} s "
+            f"({values.min():.{digits}f}-{values.max():.{digits}f})")
+
+
+def _replan_reading(row) -> str:
+    """One sentence on the late replans of a mode (``replan_delays``)."""
+    late = int(row.late_replans.sum())
+    near = int(row.late_replans_near_goal.sum())
+    share = f"{100 * near / late:.0f} %" if late else "none"
+    return (f"{late / row.flights:.1f} replans per flight moved the arrival "
+            f"more than {LATE_REPLAN_DELAY:g} s later, adding "
+            f"{row.late_replan_delay.mean():.1f} s per flight; {share} of them were made "
+            f"within {NEAR_GOAL_DISTANCE:g} m of the goal their plan passes next "
+            f"({row.late_replan_delay_near_goal.mean():.1f} s per flight)")
+
+
+def _input_noise_sentences(row, scenario) -> str:
+    """Measured eta_u against U and the tube margins of one mode's flights."""
+    bound = float(np.sqrt(np.linalg.eigvalsh(scenario.uncertainty.input)[-1]))
+    over_scenario = row.input_noise_over_scenario_steps > 0
+    enlarged = row.enlarged_input_plans > 0
+    over_own = row.input_noise_over_steps > 0
+    at_start = int(np.sum(row.worst_state_time_after_plan == 0.0))
+    text = (f"the step mean of eta_u peaked at {np.median(row.input_noise_peak):.3f} m/s^2 "
+            f"(median over flights; max {row.input_noise_peak.max():.3f}) against the "
+            f"scenario's bound {bound:.3f} m/s^2. ")
+    if np.any(over_scenario):
+        text += (f"Its step mean left the scenario's U in {int(over_scenario.sum())} of "
+                 f"{row.flights} "
+                 f"flights (at most {100 * row.input_noise_over_scenario_steps.max():.1f} % of "
+                 "a flight's steps). ")
+    else:
+        text += "Its step mean never left the scenario's U. "
+    if np.any(enlarged):
+        text += (f"{int(enlarged.sum())} of {row.flights} flights had plans whose certified "
+                 f"lag exceeded the allowance (up to {row.largest_lag_bound.max():.3f} m/s^2), "
+                 f"and their tubes used a larger U (radius up to "
+                 f"{row.largest_input_radius.max():.3f} m/s^2). ")
+    if np.any(over_own):
+        text += (f"**It left the U of the tube in force in {int(over_own.sum())} of "
+                 f"{row.flights} flights** "
+                 f"(seeds {row.seeds_where(over_own)}): Lemma 1's premise failed there. ")
+    else:
+        text += ("Its step mean stayed inside the U of the tube in force in every step of "
+                 "every flight: Lemma 1's premise held. ")
+    text += (f"Worst rho of a true state in its reach set {row.worst_state_ratio.max():.3f} "
+             f"(> 1 is outside), in {at_start} of {row.flights} flights at a tube's first "
+             "sample, where the set is the measurement's E(y, N_x) and rho is the sensor "
+             f"noise's draw; at least {LATE_SAMPLE_TIME:g} s into a tube the worst rho was "
+             f"{row.worst_late_state_ratio.max():.3f}")
+    return text
+
+
 def _table1_notes(table: Table1) -> list[str]:
     scenario = table.scenario
-    rows = table.rows
+    rows = {mode: row for mode, row in table.rows.items() if row.flights}
+    rate = scenario.schedule.rate
+    paper_time = PAPER_TABLE1["periodic"][0] / rate
     notes = ["## Why our numbers differ from the paper's", "",
              "The paper prints d, v_max, lambda_g, lambda_d and the obstacles, but no noise "
              "bounds, no controller gains, no horizon T, no drag and no trajectory timing. "
@@ -670,36 +857,82 @@ def _table1_notes(table: Table1) -> list[str]:
              f"(docs/design.md): {_scenario_values(scenario)}. With other noise bounds every "
              "drift and check count changes; the noise was not tuned to approach the "
              "paper's numbers.", ""]
-    if "periodic" in rows and rows["periodic"].flights:
-        row = rows["periodic"]
-        fewer = "fewer" if row.checks.mean() < 836 else "more"
+    planned = [row for row in rows.values() if np.any(np.isfinite(row.first_arrival))]
+    if planned:
+        first = np.concatenate([row.first_arrival for row in planned])
+        first = first[np.isfinite(first)]
+        text = (f"- Mission time. The paper's {PAPER_TABLE1['periodic'][0]} periodic checks at "
+                f"{rate:g} Hz mean about {paper_time:.1f} s of flight; it gives no trajectory "
+                f"timing. Our plan from hover arrives at the final goal at "
+                f"{first.mean():.2f} s (v_max, a minimum-acceleration time scaling, rest-to-rest "
+                "ends and the jerk limit above)")
+        if "periodic" in rows:
+            row = rows["periodic"]
+            text += (f". The closed loop flies that plan with the PD law acting on every "
+                     f"measurement and ends when a measurement is within lambda_g of the final "
+                     f"goal, at {_range(row.mission_time, 2)}, so it makes "
+                     f"{row.checks.mean():.0f} checks instead of {PAPER_TABLE1['periodic'][0]}")
+        text += "."
+        checked = [mode for mode in ("safety", "safety-liveness") if mode in rows]
+        if checked:
+            text += (" The self-triggered missions take longer: "
+                     + "; ".join(f"{mode} {_range(rows[mode].mission_time)}" for mode in checked)
+                     + ". Each of their replans starts from a measured state that drifted "
+                     "during the open-loop stretch and must take the deviation up with "
+                     "bounded jerk; close to a goal (a corner, or the final goal), which the "
+                     f"plan must pass within lambda_g = {scenario.mission.goal_tolerance:g} m, "
+                     "it turns slowly or "
+                     "overshoots and comes back, and the arrival moves later (docs/planning.md, "
+                     "'Known cost'). The scheduler flies the earlier-arriving of the "
+                     "warm-started and the fresh replan, which bounds this but does not remove "
+                     "it. Measured: " + "; ".join(f"{mode}: {_replan_reading(rows[mode])}"
+                                                for mode in checked)
+                     + ".")
+        notes.append(text)
+    if "safety" in rows and "safety-liveness" in rows:
+        safety, liveness = rows["safety"], rows["safety-liveness"]
+        ours = [row.checks.mean() / row.mission_time.mean() for row in (safety, liveness)]
+        theirs = [PAPER_TABLE1[mode][0] / paper_time for mode in ("safety", "safety-liveness")]
         notes.append(
-            f"- Closed loop: checks are the mission time times {scenario.schedule.rate:g} Hz. "
-            f"Our planned square takes {row.mission_time.mean():.1f} s (the planner flies "
-            f"at up to v_max = {scenario.mission.max_speed:g} m/s with a minimum-acceleration "
-            f"time scaling), the paper's about {836 / scenario.schedule.rate:.1f} s "
-            f"(836 / 40), so we make {fewer} checks; the paper gives no timing for its "
-            "trajectory. Its drift is the PD loop's tracking error at 40 Hz under the noise.")
-    if "open-loop" in rows and rows["open-loop"].flights:
+            f"- Checks. Ours: safety {safety.checks.mean():.1f}, safety-liveness "
+            f"{liveness.checks.mean():.1f}, against the paper's {PAPER_TABLE1['safety'][0]} and "
+            f"{PAPER_TABLE1['safety-liveness'][0]}. Per second of mission that is "
+            f"{ours[0]:.2f} and {ours[1]:.2f} checks/s; the paper's, if its self-triggered "
+            f"missions took as long as its periodic one ({paper_time:.1f} s), "
+            f"{theirs[0]:.2f} and {theirs[1]:.2f} checks/s. Most of our extra checks come "
+            "with the longer missions.")
+    if "periodic" in rows:
+        row = rows["periodic"]
+        notes.append(
+            f"- Closed loop: checks are the mission time times {rate:g} Hz, and its drift "
+            f"(ours {100 * row.max_drift.mean():.2f} cm, the paper's "
+            f"{PAPER_TABLE1['periodic'][1]:.2f} cm) is the PD loop's tracking error at "
+            f"{rate:g} Hz under noise whose bounds the paper does not print.")
+    if "open-loop" in rows:
         row = rows["open-loop"]
         notes.append(
             f"- No checking: the drift is the integral of the unknown wind and of eta_u "
-            f"(cascade error plus injected noise) over the whole {row.mission_time.mean():.1f} s "
-            f"mission, so it scales with the noise bounds the paper does not print "
-            f"(ours {100 * row.max_drift.mean():.1f} cm, the paper's 32.94 cm). The paper's "
-            "point vehicle 'collides' with point obstacles; we count a collision when the "
-            f"vehicle's {scenario.vehicle.radius:g} m disc touches an obstacle, which "
-            f"{row.collisions} of {row.flights} open-loop flights did.")
-    if "safety" in rows and rows["safety"].flights:
+            f"(cascade lag plus injected noise) over the whole {row.mission_time.mean():.1f} s "
+            f"plan, so it scales with the noise bounds the paper does not print "
+            f"(ours {100 * row.max_drift.mean():.1f} cm, the paper's "
+            f"{PAPER_TABLE1['open-loop'][1]:.2f} cm). The paper's point vehicle 'collides' with "
+            "point obstacles; we count a collision when the vehicle's "
+            f"{scenario.vehicle.radius:g} m disc touches an obstacle, which {row.collisions} of "
+            f"{row.flights} open-loop flights did.")
+    if "safety" in rows:
         row = rows["safety"]
+        over = row.liveness_violation_time > 0
         notes.append(
             f"- Safety: t_(s+1) = min(t_c, T) bounds only the collision risk, so between "
             f"checks the vehicle drifts as in open loop for up to T = "
             f"{scenario.schedule.horizon:g} s. Its drift is set by T and the noise "
-            f"(ours {100 * row.max_drift.mean():.1f} cm vs the paper's 7.85 cm): a shorter "
-            "horizon or smaller noise gives less. Its mission time includes the checks "
-            "that confirm the final goal (Algorithm 1, line 6).")
-    if "safety-liveness" in rows and rows["safety-liveness"].flights:
+            f"(ours {100 * row.max_drift.mean():.1f} cm vs the paper's "
+            f"{PAPER_TABLE1['safety'][1]:.2f} cm): a shorter horizon or smaller noise gives "
+            f"less. It does not promise liveness: {int(over.sum())} of {row.flights} flights "
+            f"spent time beyond lambda_d ({row.liveness_violation_time.sum():.2f} s in all). "
+            "Its mission time includes the check that confirms the final goal "
+            "(Algorithm 1, line 6).")
+    if "safety-liveness" in rows:
         row = rows["safety-liveness"]
         worst = float(row.max_drift.max())
         kept = worst <= scenario.schedule.deviation
@@ -709,28 +942,28 @@ def _table1_notes(table: Table1) -> list[str]:
             + (f"stays below lambda_d (worst {100 * worst:.1f} cm)" if kept else
                f"should stay below lambda_d but reached {100 * worst:.1f} cm")
             + "; the number of checks is set by how fast the tube grows, i.e. by the "
-            "noise bounds and T.")
+            "noise bounds and T, and by the mission's length.")
     for mode, row in rows.items():
-        if row.flights and np.any(row.tube_samples_checked > 0):
-            notes.append(
-                f"- Realized input noise, {mode}: the step mean of eta_u peaked at "
-                f"{np.median(row.input_noise_peak):.3f} m/s^2 (median over flights; max "
-                f"{row.input_noise_peak.max():.3f}) against the tube's bound "
-                f"{float(np.sqrt(np.linalg.eigvalsh(scenario.uncertainty.input)[-1])):.3f} "
-                f"m/s^2, outside it in {100 * np.median(row.input_noise_over_steps):.1f} % of "
-                f"the steps (median); worst rho of a true state in its reach set "
-                f"{row.worst_state_ratio.max():.3f} (> 1 is outside). See "
-                "analysis/results/montecarlo.md.")
-    escapes = {mode: row.seeds_where(row.tube_escapes > 0) for mode, row in rows.items()
-               if row.flights}
+        if np.any(row.tube_samples_checked > 0):
+            notes.append(f"- Realized input noise, {mode}: "
+                         f"{_input_noise_sentences(row, scenario)}. See "
+                         "analysis/results/montecarlo.md.")
+    tubed = {mode: row for mode, row in rows.items() if np.any(row.tube_samples_checked > 0)}
+    escapes = {mode: row.seeds_where(row.tube_escapes > 0) for mode, row in tubed.items()}
     if any(escapes.values()):
         notes.append(
             "- **Tube escapes (Lemma 1 violated at the samples):** "
             + "; ".join(f"{mode}: seeds {seeds}" for mode, seeds in escapes.items() if seeds)
             + ". A true state left the reach set that the schedule relied on; the "
-            "realized eta_u above shows why (Lemma 1 assumes eta_u in E(0, U)).")
+            "realized eta_u above shows whether its premise (eta_u in E(0, U)) failed.")
+    elif tubed:
+        notes.append(
+            "- Tube escapes: none. "
+            + "; ".join(f"{mode}: 0 of {int(row.tube_samples_checked.sum())} samples"
+                        for mode, row in tubed.items())
+            + " inside the certified intervals lay outside their reach set.")
     collided = {mode: row.seeds_where(row.min_clearance <= 0) for mode, row in rows.items()
-                if row.flights and mode != "open-loop"}
+                if mode != "open-loop"}
     if any(collided.values()):
         notes.append("- **Collisions in a checked mode:** "
                      + "; ".join(f"{mode}: seeds {seeds}"
@@ -856,36 +1089,56 @@ def _distribution(values, scale: float = 1.0, digits: int = 1) -> str:
 
 
 def _input_noise_reading(rows, scenario) -> list[str]:
-    """A measured paragraph on eta_u against U, split by tube escapes."""
+    """Measured paragraphs on eta_u against U, the tube margins and the replans."""
     bound = float(np.sqrt(np.linalg.eigvalsh(scenario.uncertainty.input)[-1]))
     from drake_reach.mission import input_budget
 
-    lag_allowance, _ = input_budget(scenario)
+    lag_allowance, injected = input_budget(scenario)
+    flown = {mode: row for mode, row in rows.items() if row.flights}
     lines = ["## Realized input noise against the tube's bound", "",
              "The tube assumes v' = u + eta_u + k d with eta_u in E(0, U), |eta_u| <= "
-             f"{bound:.3f} m/s^2 here, of which {lag_allowance:.3f} m/s^2 is allowed for the "
-             "PID cascade's lag behind the commands, certified per plan by "
-             "cascade.lag_error_bound (docs/vehicle.md). The realized step mean of eta_u "
-             "((v(t_k + dt) - v(t_k)) / dt - u_k - k d, from the log) is:", ""]
-    for mode, row in rows.items():
-        if not row.flights:
-            continue
-        escaped = row.tube_escapes > 0
-        parts = [f"- {mode}: peak per flight median {np.median(row.input_noise_peak):.3f}, "
-                 f"max {row.input_noise_peak.max():.3f} m/s^2; steps with the mean outside U: "
-                 f"median {100 * np.median(row.input_noise_over_steps):.1f} %"]
-        if np.any(escaped) and np.any(~escaped):
-            parts.append(
-                f"; flights with tube escapes: peak median "
-                f"{np.median(row.input_noise_peak[escaped]):.3f} m/s^2 and command peak median "
-                f"{np.median(row.command_peak[escaped]):.2f} m/s^2, without: "
-                f"{np.median(row.input_noise_peak[~escaped]):.3f} and "
-                f"{np.median(row.command_peak[~escaped]):.2f}")
-        lines.append("".join(parts) + ".")
-    lines += ["", "Where eta_u leaves U, Lemma 1's premise fails: the tube bounds the flight "
-              "only for inputs within their bound. The cascade's error grows with the "
-              "command's jerk (about (2 zeta / omega_n) max|jerk|, cascade_error.md), and "
-              "replans that correct a large drift command sharp acceleration changes.", ""]
+             f"{bound:.3f} m/s^2 here: {lag_allowance:.3f} m/s^2 allowed for the PID cascade's "
+             "lag behind the commands, certified per plan by cascade.lag_error_bound "
+             f"(docs/vehicle.md), and {injected:.3f} m/s^2 of injected actuator noise. A plan "
+             "whose certified lag exceeds the allowance gets a tube with a larger U. The "
+             "realized step mean of eta_u ((v(t_k + dt) - v(t_k)) / dt - u_k - k d, from the "
+             "log) is compared with the scenario's U and with the U of the tube in force:", ""]
+    for mode, row in flown.items():
+        lines.append(f"- {mode}: {_input_noise_sentences(row, scenario)}.")
+    premise_failed = any(np.any(row.input_noise_over_steps > 0) for row in flown.values())
+    escaped = any(np.any(row.tube_escapes > 0) for row in flown.values())
+    lines.append("")
+    if premise_failed:
+        lines.append(
+            "Where eta_u leaves the U of its tube, Lemma 1's premise fails: the tube bounds "
+            "the flight only for inputs within their bound.")
+    elif escaped:
+        lines.append(
+            "**eta_u stayed inside the U of its tube, yet states escaped**: this would be "
+            "a fault in the tube, not in its premise; see the flights below.")
+    else:
+        lines.append(
+            "The step mean of eta_u (the log resolves it no finer) stayed inside the U of "
+            "its tube at every step, and every "
+            "true state at the tubes' samples stayed inside its reach set: Lemma 1's premise "
+            "and its conclusion held in every flight. The worst rho near 1 comes from the "
+            "first samples of a tube, where the set is the measurement's sensor-noise ball; "
+            "later in a tube the true state stays well inside (the tube covers the worst "
+            "case of eta_u and the wind, which the flights' noise does not reach).")
+    lines += ["", "## Mission time and replans", "",
+              "A replan starts from a state that drifted during the open-loop stretch and "
+              "must take the deviation up with bounded jerk; close to a goal (a corner, or the "
+              f"final goal), which it must pass within lambda_g = "
+              f"{scenario.mission.goal_tolerance:g} m, it turns slowly or "
+              "overshoots and comes back, and its arrival at the final goal moves later "
+              "(docs/planning.md, 'Known cost'). The scheduler flies the earlier-arriving of "
+              "the warm-started and the fresh replan.", ""]
+    for mode, row in flown.items():
+        first = row.first_arrival[np.isfinite(row.first_arrival)]
+        lines.append(
+            f"- {mode}: mission time {_range(row.mission_time)} against the first plan's "
+            f"arrival {first.mean():.2f} s; {_replan_reading(row)}.")
+    lines.append("")
     return lines
 
 
@@ -943,15 +1196,18 @@ def monte_carlo_markdown(result: MonteCarlo, *, command: str | None = None,
         "## Distributions", "",
         "Mean ± std; min, median, 95th percentile and max over the runs. Checks count the "
         "initial one.", "",
-        "| mode | checks | max drift (cm) | min clearance (cm) | worst rho | realized eta_u "
-        "peak (m/s^2) | command peak (m/s^2) |",
-        "|---|---|---|---|---|---|---|",
+        "| mode | checks | mission time (s) | max drift (cm) | min clearance (cm) | worst rho "
+        f"| worst rho >= {LATE_SAMPLE_TIME:g} s into a tube | realized eta_u peak (m/s^2) "
+        "| command peak (m/s^2) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for mode, row in result.rows.items():
         lines.append(
-            f"| {mode} | {_distribution(row.checks)} | {_distribution(row.max_drift, 100.0)} "
+            f"| {mode} | {_distribution(row.checks)} | {_distribution(row.mission_time)} "
+            f"| {_distribution(row.max_drift, 100.0)} "
             f"| {_distribution(row.min_clearance, 100.0)} "
             f"| {_distribution(row.worst_state_ratio, digits=3)} "
+            f"| {_distribution(row.worst_late_state_ratio, digits=3)} "
             f"| {_distribution(row.input_noise_peak, digits=3)} "
             f"| {_distribution(row.command_peak, digits=2)} |")
     lines.append("")
@@ -962,7 +1218,9 @@ def monte_carlo_markdown(result: MonteCarlo, *, command: str | None = None,
     for mode, row in result.rows.items():
         for label, mask in (("collisions", row.min_clearance <= 0),
                             ("forced checks", row.forced_checks > 0),
-                            ("goal not reached", ~row.goal_reached)):
+                            ("goal not reached", ~row.goal_reached),
+                            ("eta_u outside the U of its tube",
+                             row.input_noise_over_steps > 0)):
             seeds = row.seeds_where(mask)
             if seeds:
                 findings.append(f"- {mode}, {label}: seeds {seeds}")

@@ -29,6 +29,7 @@ from drake_reach.reproduction import (
     gusty_variant,
     monte_carlo_markdown,
     realized_input_noise,
+    replan_delays,
     table1_markdown,
     table1_shape,
     tube_margins,
@@ -56,8 +57,13 @@ def summary(mode, seed, *, checks=10, drift=0.1, clearance=0.1, escapes=0, live=
         "forced_checks": 0, "goal_reached": True, "mission_time_s": mission_time,
         "compute_time_s": 0.1, "worst_state_ratio": 0.9, "worst_position_ratio": 0.8,
         "position_escapes": 0, "state_escapes": escapes, "worst_state_time_after_plan": 0.5,
-        "worst_state_check_time": 4.0, "input_noise_peak": 0.05, "input_noise_bound": 0.1,
-        "input_noise_over_steps": 0.0, "command_peak": 0.5}
+        "worst_state_check_time": 4.0, "worst_late_state_ratio": 0.5,
+        "input_noise_peak": 0.05, "input_noise_bound": 0.15, "input_noise_over_steps": 0.0,
+        "input_noise_over_scenario_steps": 0.0, "command_peak": 0.5,
+        "enlarged_input_plans": 0, "largest_input_radius": 0.15, "largest_lag_bound": 0.09,
+        "first_arrival_s": 16.5, "final_arrival_s": mission_time, "late_replans": 0,
+        "late_replans_near_goal": 0, "late_replan_delay_s": 0.0,
+        "late_replan_delay_near_goal_s": 0.0}
     values.update(extra)
     return values
 
@@ -148,9 +154,29 @@ def test_table1_markdown_has_paper_numbers_ours_and_every_flight():
     assert re.search(r"^\| 1 \| 1, 50\.0, 2\.0 \| 9, 20\.0, 8\.0 \(3 escapes\)", text, re.M)
 
 
+def test_table1_notes_read_the_numbers_without_escapes():
+    rows = paper_shaped_summaries()
+    for row in rows:
+        row["tube_escapes"] = row["state_escapes"] = 0
+        if row["mode"] in ("open-loop", "periodic"):
+            row["tube_samples_checked"] = 0  # no tube after the first plan
+        if row["mode"] == "safety":
+            row.update(mission_time_s=25.0, late_replans=4, late_replans_near_goal=3,
+                       late_replan_delay_s=8.0, late_replan_delay_near_goal_s=6.0)
+    text = table1_markdown(make_table(rows))
+    assert "- Tube escapes: none. safety: 0 of 200 samples; safety-liveness: 0 of 200" in text
+    assert "**Tube escapes" not in text
+    assert "safety 25.0 ± 0.0 s (25.0-25.0)" in text
+    assert ("safety: 4.0 replans per flight moved the arrival more than 1 s later, adding "
+            "8.0 s per flight; 75 % of them") in text
+    # 8.5 checks over 25 s against the paper's 8 over 836 / 40 s.
+    assert "0.34 and 0.60 checks/s" in text and "0.38 and 0.62 checks/s" in text
+    assert "Lemma 1's premise held" in text
+
+
 def test_monte_carlo_markdown_counts_and_names_broken_promises():
     rows = [summary("safety", 1000, escapes=2, position_escapes=1, worst_state_ratio=1.2,
-                    input_noise_peak=0.3, command_peak=1.5),
+                    input_noise_peak=0.3, command_peak=1.5, input_noise_over_steps=0.02),
             summary("safety", 1001),
             summary("safety-liveness", 1000, live=0.1, drift=0.3),
             summary("safety-liveness", 1001, clearance=-0.02)]
@@ -167,6 +193,8 @@ def test_monte_carlo_markdown_counts_and_names_broken_promises():
     assert "| 1 of 2 | 1 of 2 |" in live  # one collision, one liveness violation
     assert "- safety, seed 1000: 2 tube escapes (1 in position), worst rho 1.200" in text
     assert "- safety-liveness, collisions: seeds [1001]" in text
+    assert "- safety, eta_u outside the U of its tube: seeds [1000]" in text
+    assert "**It left the U of the tube in force in 1 of 2 flights** (seeds [1000])" in text
     assert "- safety-liveness, liveness violations: seeds [1000]" in text
     assert "![checks, drift, clearance and rho](h.png)" in text
 
@@ -221,6 +249,8 @@ def test_tube_margins_agree_with_the_mission_escape_count():
     assert margins["position_escapes"] <= margins["state_escapes"]
     assert (margins["worst_state_ratio"] > 1.0) == (result.tube_escapes > 0)
     assert 0.0 < margins["worst_position_ratio"] <= margins["worst_state_ratio"] + 1e-12
+    # Late samples are a subset of all samples.
+    assert 0.0 < margins["worst_late_state_ratio"] <= margins["worst_state_ratio"]
     open_loop = tube_margins(simulate("square", "open-loop", 0))
     # Open loop computes no tube, so there is nothing to measure.
     assert open_loop["worst_state_ratio"] == 0.0 and open_loop["state_escapes"] == 0
@@ -245,6 +275,62 @@ def test_realized_input_noise_recovers_a_known_acceleration_error():
     assert noise["command_peak"] == pytest.approx(np.linalg.norm(command))
     states[:, 6:8] = np.outer(times, command + 1.5 * eta + drag_wind)
     assert realized_input_noise(fake)["input_noise_over_steps"] == 1.0
+
+
+def test_realized_input_noise_uses_the_u_of_the_plan_in_force():
+    square = load_scenario("square")
+    dt = square.dt
+    times = np.arange(0.0, 2.0 + 1e-9, dt / 4)
+    command = np.array([0.3, -0.2])
+    radius = float(np.sqrt(square.uncertainty.input[0, 0]))
+    drag_wind = np.asarray(square.uncertainty.drag) * square.uncertainty.wind
+    states = np.zeros((len(times), 12))
+    # 1.5 x the scenario's bound, all flight long.
+    states[:, 6:8] = np.outer(times, command + 1.5 * radius * np.array([1.0, 0.0]) + drag_wind)
+
+    def record(start, shape, lag):
+        return types.SimpleNamespace(plan=object(), plan_start_time=start, input_shape=shape,
+                                     lag_bound=lag)
+
+    larger = (2.0 * radius) ** 2 * np.eye(2)
+    fake = types.SimpleNamespace(
+        scenario=square, times=times, states=states, player_times=times,
+        player_commands=np.tile(command, (len(times), 1)),
+        # The scenario's U for the first second, then a plan flown with a larger U.
+        records=[record(0.0, square.uncertainty.input, 0.1), record(1.0, larger, 0.25)])
+    noise = realized_input_noise(fake)
+    assert noise["input_noise_over_scenario_steps"] == 1.0
+    steps = np.arange(0.0, times[-1] - dt + 1e-9, dt)
+    # Outside the U in force only while the scenario's U was (the first second).
+    assert noise["input_noise_over_steps"] == pytest.approx(
+        np.mean(steps + 0.5 * dt < 1.0), abs=1e-12)
+    assert 0.45 < noise["input_noise_over_steps"] < 0.55
+    assert noise["enlarged_input_plans"] == 1
+    assert noise["largest_input_radius"] == pytest.approx(2.0 * radius)
+    assert noise["largest_lag_bound"] == 0.25
+
+
+def test_replan_delays_counts_late_replans_near_the_next_goal():
+    square = load_scenario("square")
+
+    def record(arrival, position, next_goal):
+        trajectory = types.SimpleNamespace(end_time=arrival, goals=np.array([next_goal]))
+        return types.SimpleNamespace(plan=types.SimpleNamespace(trajectory=trajectory),
+                                     measurement=np.array([*position, 0.0, 0.0]))
+
+    records = [record(16.0, (0.0, 0.0), (2.0, 0.0)),
+               record(18.5, (1.7, 0.0), (2.0, 0.0)),    # +2.5 s, 0.3 m from the goal
+               record(18.2, (2.0, 0.5), (2.0, 2.0)),    # earlier: not late
+               record(19.0, (2.0, 1.0), (2.0, 2.0)),    # +0.8 s: not late
+               record(22.0, (1.0, 2.0), (0.0, 2.0)),    # +3.0 s, 1 m from the goal
+               types.SimpleNamespace(plan=None, measurement=np.zeros(4))]  # the end
+    delays = replan_delays(types.SimpleNamespace(scenario=square, records=records))
+    assert delays["first_arrival_s"] == 16.0 and delays["final_arrival_s"] == 22.0
+    assert delays["late_replans"] == 2 and delays["late_replans_near_goal"] == 1
+    assert delays["late_replan_delay_s"] == pytest.approx(5.5)
+    assert delays["late_replan_delay_near_goal_s"] == pytest.approx(2.5)
+    empty = replan_delays(types.SimpleNamespace(scenario=square, records=()))
+    assert empty["late_replans"] == 0 and math.isnan(empty["first_arrival_s"])
 
 
 def test_fly_missions_reports_a_failing_flight_and_runs_in_processes():
