@@ -115,12 +115,14 @@ def markdown(rows, seeds, replans) -> str:
         f"{platform.machine()}, Python {platform.python_version()}. Real-time factor = "
         "mission time / wall time of `Simulator.Initialize` + `AdvanceTo` (RK3, "
         "accuracy 1e-4, max step dt = 1/40 s). Medians over seeds 1.."
-        f"{seeds} (warm: the tube configuration cached); the first flight (seed 0) "
-        "also computes the configuration's SDP shapes. Baseline: plant + cascade "
+        f"{seeds} of each mode (warm: the tube configuration cached). The modes run "
+        "in the order of the table in one process, so the first safety flight (seed "
+        "0) is the one that computes the configuration's SDP shapes, once; the other "
+        "modes' first flights find them cached. Baseline: plant + cascade "
         "alone flying the same commands for the same time, measured in the same run.",
         "",
         "| mode | real-time factor (median) | worst | mission time s | wall s | checks | "
-        "check compute s | first flight RTF (incl. SDP shapes) | baseline RTF | "
+        "check compute s | seed 0 RTF | baseline RTF | "
         "mission / baseline wall |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -132,8 +134,9 @@ def markdown(rows, seeds, replans) -> str:
             f"{row['baseline_rtf']:.0f}x | {row['baseline_rtf'] / row['rtf']:.2f} |")
     target = next(r for r in rows if r["mode"] == "safety-liveness")
     lines += ["", f"Target (issue 5): `square` in safety-liveness >= 20x real time: "
-              f"**{target['rtf']:.0f}x** (warm median), {target['first_rtf']:.0f}x for "
-              "the first flight of a process.", "",
+              f"**{target['rtf']:.0f}x** (warm median). A process's first tube pays "
+              f"{next(r for r in rows if r['mode'] == 'safety')['first_wall']:.2f} s "
+              "(the SDP shapes, then cached).", "",
               "## One replan at the mission's settings", "",
               f"The mission plans with jerk limit {replans['jerk_limit']:.3f} m/s^3 "
               "(`mission.jerk_limit`: the cascade's lag must fit its share of eta_u), and "

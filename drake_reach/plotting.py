@@ -63,7 +63,7 @@ def draw_mission(axes, result, *, tubes: bool = True, title: str | None = None) 
     checks = result.check_positions
     if len(checks):
         axes.plot(checks[:, 0], checks[:, 1], "x", color="black", markersize=8,
-                  markeredgewidth=1.5, label=f"checks ({result.checks})")
+                  markeredgewidth=1.5, label=f"check{'s' if result.checks != 1 else ''} ({result.checks})")
     goals = result.scenario.mission.goals
     axes.plot(goals[:, 0], goals[:, 1], "s", color="green", markersize=5,
               fillstyle="none", label="goals")

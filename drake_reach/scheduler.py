@@ -141,6 +141,20 @@ class CheckRecord:
     lag_bound: float | None = None
     input_shape: np.ndarray | None = None
 
+    @property
+    def reason(self) -> str | None:
+        """Why the next check is at ``next_time``: eq. 6's "collision", "deviation"
+        or "horizon"; "goal" when it was moved earlier to the plan's arrival at the
+        final goal; "forced" when not even one step could be certified; None when
+        there is no tube (open loop, closed loop, the mission's end)."""
+        if self.decision is None:
+            return None
+        if self.forced:
+            return "forced"
+        if self.next_time < self.decision.next_time - 1e-9:
+            return "goal"
+        return self.decision.reason
+
 
 @dataclass(frozen=True, eq=False)
 class _State:

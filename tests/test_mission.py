@@ -78,6 +78,8 @@ def test_decided_check_times_come_from_eq6(flights):
         # arrival), never later.
         assert record.next_time <= decided + 1e-9
         assert record.decision.reason in ("collision", "deviation", "horizon")
+        assert record.reason == ("goal" if record.next_time < decided - 1e-9
+                                 else record.decision.reason)
 
 
 def test_player_switches_exactly_when_the_new_plan_starts(flights):
