@@ -572,8 +572,9 @@ class TestRemainingGoals:
     goals = np.array([[2.0, 0.0], [2.0, 2.0], [0.0, 0.0]])
 
     @pytest.fixture(scope="class")
-    def trajectory(self):
-        return plan_trajectory((0.0, 0.0), (0.0, 0.0), self.goals, None, max_speed=0.75,
+    @classmethod
+    def trajectory(cls):
+        return plan_trajectory((0.0, 0.0), (0.0, 0.0), cls.goals, None, max_speed=0.75,
                                clearance=0.0)
 
     def test_nothing_retired_at_the_start(self, trajectory):
