@@ -24,8 +24,9 @@ def main(scenario="square", mode="safety-liveness", seed=0):
 
     result = simulate(scenario, mode, seed)
     result.plot(OUTPUT / "mission.png")
-    print(f"{scenario} ({mode}, seed {seed}): {result.checks} checks at "
-          f"{', '.join(f'{t:.2f}' for t in result.check_times)} s; "
+    times = ", ".join(f"{t:.2f}" for t in result.check_times[:8])
+    more = ", ..." if result.checks > 8 else ""
+    print(f"{scenario} ({mode}, seed {seed}): {result.checks} checks at {times}{more} s; "
           f"max drift {100 * result.max_drift:.1f} cm, min clearance "
           f"{100 * result.min_clearance:.1f} cm, tube escapes {result.tube_escapes}; "
           f"{result.real_time_factor:.0f}x real time")
