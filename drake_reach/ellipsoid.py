@@ -291,6 +291,18 @@ class Ellipsoid:
                 f"points must have shape (k, {self.dim}) or ({self.dim},), got {array.shape}")
         return array, False
 
+    def _solve_in_eigenbasis(self, points, solve):
+        """Calls ``solve(eigenvalues (k, n), offsets (k, n))``, one of the secular
+        solvers above, on the points' offsets from the center in the eigenbasis of Q.
+
+        Returns:
+            (whether the input was a single point, what ``solve`` returned).
+        """
+        array, single = self._points(points)
+        values, vectors = self._eigen
+        offsets = (array - self._center) @ vectors
+        return single, solve(np.broadcast_to(values, offsets.shape), offsets)
+
     # ----- set operations -----------------------------------------------------------
 
     def contains(self, points, tol: float = 1e-9):
@@ -415,11 +427,7 @@ class Ellipsoid:
         Returns:
             a float, or (k,) distances.
         """
-        array, single = self._points(points)
-        values, vectors = self._eigen
-        offsets = (array - self._center) @ vectors
-        distance, _ = max_distance_in_eigenbasis(
-            np.broadcast_to(values, offsets.shape), offsets)
+        single, (distance, _) = self._solve_in_eigenbasis(points, max_distance_in_eigenbasis)
         return float(distance[0]) if single else distance
 
     def distance(self, points):
@@ -431,22 +439,14 @@ class Ellipsoid:
         Returns:
             a float, or (k,) distances.
         """
-        array, single = self._points(points)
-        values, vectors = self._eigen
-        offsets = (array - self._center) @ vectors
-        distance, _ = min_distance_in_eigenbasis(
-            np.broadcast_to(values, offsets.shape), offsets)
+        single, (distance, _) = self._solve_in_eigenbasis(points, min_distance_in_eigenbasis)
         return float(distance[0]) if single else distance
 
     def closest_point(self, points):
         """The nearest points of the ellipsoid to ``points`` (the points themselves when
         inside). Vectorized like ``distance``."""
-        array, single = self._points(points)
-        values, vectors = self._eigen
-        offsets = (array - self._center) @ vectors
-        _, closest = min_distance_in_eigenbasis(
-            np.broadcast_to(values, offsets.shape), offsets)
-        result = self._center + closest @ vectors.T
+        single, (_, closest) = self._solve_in_eigenbasis(points, min_distance_in_eigenbasis)
+        result = self._center + closest @ self._eigen[1].T
         return result[0] if single else result
 
     def sample(self, count: int, rng: np.random.Generator, boundary: bool = False):
