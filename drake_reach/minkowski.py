@@ -147,6 +147,17 @@ def _factor(shape):
     return vectors[:, keep] * np.sqrt(values[keep])
 
 
+def _tau_blocks(size, block_offsets):
+    """The LMI coefficient of each tau_i: the identity on summand i's block of rows
+    and columns ``block_offsets[i]:block_offsets[i + 1]``, zero elsewhere, (size, size)."""
+    blocks = []
+    for start, stop in zip(block_offsets[:-1], block_offsets[1:]):
+        block = np.zeros((size, size))
+        block[start:stop, start:stop] = np.eye(stop - start)
+        blocks.append(block)
+    return blocks
+
+
 def _make_solver(solver):
     from pydrake.solvers import ClarabelSolver, ScsSolver
     if solver == "clarabel":
@@ -209,14 +220,8 @@ def outer_sum_sdp(shapes, objective: str = "trace", weight=None, solver: str = "
         F0 = np.zeros((size, size))
         F0[:r, r:] = L.T
         F0[r:, :r] = L
-        matrices = [F0]
-        variables = []
-        for i in range(len(active)):
-            Fi = np.zeros((size, size))
-            start, stop = block_offsets[i], block_offsets[i + 1]
-            Fi[start:stop, start:stop] = np.eye(stop - start)
-            matrices.append(Fi)
-            variables.append(tau[i])
+        matrices = [F0, *_tau_blocks(size, block_offsets)]
+        variables = list(tau)
         for row in range(n):
             for col in range(row, n):
                 Fq = np.zeros((size, size))
@@ -242,14 +247,8 @@ def outer_sum_sdp(shapes, objective: str = "trace", weight=None, solver: str = "
         P = prog.NewSymmetricContinuousVariables(n, "P")
         # diag(tau_i I) - L^T P L >= 0.
         F0 = np.zeros((r, r))
-        matrices = [F0]
-        variables = []
-        for i in range(len(active)):
-            Fi = np.zeros((r, r))
-            start, stop = block_offsets[i], block_offsets[i + 1]
-            Fi[start:stop, start:stop] = np.eye(stop - start)
-            matrices.append(Fi)
-            variables.append(tau[i])
+        matrices = [F0, *_tau_blocks(r, block_offsets)]
+        variables = list(tau)
         for row in range(n):
             for col in range(row, n):
                 E = np.zeros((n, n))
