@@ -38,10 +38,17 @@ def draw_obstacles(axes, scenario, *, label: bool = True) -> None:
 def draw_tube_positions(axes, tube, *, every: int = 10, until: float | None = None,
                         color="tab:orange", alpha: float = 0.25, label=None) -> None:
     """Position reach sets R_p of ``tube`` (every ``every``-th sample up to ``until``)."""
+    _fill_tube_sets(axes, tube, tube.position, every=every, until=until, color=color,
+                    alpha=alpha, label=label)
+
+
+def _fill_tube_sets(axes, tube, project, *, every, until, color, alpha, label) -> None:
+    """Fills the planar sets ``project(k)`` of every ``every``-th sample k of ``tube``
+    up to ``until``; only the first carries ``label``."""
     for k in range(0, len(tube), every):
         if until is not None and tube.times[k] > until + 1e-9:
             break
-        set_k = tube.position(k)
+        set_k = project(k)
         points = ellipse_points(set_k.center, set_k.shape)
         axes.fill(points[:, 0], points[:, 1], color=color, alpha=alpha, linewidth=0,
                   label=label if k == 0 else None)
@@ -98,13 +105,8 @@ def pyplot():
 def draw_tube_velocities(axes, tube, *, every: int = 10, until: float | None = None,
                          color="tab:orange", alpha: float = 0.25, label=None) -> None:
     """Velocity reach sets R_v of ``tube`` in the (v_x, v_y) plane (Fig. 3(b))."""
-    for k in range(0, len(tube), every):
-        if until is not None and tube.times[k] > until + 1e-9:
-            break
-        set_k = tube.velocity(k)
-        points = ellipse_points(set_k.center, set_k.shape)
-        axes.fill(points[:, 0], points[:, 1], color=color, alpha=alpha, linewidth=0,
-                  label=label if k == 0 else None)
+    _fill_tube_sets(axes, tube, tube.velocity, every=every, until=until, color=color,
+                    alpha=alpha, label=label)
 
 
 def tube_interval(tube, dimension: int, *, until: float | None = None):
