@@ -73,6 +73,8 @@ class SchedulerSettings:
         lag_margin: factor on the linear lag prediction.
         injected_noise_radius: the rest of U's radius (actuator noise).
         jerk_limit: the planner's jerk limit (m/s^3), or None for its default.
+        goal_lead_time: how long before the plan passes an intermediate goal the
+            last check ahead of it may come (s); 0 disables the rule.
     """
 
     mode: str
@@ -97,6 +99,7 @@ class SchedulerSettings:
     lag_margin: float = 1.25
     injected_noise_radius: float = 0.0
     jerk_limit: float | None = None
+    goal_lead_time: float = 1.0
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -210,7 +213,10 @@ class SelfTriggeredScheduler(LeafSystem):
 
     When only the final goal remains, the next check is also capped at the plan's
     arrival time there, so that the loop condition of Algorithm 1 (line 6) is
-    tested when the goal can be confirmed rather than a horizon later.
+    tested when the goal can be confirmed rather than a horizon later; and a check
+    that would come in the last second before the plan passes an intermediate goal
+    comes a second before it (see ``_cap_at_goal_arrival``). Both only move
+    checks earlier, which Lemma 1 allows.
 
     Args:
         settings: a ``SchedulerSettings``.
@@ -563,10 +569,23 @@ class SelfTriggeredScheduler(LeafSystem):
         return len(goals) == 0
 
     def _cap_at_goal_arrival(self, next_time, plan, goals, plan_start) -> float:
-        if len(goals) != 1:
+        """Moves the next check earlier (never later: Lemma 1 keeps) near a goal.
+
+        With only the final goal left, the check is at the plan's arrival there,
+        where the loop condition of Algorithm 1 can succeed. Before an intermediate
+        goal, a check that would fall in the last ``goal_lead_time`` before the plan
+        passes it is made ``goal_lead_time`` before: a replan that close to a goal
+        it must pass cannot take up the drift within the jerk limit, and turns
+        slowly or overshoots (docs/planning.md).
+        """
+        s = self._settings
+        arrival = plan.trajectory.goal_times[0]
+        if len(goals) == 1:
+            target = arrival
+        elif arrival - s.goal_lead_time < next_time < arrival:
+            target = arrival - s.goal_lead_time
+        else:
             return next_time
-        arrival = plan.trajectory.goal_times[-1]
-        if arrival <= plan_start + self._settings.dt:
-            return next_time
-        steps = math.ceil((arrival - plan_start) / self._settings.dt - 1e-9)
-        return min(next_time, plan_start + steps * self._settings.dt)
+        steps = max(1, math.floor((target - plan_start) / s.dt + 1e-9)
+                    if len(goals) > 1 else math.ceil((target - plan_start) / s.dt - 1e-9))
+        return min(next_time, plan_start + steps * s.dt)
