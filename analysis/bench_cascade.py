@@ -22,6 +22,9 @@ import numpy as np
 from drake_reach.cascade import fly_commands, square_manoeuvre_commands
 from drake_reach.wind import WindSource
 
+# analysis/_report.py: `python analysis/<script>.py` puts analysis/ on sys.path.
+from _report import write_report
+
 DT = 1.0 / 40.0
 DURATION = 20.0
 REPEATS = 5
@@ -110,9 +113,7 @@ def main():
         "update every 1/8 s.",
         "",
     ]
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text("\n".join(lines))
-    print("\n".join(lines))
+    write_report(RESULTS, lines)
 
 
 if __name__ == "__main__":

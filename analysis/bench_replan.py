@@ -36,6 +36,9 @@ from drake_reach.online_simulation import (
     replan, seam_acceleration, simulate_tracking, simulate_tracking_loop)
 from drake_reach.planning import plan_trajectory, remaining_goals
 
+# analysis/_report.py: `python analysis/<script>.py` puts analysis/ on sys.path.
+from _report import write_report
+
 RUNS = 200
 STEPS = 200
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "bench_replan.md"
@@ -259,9 +262,7 @@ def main():
         "inputs into the hover, and arrived earlier: 14.668 s and 9.722 s.",
         "",
     ]
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text("\n".join(lines))
-    print("\n".join(lines))
+    write_report(RESULTS, lines)
 
 
 if __name__ == "__main__":

@@ -29,6 +29,9 @@ import numpy as np
 from drake_reach.cascade import CascadeGains, fly_commands, square_manoeuvre_commands
 from drake_reach.linear_model import LinearModel
 
+# analysis/_report.py: `python analysis/<script>.py` puts analysis/ on sys.path.
+from _report import write_report
+
 DT = 1.0 / 40.0
 HORIZON = 5.0          # the tube horizon T of the square scenario
 JUMP = 0.3             # replan command steps, m/s^2
@@ -180,9 +183,7 @@ def main():
         "linear prediction gives before flying.",
         "",
     ]
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text("\n".join(lines))
-    print("\n".join(lines))
+    write_report(RESULTS, lines)
 
 
 if __name__ == "__main__":
