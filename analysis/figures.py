@@ -73,6 +73,14 @@ def _outline_sets(axes, sets, color):
         axes.plot(points[:, 0], points[:, 1], color=color, linewidth=0.4, alpha=0.8)
 
 
+def _save(plt, figure, path: Path, dpi: int) -> Path:
+    """Lays out ``figure``, writes it to ``path`` and closes it; returns ``path``."""
+    figure.tight_layout()
+    figure.savefig(path, dpi=dpi)
+    plt.close(figure)
+    return path
+
+
 def figure3(out_dir: Path = RESULTS, seed: int = 0) -> Path:
     """Fig. 3: the reach tube of ``line`` over [0, 2] s, with the desired and the
     actual path and velocity.
@@ -120,11 +128,7 @@ def figure3(out_dir: Path = RESULTS, seed: int = 0) -> Path:
         f"Fig. 3 ({result.scenario.name}, seed {seed}): wind d = [{wind[0]:g}, {wind[1]:g}] m/s;"
         f" actual state inside its reach set at {state_inside} of {samples} samples "
         f"(position: {position_inside} of {samples})")
-    figure.tight_layout()
-    path = Path(out_dir) / "fig3_line_tube.png"
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
-    return path
+    return _save(plt, figure, Path(out_dir) / "fig3_line_tube.png", dpi=120)
 
 
 def figure5(out_dir: Path = RESULTS, seed: int = 0) -> Path:
@@ -144,11 +148,7 @@ def figure5(out_dir: Path = RESULTS, seed: int = 0) -> Path:
         axes.legend(loc="center", fontsize=8)
     figure.suptitle(f"Fig. 5: square, seed {seed} (red: desired p_tau, blue: actual, "
                     "x: state checks)")
-    figure.tight_layout()
-    path = Path(out_dir) / "fig5_square_modes.png"
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return _save(plt, figure, Path(out_dir) / "fig5_square_modes.png", dpi=110)
 
 
 def figure6(out_dir: Path = RESULTS, seed: int = 0) -> Path:
@@ -186,11 +186,7 @@ def figure6(out_dir: Path = RESULTS, seed: int = 0) -> Path:
     axes_column[0].set_title(
         f"Fig. 6: square, safety mode, seed {seed}: {result.checks} checks at aperiodic "
         f"intervals (s):\n{textwrap.fill(shown, 120)}")
-    figure.tight_layout()
-    path = Path(out_dir) / "fig6_safety_tubes.png"
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return _save(plt, figure, Path(out_dir) / "fig6_safety_tubes.png", dpi=110)
 
 
 def figure9(out_dir: Path = RESULTS, seed: int = 0) -> Path:
@@ -221,11 +217,7 @@ def figure9(out_dir: Path = RESULTS, seed: int = 0) -> Path:
         axes.legend(loc="lower left", fontsize=8)
     figure.suptitle(f"Fig. 9-like: experiment (0.4, -1.75) -> (0.4, 1.75), seed {seed}; "
                     "paper (b): 13 checks, drift about 0.5 m")
-    figure.tight_layout()
-    path = Path(out_dir) / "fig9_experiment.png"
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return _save(plt, figure, Path(out_dir) / "fig9_experiment.png", dpi=110)
 
 
 FIGURES = {"fig3": figure3, "fig5": figure5, "fig6": figure6, "fig9": figure9}
