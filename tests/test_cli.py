@@ -18,6 +18,8 @@ import pytest
 
 from drake_reach import cli
 
+from scenario_text import MINIMAL
+
 ALL_KEYS = set(cli.SUMMARY_KEYS)
 
 
@@ -186,22 +188,8 @@ def test_graph_default_mode_is_safety_liveness(tmp_path, fake_mission):
     assert fake_mission.build == [("line", "safety-liveness", 0)]
 
 
-BAD_TOML = """
-[mission]
-start = [0.0, 0.0]
-goals = [[2.0, 0.0]]
-altitude = 1.0
-max_speed = 1.0
-goal_tolerance = 0.05
-[uncertainty]
-sensor = [[1.0, 0.0], [0.0, -1.0]]
-input = 0.0025
-wind = [0.01, 0.01]
-[schedule]
-horizon = 2.0
-reach_sets = 20
-deviation = 0.25
-"""
+# The minimal scenario with a sensor covariance that is neither 4x4 nor PSD.
+BAD_TOML = MINIMAL.replace("sensor = 1e-4", "sensor = [[1.0, 0.0], [0.0, -1.0]]")
 
 
 @pytest.mark.parametrize("make_argv, fragments", [
