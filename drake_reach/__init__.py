@@ -52,6 +52,12 @@ _EXPORTS = {
 
 __all__ = sorted(_EXPORTS)
 
+# ``reach_tube`` names both a function and the module that defines it. Importing the
+# module (as the scheduler does) would set the package attribute to the module and
+# hide the function from ``from drake_reach import reach_tube``; binding the function
+# here keeps the name the function's. The module imports only numpy.
+from drake_reach.reach_tube import reach_tube  # noqa: E402
+
 
 def __getattr__(name):
     module = _EXPORTS.get(name)

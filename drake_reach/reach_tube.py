@@ -48,6 +48,9 @@ The shapes do not depend on the input centers (the model is LTI), so they are
 computed once per configuration (model, dt, initial shape, U, D, method) and cached
 (an LRU dict keyed on bytes). A configuration keeps the longest sequence computed
 so far, so a shorter tube (e.g. a few steps over t_r) is a slice of it.
+
+The package binds ``drake_reach.reach_tube`` to the function; import this
+module's other names with ``from drake_reach.reach_tube import ReachTube, ...``.
 """
 
 from __future__ import annotations

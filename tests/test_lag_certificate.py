@@ -65,3 +65,11 @@ def test_bad_arguments():
 def test_every_public_name_resolves():
     for name in drake_reach.__all__:
         assert getattr(drake_reach, name) is not None
+
+
+def test_reach_tube_is_the_function_even_after_its_module_is_imported():
+    import drake_reach.mission  # noqa: F401  (imports drake_reach.reach_tube)
+    import drake_reach.reach_tube as module_by_path  # noqa: F401
+    from drake_reach import reach_tube
+
+    assert callable(reach_tube) and reach_tube.__name__ == "reach_tube"
