@@ -18,6 +18,7 @@ Writes analysis/results/bench_mission.md.
 from __future__ import annotations
 
 import argparse
+import os
 import pathlib
 import platform
 import statistics
@@ -32,6 +33,9 @@ from drake_reach.scenario import load_scenario
 from drake_reach.scheduler import MODES
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "bench_mission.md"
+
+# The cold path is measured cold: no SDP shapes from an earlier process's disk cache.
+os.environ["DRAKE_REACH_CACHE"] = ""
 
 
 def measure(seeds: int) -> list[dict]:
@@ -136,7 +140,9 @@ def markdown(rows, seeds, replans) -> str:
     lines += ["", f"Target (issue 5): `square` in safety-liveness >= 20x real time: "
               f"**{target['rtf']:.0f}x** (warm median). A process's first tube pays "
               f"{next(r for r in rows if r['mode'] == 'safety')['first_wall']:.2f} s "
-              "(the SDP shapes, then cached).", "",
+              "(the SDP shapes, cached for the rest of the process; with the disk cache, "
+              "`reach_tube.disk_cache_directory`, which this benchmark turns off, later "
+              "processes load them instead).", "",
               "## One replan at the mission's settings", "",
               f"The mission plans with jerk limit {replans['jerk_limit']:.3f} m/s^3 "
               "(`mission.jerk_limit`: the cascade's lag must fit its share of eta_u), and "

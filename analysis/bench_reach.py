@@ -19,6 +19,7 @@ analysis/results/bench_reach.md.
 
 from __future__ import annotations
 
+import os
 import pathlib
 import platform
 import statistics
@@ -34,6 +35,9 @@ from drake_reach.reach_tube import (DEFAULT_METHOD, POSITION_WEIGHT_FLOOR, clear
 from drake_reach.scheduling import next_check
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "bench_reach.md"
+
+# The cold path is measured cold: no SDP shapes from an earlier process's disk cache.
+os.environ["DRAKE_REACH_CACHE"] = ""
 
 DT = 1.0 / 40.0
 STEPS = 200

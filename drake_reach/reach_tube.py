@@ -55,7 +55,10 @@ module's other names with ``from drake_reach.reach_tube import ReachTube, ...``.
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import pathlib
 import struct
 from collections import OrderedDict
 
@@ -318,6 +321,28 @@ class _Configuration:
         shape = self._outer([propagated, self._noise])
         return shape if shape is not None else np.zeros_like(propagated)
 
+    @property
+    def computed_steps(self) -> int:
+        return self._shapes.shape[0] - 1
+
+    def recursion_state(self) -> dict:
+        """The arrays that let a later process continue this configuration."""
+        n = self._shapes.shape[1]
+        return {"shapes": self._shapes, "power": self._power,
+                "noise": np.zeros((0, n)) if self._noise is None else self._noise}
+
+    def restore(self, state: dict):
+        """Continues from ``recursion_state()`` of an identical configuration."""
+        shapes = np.array(state["shapes"], dtype=float)
+        if shapes.ndim != 3 or shapes.shape[1:] != self._shapes.shape[1:] or not (
+                np.array_equal(shapes[0], self._shapes[0])):
+            raise ValueError("cached shapes do not belong to this configuration")
+        shapes.setflags(write=False)
+        self._shapes, self._position = shapes, None
+        self._power = np.array(state["power"], dtype=float)
+        noise = np.array(state["noise"], dtype=float)
+        self._noise = noise if noise.size else None
+
     def shapes(self, steps):
         """(steps+1, n, n) read-only shapes and their position data."""
         have = self._shapes.shape[0] - 1
@@ -431,6 +456,65 @@ _propagations = _LeastRecentlyUsed(CACHE_SIZE)
 _validated_input_shapes = _LeastRecentlyUsed(CACHE_SIZE)
 
 
+def disk_cache_directory() -> pathlib.Path | None:
+    """Where SDP tube shapes are kept between processes, or None for nowhere.
+
+    A configuration's MathematicalProgram shapes cost about a second for 200 sets
+    and depend only on (model, dt, X_0, U, D, method) and on the code computing
+    them, so they are saved (keyed by a hash of all of these) and reloaded by later
+    processes. ``DRAKE_REACH_CACHE`` names the directory; set it to an empty string
+    to keep nothing on disk. Default: ``$XDG_CACHE_HOME/drake_reach`` or
+    ``~/.cache/drake_reach``.
+    """
+    value = os.environ.get("DRAKE_REACH_CACHE")
+    if value is not None:
+        return pathlib.Path(value) if value else None
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return pathlib.Path(base) / "drake_reach"
+
+
+# The shapes also depend on the code that computes them.
+_CODE_HASH = hashlib.sha256(b"".join(
+    pathlib.Path(path).read_bytes() for path in (
+        __file__, pathlib.Path(__file__).with_name("minkowski.py")))).hexdigest()[:16]
+
+
+def _disk_path(key: bytes) -> pathlib.Path | None:
+    directory = disk_cache_directory()
+    if directory is None:
+        return None
+    digest = hashlib.sha256(_CODE_HASH.encode() + key).hexdigest()[:32]
+    return directory / f"tube-{digest}.npz"
+
+
+def _load_or_make(key, model, dt, initial_shape, input_shape, disturbance_shape, method):
+    configuration = _Configuration(model, dt, initial_shape, input_shape,
+                                   disturbance_shape, method)
+    path = _disk_path(key) if method.startswith("sdp") else None
+    if path is not None and path.exists():
+        try:
+            with np.load(path) as state:
+                configuration.restore(state)
+        except (OSError, ValueError, KeyError):
+            # Unreadable or foreign: recompute (and overwrite it when saving).
+            configuration = _Configuration(model, dt, initial_shape, input_shape,
+                                           disturbance_shape, method)
+    return configuration
+
+
+def _save(key, configuration):
+    path = _disk_path(key)
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        temporary = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
+        np.savez(temporary, **configuration.recursion_state())
+        os.replace(temporary, path)   # atomic: concurrent processes never see half
+    except OSError:
+        pass  # a read-only or full disk only costs the next process the SDPs
+
+
 def clear_cache():
     """Drops every cached configuration (for benchmarks of the cold path)."""
     _configurations.clear()
@@ -516,9 +600,12 @@ def reach_tube(model: LinearModel, initial: Ellipsoid, inputs, dt: float, input_
     key = b"|".join((model._key, dt_bytes, initial.shape.tobytes(), input_shape.tobytes(),
                      b"-" if disturbance_shape is None else disturbance_shape.tobytes(),
                      method.encode()))
-    configuration = _configurations.get(key, lambda: _Configuration(
-        model, dt, initial.shape, input_shape, disturbance_shape, method))
+    configuration = _configurations.get(key, lambda: _load_or_make(
+        key, model, dt, initial.shape, input_shape, disturbance_shape, method))
+    computed = configuration.computed_steps
     shapes, position = configuration.shapes(steps)
+    if configuration.computed_steps > computed and method.startswith("sdp"):
+        _save(key, configuration)
     propagation = _propagations.get(
         model._key + dt_bytes + steps.to_bytes(4, "little"),
         lambda: _Propagation(model, dt, steps))
