@@ -416,6 +416,11 @@ class SelfTriggeredScheduler(LeafSystem):
         if plan_start <= now + _GRID_TOLERANCE:
             return measured
         segment = old.segments[-1]
+        # The inputs flown over t_r are the plan in force's, so is their noise bound
+        # (larger than the scenario's U when that plan's certified lag was).
+        input_shape = old.records[-1].input_shape
+        if input_shape is None:
+            input_shape = s.input_shape
         sets = measured
         time = now
         # The old inputs are held on the old plan's grid; split [now, plan_start]
@@ -432,7 +437,7 @@ class SelfTriggeredScheduler(LeafSystem):
             if step <= _GRID_TOLERANCE:
                 continue
             tube = reach_tube(s.model, sets, segment.input_at(time)[None, :], step,
-                              s.input_shape, disturbance=s.wind_bound, start_time=time,
+                              input_shape, disturbance=s.wind_bound, start_time=time,
                               method=_PROPAGATION_METHOD)
             sets, time = tube[1], end
         return sets
