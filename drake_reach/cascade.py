@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_reach._lazy import lazy_attributes
-from drake_reach.quadrotor import GRAVITY, QuadrotorParameters
+from drake_reach.quadrotor import GRAVITY, QuadrotorParameters, resolve_parameters
 from drake_reach.validation import as_finite_array, as_positive
 
 #: Smallest cos(phi) cos(theta) the thrust law divides by, and smallest vertical
@@ -214,11 +214,7 @@ def _make_pid_cascade_class():
         def __init__(self, parameters: QuadrotorParameters | None = None,
                      altitude: float = 1.0, gains: CascadeGains | None = None):
             super().__init__()
-            if parameters is None:
-                parameters = QuadrotorParameters.hummingbird()
-            if not isinstance(parameters, QuadrotorParameters):
-                raise ValueError(
-                    f"parameters must be a QuadrotorParameters, got {parameters!r}")
+            parameters = resolve_parameters(parameters)
             if parameters.moment_coefficient == 0:
                 raise ValueError("parameters.moment_coefficient must be > 0 for the "
                                  "cascade to control yaw (the mixer is singular), got 0")

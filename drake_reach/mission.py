@@ -414,9 +414,8 @@ def evaluate_flight(scenario: Scenario, mode: str, seed: int, records, times, st
     liveness_violation_time = float(np.sum(intervals[over]))
 
     escapes, checked = _tube_escapes(records, times, planar)
-    checks = [r for r in records]
-    check_times = np.array([r.measurement_time for r in checks])
-    check_positions = (np.array([r.measurement[:2] for r in checks]) if checks
+    check_times = np.array([r.measurement_time for r in records])
+    check_positions = (np.array([r.measurement[:2] for r in records]) if records
                        else np.zeros((0, 2)))
     if mode == "open-loop":
         goal_reached = bool(np.linalg.norm(positions[-1] - scenario.mission.goals[-1])
@@ -427,7 +426,7 @@ def evaluate_flight(scenario: Scenario, mode: str, seed: int, records, times, st
         scenario=scenario, mode=mode, seed=seed, records=tuple(records), times=times,
         states=states, planned_positions=planned, commands=commands,
         player_times=player_times, player_commands=player_commands,
-        checks=len(checks), check_times=check_times, check_positions=check_positions,
+        checks=len(records), check_times=check_times, check_positions=check_positions,
         max_drift=float(drift.max()), min_clearance=min_clearance,
         collided=bool(min_clearance <= 0.0),
         liveness_violation_time=liveness_violation_time, tube_escapes=escapes,

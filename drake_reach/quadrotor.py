@@ -175,6 +175,15 @@ def quadrotor_dynamics(state, rotor_speeds_squared, wind, parameters: QuadrotorP
     ]
 
 
+def resolve_parameters(parameters) -> "QuadrotorParameters":
+    """``parameters``, or the Hummingbird for None; anything else is a ValueError."""
+    if parameters is None:
+        return QuadrotorParameters.hummingbird()
+    if not isinstance(parameters, QuadrotorParameters):
+        raise ValueError(f"parameters must be a QuadrotorParameters, got {parameters!r}")
+    return parameters
+
+
 def _make_quadrotor_plant_class():
     # Deferred so that importing QuadrotorParameters loads no systems framework.
     from pydrake import symbolic
@@ -213,11 +222,7 @@ def _make_quadrotor_plant_class():
         def __init__(self, parameters: QuadrotorParameters | None = None,
                      drag=(0.0, 0.0)):
             super().__init__()
-            if parameters is None:
-                parameters = QuadrotorParameters.hummingbird()
-            if not isinstance(parameters, QuadrotorParameters):
-                raise ValueError(
-                    f"parameters must be a QuadrotorParameters, got {parameters!r}")
+            parameters = resolve_parameters(parameters)
             drag = as_finite_array("drag", drag, shape=(2,))
             self.parameters = parameters
             self.drag = tuple(float(k) for k in drag)

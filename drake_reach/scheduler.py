@@ -251,9 +251,6 @@ class SelfTriggeredScheduler(LeafSystem):
         """The ``CheckRecord``s so far, from this system's context."""
         return self._state(context).records
 
-    def done(self, context) -> bool:
-        return self._state(context).done
-
     # --- Drake plumbing -------------------------------------------------------
 
     def DoGetWitnessFunctions(self, context):

@@ -43,6 +43,14 @@ def test_graph_renders_the_mission_diagram(tmp_path, suffix, magic):
             assert block in text
 
 
+def test_cli_offers_exactly_the_scheduler_modes():
+    # The CLI keeps its own list (with descriptions) so that --help loads no Drake.
+    from drake_reach.cli import MODES as CLI_MODES
+    from drake_reach.scheduler import MODES
+
+    assert tuple(CLI_MODES) == MODES
+
+
 def test_console_script_bad_mode_exits_2_with_one_line(tmp_path):
     out = tmp_path / "s.json"
     completed = subprocess.run(
