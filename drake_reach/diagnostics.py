@@ -132,11 +132,16 @@ def realized_input_noise(result) -> dict:
     drag x gust radius). A step mean outside U means eta_u left U in that step.
 
     U is the one the tube of the plan in force used (``CheckRecord.input_shape``):
-    the scenario's, or a larger ball when that plan's certified cascade lag
-    exceeded the allowance. Steps are also compared with the scenario's U.
+    with the predicted cascade lag (the default) a ball for the injected noise and
+    the prediction's margin, and the step mean of the predicted lag is added back
+    (the tube's input is ``u - e``: ``mission.predicted_lag_means``); with the
+    bounded lag the scenario's, or a larger ball when that plan's certified lag
+    exceeded the allowance. Steps are also compared with the scenario's U (without
+    the prediction: the scenario's U covers the whole lag).
 
     Returns:
-        A dict with ``input_noise_peak`` (max step-mean |eta_u|, m/s^2),
+        A dict with ``input_noise_peak`` (max step-mean |eta_u|, m/s^2, with the
+        predicted lag added back), ``raw_input_noise_peak`` (the same without it),
         ``input_noise_bound`` (sqrt(lambda_max(U)) of the scenario),
         ``input_noise_over_steps`` (fraction of steps whose mean is outside the U
         of the plan in force: Lemma 1's premise failed there),
@@ -166,16 +171,19 @@ def realized_input_noise(result) -> dict:
     }
     grid = np.arange(0.0, times[-1] - dt + 1e-9, dt)
     if len(grid) == 0:
-        return {"input_noise_peak": 0.0, "input_noise_over_steps": 0.0,
+        return {"input_noise_peak": 0.0, "raw_input_noise_peak": 0.0,
+                "input_noise_over_steps": 0.0,
                 "input_noise_over_scenario_steps": 0.0,
                 "input_noise_bound": scenario_radius, "command_peak": 0.0,
                 **plan_diagnostics}
     drag_acceleration = np.asarray(scenario.uncertainty.drag) * np.asarray(
         scenario.uncertainty.wind)
-    from drake_reach.mission import step_input_noise
+    from drake_reach.mission import predicted_lag_means, step_input_noise
 
-    noise, command = step_input_noise(grid, dt, times, result.states, result.player_times,
-                                      result.player_commands, drag_acceleration)
+    raw_noise, command = step_input_noise(grid, dt, times, result.states,
+                                          result.player_times, result.player_commands,
+                                          drag_acceleration)
+    noise = raw_noise + predicted_lag_means(records, grid, dt)
 
     def ratio(inverses):
         return np.sqrt(np.maximum(np.einsum("ki,kij,kj->k", noise, inverses, noise), 0.0))
@@ -190,10 +198,11 @@ def realized_input_noise(result) -> dict:
         flown = index >= 0
         step_inverses[flown] = inverses[index[flown]]
     return {"input_noise_peak": float(np.linalg.norm(noise, axis=1).max()),
+            "raw_input_noise_peak": float(np.linalg.norm(raw_noise, axis=1).max()),
             "input_noise_bound": scenario_radius,
             "input_noise_over_steps": float(np.mean(ratio(step_inverses) > 1.0)),
-            "input_noise_over_scenario_steps": float(np.mean(
-                ratio(np.broadcast_to(scenario_inverse, (len(grid), 2, 2))) > 1.0)),
+            "input_noise_over_scenario_steps": float(np.mean(np.sqrt(np.maximum(np.einsum(
+                "ki,ij,kj->k", raw_noise, scenario_inverse, raw_noise), 0.0)) > 1.0)),
             "command_peak": float(np.linalg.norm(command, axis=1).max()),
             **plan_diagnostics}
 

@@ -71,12 +71,17 @@ class Job:
         seed: integer >= 0; seeds the wind gusts, actuator and sensor noise.
         overrides: dotted key -> value, as in the TOML (``"schedule.horizon"``,
             ``"uncertainty.wind"``); see ``apply_overrides``.
+        settings: ``SchedulerSettings`` field -> value, replaced in the settings
+            the scenario gives (``mission.scheduler_settings``): a scheduler
+            variant that is not a scenario key (``analysis/ablation.py``). Their
+            names appear in the record as ``settings.<field>``.
     """
 
     scenario: object
     mode: str
     seed: int
     overrides: dict = field(default_factory=dict)
+    settings: dict = field(default_factory=dict)
 
 
 def _table_fields(scenario: Scenario) -> dict:
@@ -145,10 +150,24 @@ def _check_job(job) -> tuple:
     return apply_overrides(job.scenario, job.overrides), job.mode, int(seed)
 
 
+def _check_settings(settings: dict) -> None:
+    from drake_reach.scheduler import SchedulerSettings
+
+    names = {f.name for f in dataclasses.fields(SchedulerSettings)}
+    for key in settings:
+        if key not in names or key == "mode":
+            raise ValueError(f"settings: {key!r} is not a SchedulerSettings field one "
+                             f"may change (fields: {', '.join(sorted(names - {'mode'}))})")
+
+
 def _record_header(job: Job, scenario: Scenario) -> dict:
     header = {"scenario": scenario.name, "mode": job.mode, "seed": int(job.seed)}
     for key, value in job.overrides.items():
         header[key] = value.tolist() if hasattr(value, "tolist") else value
+    for key, value in job.settings.items():
+        header[f"settings.{key}"] = value.tolist() if hasattr(value, "tolist") else (
+            value if isinstance(value, (int, float, str, bool)) or value is None
+            else repr(value))
     return header
 
 
@@ -204,7 +223,8 @@ class _OneBlasThread:
         return False
 
 
-def fly_one(scenario: Scenario, mode: str, seed: int, header: dict | None = None) -> dict:
+def fly_one(scenario: Scenario, mode: str, seed: int, header: dict | None = None,
+            settings: dict | None = None) -> dict:
     """Flies one mission and returns its record (see the module docstring).
 
     Runs in the workers; returns plain values only (small and picklable), not the
@@ -214,12 +234,14 @@ def fly_one(scenario: Scenario, mode: str, seed: int, header: dict | None = None
     numbers do not depend on the executor.
     """
     from drake_reach.diagnostics import flight_diagnostics
-    from drake_reach.mission import simulate
+    from drake_reach.mission import scheduler_settings, simulate
 
     record = dict(header or {"scenario": scenario.name, "mode": mode, "seed": seed})
     try:
         with _OneBlasThread():
-            result = simulate(scenario, mode, seed)
+            changed = (dataclasses.replace(scheduler_settings(scenario, mode), **settings)
+                       if settings else None)
+            result = simulate(scenario, mode, seed, settings=changed)
             flight = dict(result.summary())
             flight.update(flight_diagnostics(result))
     except Exception as error:  # noqa: BLE001 - reported in the record
@@ -331,7 +353,11 @@ def fly(jobs, *, executor: str = "processes", workers: int | None = None,
     tasks = []
     for job in jobs:
         scenario, mode, seed = _check_job(job)
-        tasks.append((scenario, mode, seed, _record_header(job, scenario)))
+        task = (scenario, mode, seed, _record_header(job, scenario))
+        if job.settings:
+            _check_settings(job.settings)
+            task += (dict(job.settings),)
+        tasks.append(task)
     workers = default_workers() if workers is None else int(workers)
     total = len(tasks)
     if progress is not None:

@@ -155,7 +155,9 @@ def scheduler_settings(scenario: Scenario, mode: str) -> SchedulerSettings:
         lag_allowance=allowance,
         lag_margin=LAG_MARGIN,
         injected_noise_radius=injected,
-        jerk_limit=jerk_limit(scenario, frequency),
+        lag_model=sched.cascade_lag,
+        jerk_limit=(jerk_limit(scenario, frequency) if mission.jerk_limit is None
+                    else mission.jerk_limit),
         compute_overrun=scenario.faults.compute_overrun,
         stall_time=max(10.0, 2.0 * sched.horizon),
         violation_inflation=VIOLATION_INFLATION if sched.monitor == "respond" else 1.0,
@@ -313,7 +315,8 @@ def _check_wind(wind):
 
 
 def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
-                wind=None, loggers: bool = True) -> MissionParts:
+                wind=None, loggers: bool = True,
+                settings: SchedulerSettings | None = None) -> MissionParts:
     """Adds the mission of Algorithm 1 to ``builder`` and wires it (Drake's
     ``AddToBuilder`` convention); returns the blocks by name.
 
@@ -336,6 +339,10 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
             scenario's bound (``Scenario.wind_bound_shape``): keeping a custom
             wind inside it is the caller's assumption.
         loggers: add the loggers ``evaluate_mission`` needs.
+        settings: the scheduler's settings, or None for
+            ``scheduler_settings(scenario, mode)``; pass a changed copy of those
+            (``dataclasses.replace``) to fly the same mission with another
+            scheduler (``analysis/ablation.py`` does). Its mode must be ``mode``.
     """
     from pydrake.systems.primitives import Adder, LogVectorOutput
 
@@ -365,8 +372,12 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
     cascade = builder.AddNamedSystem(
         "cascade", PidCascade(parameters, altitude=scenario.mission.altitude))
     player = builder.AddNamedSystem("player", OpenLoopInputPlayer(dt=dt))
-    scheduler = builder.AddNamedSystem(
-        "scheduler", SelfTriggeredScheduler(settings=scheduler_settings(scenario, mode)))
+    if settings is None:
+        settings = scheduler_settings(scenario, mode)
+    elif not isinstance(settings, SchedulerSettings) or settings.mode != mode:
+        raise ValueError(f"settings must be SchedulerSettings for mode {mode!r}, got "
+                         f"{settings!r}")
+    scheduler = builder.AddNamedSystem("scheduler", SelfTriggeredScheduler(settings=settings))
     sensor = builder.AddNamedSystem("sensor",
                                     EllipsoidalSensor(u.sensor, seed=seeds["sensor"]))
     # Actuator noise is held for one controller step, like the commands.
@@ -412,11 +423,11 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
 
 
 def build_mission_diagram(scenario: Scenario | str, mode: str, seed: int = 0, *,
-                          wind=None, loggers: bool = True):
+                          wind=None, loggers: bool = True, settings=None):
     """Builds the mission Diagram of Algorithm 1 (``add_mission`` into a new builder).
 
     Args:
-        scenario, mode, seed, wind, loggers: as for ``add_mission``.
+        scenario, mode, seed, wind, loggers, settings: as for ``add_mission``.
 
     Returns:
         ``(diagram, parts)``: the Diagram (named ``mission_<scenario>_<mode>``)
@@ -426,7 +437,8 @@ def build_mission_diagram(scenario: Scenario | str, mode: str, seed: int = 0, *,
 
     scenario = load_scenario(scenario)
     builder = DiagramBuilder()
-    parts = add_mission(builder, scenario, mode, seed=seed, wind=wind, loggers=loggers)
+    parts = add_mission(builder, scenario, mode, seed=seed, wind=wind, loggers=loggers,
+                        settings=settings)
     diagram = builder.Build()
     diagram.set_name(f"mission_{scenario.name}_{mode}")
     return diagram, parts
@@ -675,7 +687,8 @@ def _time_limit(records, scenario: Scenario, mode: str) -> float:
     return 5.0 * plan.trajectory.end_time + 4.0 * scenario.schedule.horizon
 
 
-def simulate(scenario: Scenario | str, mode: str, seed: int = 0) -> MissionResult:
+def simulate(scenario: Scenario | str, mode: str, seed: int = 0, *,
+             settings: SchedulerSettings | None = None) -> MissionResult:
     """Flies ``scenario`` in ``mode`` and evaluates the flight.
 
     The same as building with ``add_mission``, simulating with pydrake's
@@ -687,10 +700,12 @@ def simulate(scenario: Scenario | str, mode: str, seed: int = 0) -> MissionResul
         scenario: a ``Scenario`` or the name/path of one.
         mode: ``"open-loop"``, ``"safety"``, ``"safety-liveness"`` or ``"periodic"``.
         seed: seeds the wind gusts, the actuator noise and the sensor noise.
+        settings: the scheduler's settings (``add_mission``); None for the
+            scenario's.
     """
     from pydrake.systems.analysis import Simulator
 
-    diagram, parts = build_mission_diagram(scenario, mode, seed)
+    diagram, parts = build_mission_diagram(scenario, mode, seed, settings=settings)
     simulator = Simulator(diagram)
     configure_simulator(simulator, parts)
     started = wall_clock.perf_counter()
@@ -842,6 +857,28 @@ def step_input_noise(grid, dt: float, times, states, player_times, player_comman
     return (finish - begin) / dt - command - drag_acceleration, command
 
 
+def predicted_lag_means(records, grid, dt: float) -> np.ndarray:
+    """(len(grid), 2) the step means of the cascade lag predicted by the plan in
+    force on each step [t_k, t_k + dt] (``CheckRecord.predicted_lag``), zero where
+    that plan predicted none (the "bounded" lag model, past its tube's horizon)."""
+    grid = np.asarray(grid, dtype=float)
+    means = np.zeros((len(grid), 2))
+    flown = [r for r in records if r.plan is not None]
+    if not flown:
+        return means
+    starts = np.array([r.plan_start_time for r in flown])
+    index = np.searchsorted(starts, grid + 0.5 * dt, side="right") - 1
+    for i, record in enumerate(flown):
+        lag = record.predicted_lag
+        if lag is None:
+            continue
+        rows = np.flatnonzero(index == i)
+        steps = np.rint((grid[rows] - record.plan_start_time) / dt).astype(int)
+        keep = (steps >= 0) & (steps < len(lag))
+        means[rows[keep]] = lag.step_means[steps[keep]]
+    return means
+
+
 def input_bound_violations(scenario: Scenario, records, times, states, player_times,
                            player_commands, wind_times, winds) -> int:
     """Controller steps whose realized eta_u left the U of the tube in force.
@@ -849,9 +886,11 @@ def input_bound_violations(scenario: Scenario, records, times, states, player_ti
     Over a step [t_k, t_k + dt] the player holds u_k and the (held) wind d_k, so
     the model (3) gives ``v(t_k + dt) - v(t_k) = dt (u_k + k d_k) + int eta_u``:
     ``(v(t_k + dt) - v(t_k)) / dt - u_k - k d_k`` is the step mean of eta_u, which
-    lies in E(0, U) whenever eta_u does (a mean of a signal in a convex set). A
-    mean outside U proves eta_u left it in that step. Only steps inside a
-    certified window are counted (elsewhere nothing was assumed).
+    lies in E(0, U) whenever eta_u does (a mean of a signal in a convex set). With
+    the predicted cascade lag (``CheckRecord.predicted_lag``) the tube's input is
+    ``u_k - e(t)``, so the step mean of the prediction is added back. A mean
+    outside U proves eta_u left it in that step. Only steps inside a certified
+    window are counted (elsewhere nothing was assumed).
     """
     dt = scenario.dt
     drag = np.asarray(scenario.uncertainty.drag)
@@ -866,6 +905,8 @@ def input_bound_violations(scenario: Scenario, records, times, states, player_ti
                          for i in range(2)], 1)
         noise, _ = step_input_noise(grid, dt, times, states, player_times, player_commands,
                                     drag * wind)
+        if record.predicted_lag is not None:
+            noise = noise + record.predicted_lag.step_means[:steps]
         inside = Ellipsoid(np.zeros(2), record.input_shape).contains(noise, tol=1e-6)
         count += int(np.sum(~np.atleast_1d(inside)))
     return count

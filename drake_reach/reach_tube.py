@@ -273,6 +273,7 @@ class _Configuration:
         PA = position_rows @ model.A
         self.PAB = PA @ model.B
         self.PAG = PA @ model.G
+        self.PAB_norm = float(np.linalg.norm(self.PAB, 2))
         zero_d = np.zeros((model.num_disturbances,) * 2)
         D = disturbance_shape if disturbance_shape is not None else zero_d
         self.smooth_noise = (_largest_semi_axis(self.PAB, input_shape)
@@ -598,7 +599,7 @@ def _read_only(array):
 
 def reach_tube(model: LinearModel, initial: Ellipsoid, inputs, dt: float, input_shape,
                disturbance: Ellipsoid | None = None, method: str = DEFAULT_METHOD,
-               start_time: float = 0.0) -> ReachTube:
+               start_time: float = 0.0, lag=None) -> ReachTube:
     """The external reach tube R+ of Sec. IV for a ZOH input plan (see module doc for
     exactly what is covered and how).
 
@@ -614,6 +615,11 @@ def reach_tube(model: LinearModel, initial: Ellipsoid, inputs, dt: float, input_
             d(t) at every instant; its center drifts the tube centers through Gd.
         method: the Minkowski bound per step, one of ``METHODS``.
         start_time: t_0.
+        lag: optional ``attitude_lag.PredictedLag`` of these inputs: a known
+            signal e(t) subtracted from the inputs (the cascade's lag). The
+            centers are shifted by its exact effect (``lag.offsets``) and the
+            between-sample bound counts ``|P A B| lag.step_bounds`` as input;
+            eta_u then covers only what the prediction misses.
 
     Returns:
         the ``ReachTube``.
@@ -665,6 +671,13 @@ def reach_tube(model: LinearModel, initial: Ellipsoid, inputs, dt: float, input_
     if disturbance_center is not None:
         smooth = smooth + configuration.PAG @ disturbance_center
     acceleration = np.sqrt(np.einsum("ki,ki->k", smooth, smooth)) + configuration.smooth_noise
+    if lag is not None:
+        if lag.offsets.shape != centers.shape:
+            raise ValueError(f"lag must predict {steps} steps of a {n}-state model, got "
+                             f"offsets of shape {lag.offsets.shape}")
+        centers = centers + lag.offsets
+        centers.setflags(write=False)
+        acceleration = acceleration + configuration.PAB_norm * lag.step_bounds
     interpolation_error = acceleration * (dt * dt / 8.0) + (0.5 * dt) * configuration.jump_noise
     times = start_time + dt * np.arange(steps + 1)
     return ReachTube._trusted(times, centers, shapes, dt, interpolation_error, position)

@@ -165,6 +165,8 @@ class MissionConfig:
         goal_tolerance: lambda_g in metres.
         clearance: the planner's margin in metres beyond ``obstacle radius +
             vehicle radius``, so the sensor set and tube have room to fit.
+        jerk_limit: the planner's jerk limit in m/s^3, or None (left out of the
+            file) for the one ``mission.jerk_limit`` derives from eta_u's budget.
     """
 
     start: np.ndarray
@@ -173,6 +175,7 @@ class MissionConfig:
     max_speed: float
     goal_tolerance: float
     clearance: float = DEFAULT_CLEARANCE
+    jerk_limit: float | None = None
 
     def __post_init__(self):
         start = as_finite_array("mission.start", _numeric("mission.start", self.start), shape=(2,))
@@ -188,6 +191,9 @@ class MissionConfig:
                            _scalar("mission.goal_tolerance", self.goal_tolerance))
         object.__setattr__(self, "clearance",
                            _scalar("mission.clearance", self.clearance, allow_zero=True))
+        if self.jerk_limit is not None:
+            object.__setattr__(self, "jerk_limit",
+                               _scalar("mission.jerk_limit", self.jerk_limit))
 
 
 @_keyword_checked("uncertainty.")
@@ -239,6 +245,10 @@ class UncertaintyConfig:
 #: The assumption monitor's responses (``schedule.monitor``).
 MONITOR_RESPONSES = ("respond", "count")
 
+#: How the tubes treat the cascade's lag (``schedule.cascade_lag``; the
+#: scheduler's ``LAG_MODELS``).
+CASCADE_LAG_MODELS = ("predicted", "bounded")
+
 
 @_keyword_checked("schedule.")
 @dataclass(frozen=True)
@@ -258,6 +268,10 @@ class ScheduleConfig:
             bound): ``"respond"`` enlarges U and the wind bound of every later
             tube (radii doubled each time, up to 8 times, then the mission is
             aborted); ``"count"`` only counts it.
+        cascade_lag: ``"predicted"`` (the tubes' centers follow the cascade's
+            predicted lag behind the commands, and eta_u covers the injected noise
+            and the prediction's margin) or ``"bounded"`` (eta_u covers the whole
+            lag, as a noise; docs/vehicle.md).
     """
 
     horizon: float
@@ -266,6 +280,7 @@ class ScheduleConfig:
     compute_time: float | str = 0.0
     rate: float = 40.0
     monitor: str = "respond"
+    cascade_lag: str = "predicted"
 
     def __post_init__(self):
         horizon = _scalar("schedule.horizon", self.horizon)
@@ -292,6 +307,10 @@ class ScheduleConfig:
         if self.monitor not in MONITOR_RESPONSES:
             raise ValueError(f"schedule.monitor must be one of "
                              f"{', '.join(map(repr, MONITOR_RESPONSES))}, got {_show(self.monitor)}")
+        if self.cascade_lag not in CASCADE_LAG_MODELS:
+            raise ValueError(f"schedule.cascade_lag must be one of "
+                             f"{', '.join(map(repr, CASCADE_LAG_MODELS))}, got "
+                             f"{_show(self.cascade_lag)}")
 
     @property
     def dt(self) -> float:
@@ -496,10 +515,10 @@ _OBSTACLE_OPTIONAL = ("radius", "velocity", "velocity_bound")
 _TABLES = {
     "vehicle": (VehicleConfig, (), ("preset", "radius")),
     "mission": (MissionConfig, ("start", "goals", "altitude", "max_speed", "goal_tolerance"),
-                ("clearance",)),
+                ("clearance", "jerk_limit")),
     "uncertainty": (UncertaintyConfig, ("sensor", "input", "wind"), ("gust", "drag")),
     "schedule": (ScheduleConfig, ("horizon", "reach_sets", "deviation"),
-                 ("compute_time", "rate", "monitor")),
+                 ("compute_time", "rate", "monitor", "cascade_lag")),
     "faults": (FaultsConfig, (), ("wind_scale", "input_noise_scale", "compute_overrun",
                                   "adversarial")),
 }

@@ -17,6 +17,7 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
+from drake_reach.attitude_lag import RESIDUAL_FLOOR, PredictedLag, predict_lag
 from drake_reach.ellipsoid import Ellipsoid
 from drake_reach.linear_model import LinearModel
 from drake_reach.online_simulation import DEFAULT_GAINS, OpenLoopPlan, replan, simulate_tracking
@@ -24,12 +25,22 @@ from drake_reach.planning import (NoFeasibleTrajectoryError, plan_trajectory, re
                                   swept_discs)
 from drake_reach.cascade import lag_error_bound
 from drake_reach.player import InputSegment, active_segment
-from drake_reach.reach_tube import (ReachTube, propagate_set, reach_tube,
-                                    shape_computation_seconds)
+from drake_reach.reach_tube import (DEFAULT_METHOD, METHODS, ReachTube, propagate_set,
+                                    reach_tube, shape_computation_seconds)
 from drake_reach.scheduling import CheckDecision, ObstacleForecast, next_check
 
 #: The scheduling modes of Table I.
 MODES = ("open-loop", "safety", "safety-liveness", "periodic")
+
+#: How the tubes treat the cascade's lag behind the commands
+#: (``SchedulerSettings.lag_model``, ``schedule.cascade_lag``): "predicted" puts its
+#: linear prediction into the tube's centers and only the prediction's margin into
+#: eta_u (``attitude_lag``); "bounded" puts the whole certified bound into eta_u.
+LAG_MODELS = ("predicted", "bounded")
+
+#: Tube input radii are rounded up to this (m/s^2), so that the tubes of different
+#: plans share a few cached shape configurations.
+INPUT_RADIUS_STEP = 0.005
 
 # Plan start times live on the controller grid k * dt; snapping removes round-off.
 _GRID_TOLERANCE = 1e-9
@@ -140,6 +151,11 @@ class SchedulerSettings:
         lag_allowance: the radius of U reserved for the cascade's lag (m/s^2).
         lag_margin: factor on the linear lag prediction.
         injected_noise_radius: the rest of U's radius (actuator noise).
+        lag_model: one of ``LAG_MODELS``: "predicted" (the tube's centers follow
+            the cascade's predicted lag; U's radius is the injected noise plus
+            ``(lag_margin - 1)`` times the lag bound) or "bounded" (U's radius
+            keeps ``lag_allowance`` for the whole certified lag).
+        tube_method: the reach tubes' Minkowski bound (``reach_tube.METHODS``).
         jerk_limit: the planner's jerk limit (m/s^3), or None for its default.
         goal_lead_time: how long before the plan passes an intermediate goal the
             last check ahead of it may come (s); 0 disables the rule.
@@ -185,6 +201,8 @@ class SchedulerSettings:
     lag_allowance: float = 0.0
     lag_margin: float = 1.25
     injected_noise_radius: float = 0.0
+    lag_model: str = "predicted"
+    tube_method: str = DEFAULT_METHOD
     jerk_limit: float | None = None
     goal_lead_time: float = 1.0
     compute_overrun: float = 0.0
@@ -200,6 +218,12 @@ class SchedulerSettings:
     def __post_init__(self):
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}; got {self.mode!r}")
+        if self.tube_method not in METHODS:
+            raise ValueError(f"tube_method must be one of {', '.join(METHODS)}; got "
+                             f"{self.tube_method!r}")
+        if self.lag_model not in LAG_MODELS:
+            raise ValueError(f"lag_model must be one of {', '.join(LAG_MODELS)}; got "
+                             f"{self.lag_model!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -222,8 +246,13 @@ class CheckRecord:
         goal_reached: True when this check ended the mission.
         lag_bound: the certified bound on the cascade's lag over the new plan
             (m/s^2), or None.
-        input_shape: the U its tube used: the scenario's, or larger when the
-            plan's certified lag exceeds the allowance (times ``inflation``).
+        input_shape: the U its tube used (times ``inflation``): with the
+            "predicted" lag model a ball covering the injected noise and the
+            prediction's margin; with "bounded" the scenario's, or larger when
+            the plan's certified lag exceeds the allowance.
+        predicted_lag: the cascade's predicted lag behind this plan
+            (``attitude_lag.PredictedLag``) that the tube's centers follow, or
+            None (the "bounded" lag model, no certificate).
         certified_until: the end of the interval [plan_start_time,
             certified_until] on which this plan's tube certifies Lemma 1 (the
             decision's t_{s+1}, or plan_start_time when not one step is); None
@@ -256,6 +285,7 @@ class CheckRecord:
     goal_reached: bool = False
     lag_bound: float | None = None
     input_shape: np.ndarray | None = None
+    predicted_lag: PredictedLag | None = None
     certified_until: float | None = None
     failure: str | None = None
     assumption_violation: bool = False
@@ -651,14 +681,14 @@ class SelfTriggeredScheduler(LeafSystem):
         failure = None
         certified_until = None
         history = self._command_history(old, plan_start)
-        lag, input_shape = self._lag_certificate(history, plan.inputs)
+        lag, input_shape, predicted = self._lag_certificate(history, plan.inputs)
         input_shape = inflation * np.asarray(input_shape, dtype=float)
         if whole_mission:
             next_time = math.inf
         else:
             tube = reach_tube(s.model, initial_set, plan.inputs, s.dt, input_shape,
                               disturbance=self._wind_bound(inflation),
-                              start_time=plan_start)
+                              method=s.tube_method, start_time=plan_start, lag=predicted)
             decision = next_check(tube, plan.planned_positions, s.obstacles,
                                   s.deviation_bound, vehicle_radius=s.vehicle_radius,
                                   liveness=s.mode == "safety-liveness",
@@ -704,6 +734,7 @@ class SelfTriggeredScheduler(LeafSystem):
         new_record = record(plan=plan, tube=tube, decision=decision,
                             next_time=self._snap(next_time), forced=forced,
                             compute_time=elapsed, lag_bound=lag, input_shape=input_shape,
+                            predicted_lag=None if whole_mission else predicted,
                             certified_until=certified_until, failure=failure)
         failures = old.failures + 1 if failure else 0
         if failures >= MAX_FAILED_CHECKS:
@@ -902,7 +933,8 @@ class SelfTriggeredScheduler(LeafSystem):
             record = self._record_in_force(old, time)
             if record is not None and record.input_shape is not None:
                 # A violation found at this check widens the bound at once.
-                input_shape = (inflation / record.inflation) * record.input_shape
+                input_shape = (inflation / record.inflation) * self._unpredicted_shape(
+                    record)
             else:
                 input_shape = inflation * np.asarray(s.input_shape, dtype=float)
             sets = propagate_set(s.model, sets, held, end - time, input_shape,
@@ -929,24 +961,46 @@ class SelfTriggeredScheduler(LeafSystem):
         return np.vstack([old.history, played])[-count:]
 
     def _lag_certificate(self, history: np.ndarray, inputs: np.ndarray):
-        """(certified lag, U for the tube) for a plan flown after ``history``.
+        """(certified lag, U for the tube, predicted lag or None) for a plan flown
+        after ``history``.
 
         eta_u's radius splits into the cascade's lag and the injected actuator
-        noise. If the plan's certified lag fits its allowance, the scenario's U is
-        sound; otherwise the tube uses a ball whose radius covers the certified
-        lag plus the noise, rounded up to 5 mm/s^2 so such tubes share a few
-        cached configurations.
+        noise. The certified lag is ``lag_margin`` times the linear bound
+        (``cascade.lag_error_bound``). "bounded": if it fits its allowance, the
+        scenario's U is sound; otherwise the tube uses a ball whose radius covers
+        it plus the noise. "predicted": the tube's centers follow the linear
+        prediction (``attitude_lag.predict_lag``), and U is a ball covering the
+        noise, ``(lag_margin - 1)`` times the linear bound and
+        ``attitude_lag.RESIDUAL_FLOOR``. Radii are rounded up to
+        ``INPUT_RADIUS_STEP`` so the tubes share a few cached configurations.
         """
         s = self._settings
         if s.attitude_frequency is None:
-            return None, s.input_shape
+            return None, s.input_shape, None
+        if s.lag_model == "predicted":
+            predicted = predict_lag(s.model, s.dt, history, inputs, s.attitude_frequency)
+            linear = float(predicted.step_bounds.max())
+            residual = (s.lag_margin - 1.0) * linear + RESIDUAL_FLOOR
+            radius = (math.ceil((residual + s.injected_noise_radius) / INPUT_RADIUS_STEP
+                                - 1e-9) * INPUT_RADIUS_STEP)
+            return s.lag_margin * linear, radius**2 * np.eye(2), predicted
         commands = np.vstack([history, inputs])
         lag = s.lag_margin * float(lag_error_bound(commands, s.dt, s.attitude_frequency)
                                    [len(history):].max())
         if lag <= s.lag_allowance:
-            return lag, s.input_shape
-        radius = math.ceil((lag + s.injected_noise_radius) / 0.005) * 0.005
-        return lag, radius**2 * np.eye(2)
+            return lag, s.input_shape, None
+        radius = math.ceil((lag + s.injected_noise_radius) / INPUT_RADIUS_STEP) * INPUT_RADIUS_STEP
+        return lag, radius**2 * np.eye(2), None
+
+    @staticmethod
+    def _unpredicted_shape(record: CheckRecord) -> np.ndarray:
+        """The U that bounds eta_u under ``record``'s plan without the lag
+        prediction (for propagations that do not follow it): the tube's ball
+        grown by the whole certified lag."""
+        if record.predicted_lag is None:
+            return record.input_shape
+        radius = math.sqrt(float(np.linalg.eigvalsh(record.input_shape)[-1]))
+        return (radius + record.lag_bound)**2 * np.eye(len(record.input_shape))
 
     def _commanded(self, old: _State, plan_start: float) -> np.ndarray:
         """The acceleration commanded just before ``plan_start`` (zero at hover).
@@ -1167,13 +1221,18 @@ class SelfTriggeredScheduler(LeafSystem):
         goal, a check that would fall in the last ``goal_lead_time`` before the plan
         passes it is made ``goal_lead_time`` before: a replan that close to a goal
         it must pass cannot take up the drift within the jerk limit, and turns
-        slowly or overshoots (docs/planning.md).
+        slowly or overshoots (docs/planning.md). It does not move a check to less
+        than ``goal_lead_time / 2`` after the plan's start: then the plan made at
+        the moved check would again arrive within the lead, and moving checks again
+        and again kept a vehicle 0.11 m short of a corner for 10 s (t_r = 0.5 s on
+        ``square``, each plan starting 0.5 s after its measurement).
         """
         s = self._settings
         arrival = plan.trajectory.goal_times[0]
         if len(goals) == 1:
             target = arrival
-        elif arrival - s.goal_lead_time < next_time < arrival:
+        elif (arrival - s.goal_lead_time < next_time < arrival
+              and arrival - s.goal_lead_time >= plan_start + 0.5 * s.goal_lead_time):
             target = arrival - s.goal_lead_time
         else:
             return next_time

@@ -110,10 +110,18 @@ def test_schedule_holds_t_c_and_t_d_of_each_check():
     from drake_reach import simulate
     from drake_reach.scheduler import REASON_NAMES
 
-    result = simulate("square", "safety-liveness", 0)
+    seen = set()
+    for mode in ("safety", "safety-liveness"):
+        result = simulate("square", mode, 0)
+        seen |= set(result.check_reasons)
+        _check_schedule_of(result, REASON_NAMES)
+    # Both of eq. 6's reasons occur (t_c in safety, t_d in safety-liveness).
+    assert {"collision", "deviation"} <= seen
+
+
+def _check_schedule_of(result, REASON_NAMES):
     assert len(result.check_reasons) == len(result.check_collision_times) == result.checks
     assert set(result.check_reasons) <= set(REASON_NAMES.values())
-    assert "collision" in result.check_reasons and "deviation" in result.check_reasons
     assert result.check_reasons[-1] == "end" and math.isinf(result.next_check_times[-1])
     for record, reason, t_c, t_d, next_time in zip(
             result.records, result.check_reasons, result.check_collision_times,

@@ -201,7 +201,7 @@ def test_a_bad_job_stops_the_batch_before_any_flight(monkeypatch):
 def test_a_failing_flight_is_reported_in_its_record(monkeypatch):
     import drake_reach.mission
 
-    def failing(scenario, mode, seed):
+    def failing(scenario, mode, seed, settings=None):
         raise RuntimeError(f"no trajectory\n  for seed {seed}")
 
     monkeypatch.setattr(drake_reach.mission, "simulate", failing)

@@ -150,6 +150,11 @@ def test_measured_compute_time_rounds_up_to_steps(square):
     dt = scenario.dt
     for previous, record in zip(result.records, result.records[1:]):
         gap = previous.next_time - record.measurement_time
+        if previous.reason == "deadline":
+            # A missed deadline (CPU time is what it is): the retry measures at
+            # the tick it named, as soon as the computation is over.
+            assert 0.0 <= gap <= 1e-6
+            continue
         steps = gap / dt
         assert gap >= dt - 1e-6 and abs(steps - round(steps)) < 1e-3
     assert result.tube_escapes == 0 and result.goal_reached
