@@ -869,7 +869,7 @@ def predicted_lag_means(records, grid, dt: float) -> np.ndarray:
     starts = np.array([r.plan_start_time for r in flown])
     index = np.searchsorted(starts, grid + 0.5 * dt, side="right") - 1
     for i, record in enumerate(flown):
-        lag = record.predicted_lag
+        lag = getattr(record, "predicted_lag", None)
         if lag is None:
             continue
         rows = np.flatnonzero(index == i)

@@ -283,6 +283,37 @@ def test_realized_input_noise_uses_the_u_of_the_plan_in_force():
     assert noise["largest_lag_bound"] == 0.25
 
 
+def test_realized_input_noise_adds_back_the_predicted_lag():
+    # The tube's input is u - e_hat: a flight whose acceleration falls short of
+    # the command by exactly the predicted lag has no eta_u left beyond the noise.
+    from drake_reach.attitude_lag import PredictedLag
+
+    square = load_scenario("square")
+    dt = square.dt
+    times = np.arange(0.0, 1.0 + 1e-9, dt / 4)
+    command = np.array([0.3, -0.2])
+    lag = np.array([0.12, 0.05])          # far outside U = (0.05)^2 I on its own
+    drag_wind = np.asarray(square.uncertainty.drag) * square.uncertainty.wind
+    states = np.zeros((len(times), 12))
+    states[:, 6:8] = np.outer(times, command - lag + drag_wind)
+    steps = int(round(1.0 / dt))
+    predicted = PredictedLag(offsets=np.zeros((steps + 1, 4)),
+                             step_means=np.tile(lag, (steps, 1)),
+                             step_bounds=np.full(steps, 0.13))
+    shape = 0.05**2 * np.eye(2)
+
+    def fake(prediction):
+        record = types.SimpleNamespace(plan=object(), plan_start_time=0.0, input_shape=shape,
+                                       lag_bound=0.16, predicted_lag=prediction)
+        return types.SimpleNamespace(
+            scenario=square, times=times, states=states, player_times=times,
+            player_commands=np.tile(command, (len(times), 1)), records=[record])
+
+    assert realized_input_noise(fake(predicted))["input_noise_over_steps"] == 0.0
+    assert realized_input_noise(fake(predicted))["input_noise_peak"] < 1e-9
+    assert realized_input_noise(fake(None))["input_noise_over_steps"] == 1.0
+
+
 def test_replan_delays_counts_late_replans_near_the_next_goal():
     square = load_scenario("square")
 

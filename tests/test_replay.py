@@ -64,10 +64,14 @@ def test_page_is_one_self_contained_file(page):
                          flags=re.I)
     # The scene is embedded as base64 msgpack commands, whose strings are raw UTF-8.
     scene = b"".join(_decoded(chunk) for chunk in re.findall(r"[A-Za-z0-9+/]{40,}={0,2}", text))
+    from drake_reach.mission import simulate
+
+    checks = simulate("square", "safety-liveness", 0).checks     # the flight replayed
+    last = f"drake_reach/checks/{checks - 1}".encode()
     for name in (b"rotor_front", b"arm_x", b"obstacles", b"drake_reach/reach_set",
-                 b"drake_reach/plan", b"drake_reach/flown", b"drake_reach/checks/13"):
+                 b"drake_reach/plan", b"drake_reach/flown", last):
         assert name in scene
-    assert b"drake_reach/checks/14" not in scene     # 14 checks: 0..13
+    assert f"drake_reach/checks/{checks}".encode() not in scene   # checks 0..checks-1
 
 
 def test_offline_browser_draws_the_flight(page, tmp_path):
