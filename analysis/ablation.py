@@ -71,27 +71,16 @@ def configurations(scenario_name: str) -> dict:
     }
 
 
-def jobs(seeds: int) -> list[Job]:
+def labelled_jobs(seeds: int) -> list[tuple[tuple, Job]]:
+    """((scenario, mode, row label), Job) for every flight of the ablation."""
     out = []
     for name in SCENARIOS:
-        for overrides, settings in configurations(name).values():
+        for label, (overrides, settings) in configurations(name).items():
             for mode in MODES:
                 for seed in range(seeds):
-                    out.append(Job(name, mode, seed, dict(overrides), dict(settings)))
+                    out.append(((name, mode, label),
+                                Job(name, mode, seed, dict(overrides), dict(settings))))
     return out
-
-
-def _label_of(job: Job, table: dict) -> str:
-    for label, (overrides, settings) in table.items():
-        if dict(overrides) == job.overrides and _same(settings, job.settings):
-            return label
-    raise KeyError(job)
-
-
-def _same(a: dict, b: dict) -> bool:
-    if a.keys() != b.keys():
-        return False
-    return all(a[k] is b[k] or a[k] == b[k] for k in a)
 
 
 def summarize(records) -> dict:
@@ -113,7 +102,8 @@ def summarize(records) -> dict:
         "collisions": int(sum(bool(r["collided"]) for r in records)),
         "uncertified": float(column("uncertified_time_s").sum()),
         "goals": int(sum(bool(r["goal_reached"]) for r in records)),
-        "input_radius": float(max(r.get("largest_input_radius", math.nan) for r in records)),
+        "input_radius": float(np.nanmax([r.get("largest_tube_input_radius", math.nan)
+                                          for r in records])),
     }
 
 
@@ -244,7 +234,7 @@ def markdown(rows: dict, seeds: int, tight, command: str) -> list[str]:
     for scenario in SCENARIOS:
         for mode in MODES:
             lines += [f"## {scenario}, {mode}", "",
-                      "| configuration | checks | mission time s | max drift m | U radius m/s^2 "
+                      "| configuration | checks | mission time s | max drift m | largest U radius m/s^2 "
                       "| escapes / samples | liveness | collisions | uncertified s | goals |",
                       "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
             for label, row in rows[(scenario, mode)].items():
@@ -272,14 +262,12 @@ def main(argv=None) -> int:
     arguments = parser.parse_args(argv)
     if arguments.seeds < 1:
         parser.error(f"--seeds must be >= 1, got {arguments.seeds}")
-    all_jobs = jobs(arguments.seeds)
-    records = fly(all_jobs, workers=arguments.workers,
-                  progress=ProgressBar(len(all_jobs), "ablation"))
-    tables = {name: configurations(name) for name in SCENARIOS}
+    labelled = labelled_jobs(arguments.seeds)
+    records = fly([job for _, job in labelled], workers=arguments.workers,
+                  progress=ProgressBar(len(labelled), "ablation"))
     grouped: dict = {}
-    for job, record in zip(all_jobs, records):
-        label = _label_of(job, tables[job.scenario])
-        grouped.setdefault((job.scenario, job.mode), {}).setdefault(label, []).append(record)
+    for ((scenario, mode, label), _), record in zip(labelled, records):
+        grouped.setdefault((scenario, mode), {}).setdefault(label, []).append(record)
     rows = {key: {label: summarize(flights) for label, flights in labels.items()}
             for key, labels in grouped.items()}
     command = "python analysis/ablation.py" + (

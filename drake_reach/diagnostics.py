@@ -148,7 +148,9 @@ def realized_input_noise(result) -> dict:
         ``input_noise_over_scenario_steps`` (fraction outside the scenario's U),
         ``command_peak`` (max |u|), ``enlarged_input_plans`` (plans whose tube
         used a U larger than the scenario's), ``largest_input_radius``
-        (sqrt(lambda_max) of the largest U used; the scenario's without plans) and
+        (sqrt(lambda_max) of the largest U used; the scenario's without plans),
+        ``largest_tube_input_radius`` (the same over the plans' tubes only; NaN
+        without plans) and
         ``largest_lag_bound`` (the largest certified lag of a plan, m/s^2; 0 when
         none was certified).
     """
@@ -168,6 +170,9 @@ def realized_input_noise(result) -> dict:
         "largest_input_radius": float(max(
             [scenario_radius] + [np.sqrt(np.linalg.eigvalsh(shape)[-1]) for shape in shapes])),
         "largest_lag_bound": float(max(lags, default=0.0)),
+        "largest_tube_input_radius": float(max(
+            [np.sqrt(np.linalg.eigvalsh(np.asarray(r.input_shape))[-1])
+             for r in records if r.input_shape is not None], default=math.nan)),
     }
     grid = np.arange(0.0, times[-1] - dt + 1e-9, dt)
     if len(grid) == 0:
