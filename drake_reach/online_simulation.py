@@ -279,7 +279,7 @@ def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: in
            detour_margin: float = DEFAULT_DETOUR_MARGIN,
            acceleration_limit: float = DEFAULT_ACCELERATION_LIMIT,
            jerk_limit: float = DEFAULT_JERK_LIMIT, previous=None,
-           start_acceleration=None) -> OpenLoopPlan:
+           start_acceleration=None, ladder=None) -> OpenLoopPlan:
     """One replan (Algorithm 1, lines 13-14): plan_trajectory + simulate_tracking.
 
     Args:
@@ -302,6 +302,9 @@ def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: in
         start_acceleration: None or (2,) p_tau''(t_s), m/s^2; see
             ``plan_trajectory``. Pass ``seam_acceleration(previous, start_time)``
             (zeros from hover) so the input sequence has no step at the seam.
+        ladder: the fallback rungs to walk (``planning.PlanAttempt``s), None for
+            ``planning.FULL_CLEARANCE_LADDER``; see ``plan_trajectory``. The plan's
+            ``trajectory.attempt`` says which rung produced it.
     """
     state = as_finite_array("state", state, shape=(4,))
     drag = tuple(float(k) for k in as_finite_array("drag", drag, shape=(2,)))
@@ -309,7 +312,8 @@ def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: in
         state[:2], state[2:], goals, obstacles, max_speed=max_speed,
         clearance=clearance, vehicle_radius=vehicle_radius, start_time=start_time,
         detour_margin=detour_margin, acceleration_limit=acceleration_limit,
-        jerk_limit=jerk_limit, previous=previous, start_acceleration=start_acceleration)
+        jerk_limit=jerk_limit, previous=previous, start_acceleration=start_acceleration,
+        ladder=ladder)
     return simulate_tracking(trajectory, state, start_time=start_time,
                              horizon_steps=horizon_steps, dt=dt,
                              model=_double_integrator(drag), gains=gains,

@@ -72,15 +72,29 @@ acceleration pushes it on, briefly speeds up: the first route segment's speed
 cap is then ``max(v_max, 1.02 |v_0|)`` (with no start acceleration, a start at or
 below ``v_max`` keeps ``v_max``); likewise a start acceleration above
 ``acceleration_limit`` caps the first segment at ``1.02 |a_0|``. The jerk limit
-is soft: a plan that cannot keep it (a start close to an obstacle and moving
-toward it has to turn sharply; the clearance comes first) is retried with 4x and
-16x the limit, then without one; ``max_jerk`` reports what the plan has.
+is soft, and so is the clearance margin: see the fallback ladder below.
+
+Fallback ladder. Every fallback of the planner is one rung of
+``FALLBACK_LADDER``, an ordered tuple of ``PlanAttempt(clearance_scale,
+jerk_scale, warm)``: the clearance margin and the jerk limit it plans with, and
+whether it continues ``previous`` (its route and knot times, stretch-only timing)
+or plans afresh. ``plan_trajectory`` walks the rungs in order; consecutive rungs
+with the same clearance and jerk scales form a *tier*, whose feasible plans are
+compared by arrival at the final goal (the earliest is kept; a tie keeps the
+earlier rung); the first tier with a feasible plan gives the result, and the
+trajectory's ``attempt`` and ``rung`` say which rung it was. The default
+``ladder`` keeps the full clearance (``FULL_CLEARANCE_LADDER``); the scheduler
+passes ``FALLBACK_LADDER``, which also halves the margin, then drops it. Why each
+rung is sound: the margin and the jerk limit are the planner's, not Lemma 1's
+(the reach tube certifies whatever plan is flown against radius + vehicle radius,
+with the plan's own certified cascade lag); a relaxed rung is only checked sooner.
+docs/planning.md has the ladder as a table.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -125,6 +139,77 @@ class NoFeasibleTrajectoryError(RuntimeError):
     spline could not be made to keep the clearance)."""
 
 
+@dataclass(frozen=True)
+class PlanAttempt:
+    """One rung of the planner's fallback ladder (``FALLBACK_LADDER``).
+
+    Args:
+        clearance_scale: the clearance margin planned with, as a fraction of the
+            requested ``clearance`` (in [0, 1]).
+        jerk_scale: the jerk limit planned with, as a multiple of the requested
+            ``jerk_limit`` (>= 1; ``inf``: no limit).
+        warm: True continues ``previous`` (its remaining route, knot times and
+            free knots, stretch-only timing; skipped when there is no previous
+            plan or its route does not fit); False plans afresh (a new route and
+            timing that may also shrink).
+    """
+
+    clearance_scale: float
+    jerk_scale: float
+    warm: bool
+
+    def __post_init__(self):
+        if not 0.0 <= self.clearance_scale <= 1.0:
+            raise ValueError(f"clearance_scale must be in [0, 1], got {self.clearance_scale!r}")
+        if not (self.jerk_scale >= 1.0):
+            raise ValueError(f"jerk_scale must be >= 1 (or inf), got {self.jerk_scale!r}")
+        if not isinstance(self.warm, bool):
+            raise ValueError(f"warm must be a bool, got {self.warm!r}")
+
+    @property
+    def tier(self) -> tuple[float, float]:
+        """(clearance_scale, jerk_scale): the rungs of a tier are compared by arrival."""
+        return (self.clearance_scale, self.jerk_scale)
+
+
+#: The planner's fallbacks, in the order they are tried: the full clearance margin
+#: at the jerk limit, 4x, 16x, then none (the jerk limit is soft: a start close to
+#: an obstacle and moving toward it must turn sharply; the clearance comes first),
+#: then the same at half the margin and at none (a drifted vehicle close to an
+#: obstacle may have no room for the margin); at each (a tier) the continued plan
+#: and a fresh one, the earlier arrival flown. docs/planning.md, "Fallback ladder".
+FALLBACK_LADDER = tuple(
+    PlanAttempt(clearance_scale, jerk_scale, warm)
+    for clearance_scale in (1.0, 0.5, 0.0)
+    for jerk_scale in (1.0, 4.0, 16.0, math.inf)
+    for warm in (True, False))
+#: The rungs of ``FALLBACK_LADDER`` that keep the full clearance margin: the
+#: default of ``plan_trajectory`` (a caller that asks for a clearance gets it).
+FULL_CLEARANCE_LADDER = tuple(a for a in FALLBACK_LADDER if a.clearance_scale == 1.0)
+
+
+def ladder_tiers(ladder) -> list[list[tuple[int, PlanAttempt]]]:
+    """``ladder`` split into tiers: runs of consecutive rungs with the same
+    ``PlanAttempt.tier``, each a list of (rung index, attempt).
+
+    Raises:
+        ValueError: ``ladder`` is empty or holds something that is not a
+            ``PlanAttempt``.
+    """
+    ladder = tuple(ladder)
+    if not ladder:
+        raise ValueError("ladder must hold at least one PlanAttempt, got none")
+    tiers = []
+    for index, attempt in enumerate(ladder):
+        if not isinstance(attempt, PlanAttempt):
+            raise ValueError(f"ladder[{index}] must be a PlanAttempt, got {attempt!r}")
+        if tiers and tiers[-1][-1][1].tier == attempt.tier:
+            tiers[-1].append((index, attempt))
+        else:
+            tiers.append([(index, attempt)])
+    return tiers
+
+
 @dataclass(frozen=True, eq=False)
 class PlannedTrajectory:
     """A minimum-acceleration trajectory p_tau(t) from the measured state through
@@ -154,6 +239,9 @@ class PlannedTrajectory:
             (less for a disc whose clearance margin the start was inside).
         clearance_margin: certified min over t and j of |p_tau(t) - c_j| - R_j
             (>= 0; ``inf`` without obstacles).
+        attempt: the ``PlanAttempt`` (rung of the fallback ladder) that produced
+            this trajectory.
+        rung: its index in the ladder that was walked.
     """
 
     trajectory: PiecewisePolynomial
@@ -172,6 +260,8 @@ class PlannedTrajectory:
     obstacles: np.ndarray
     required_distances: np.ndarray
     clearance_margin: float
+    attempt: PlanAttempt | None = None
+    rung: int | None = None
 
     @property
     def start_time(self) -> float:
@@ -297,7 +387,7 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
                     detour_margin: float = DEFAULT_DETOUR_MARGIN,
                     acceleration_limit: float = DEFAULT_ACCELERATION_LIMIT,
                     jerk_limit: float = DEFAULT_JERK_LIMIT, previous=None,
-                    start_acceleration=None) -> PlannedTrajectory:
+                    start_acceleration=None, ladder=None) -> PlannedTrajectory:
     """Plans an obstacle-free minimum-acceleration trajectory (Sec. V-B).
 
     See the module docstring for the method and its guarantees.
@@ -332,11 +422,16 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
             From a nearby state it continues it smoothly; a next route point that
             is not a goal and that the start would need more than half the jerk
             limit to reach at its old time is dropped when the leg past it is
-            clear. If the stretch-only timing fails, the plan is made afresh.
+            clear. The continued plan is the warm rung of each tier of
+            ``ladder``; the fresh rung is also planned and the earlier arrival at
+            the final goal is returned (a tie keeps the continued plan).
         start_acceleration: None (p''(t_s) is free, as in a clamped spline) or
             (2,) a_0, m/s^2: p''(t_s) = a_0. From hover pass (0, 0); at a replan
             seam pass the input being commanded just before t_s (see
             ``online_simulation.seam_acceleration``), so the command has no step.
+        ladder: the ``PlanAttempt`` rungs to walk, in order (module docstring,
+            "Fallback ladder"); None is ``FULL_CLEARANCE_LADDER``. The result's
+            ``attempt`` and ``rung`` say which rung produced it.
 
     Raises:
         ValueError: a bad argument, the start inside an obstacle (closer than
@@ -344,7 +439,8 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
             only the clearance margin is allowed: that disc's required distance
             becomes ``radius + vehicle_radius + (distance - radius -
             vehicle_radius) / 2`` (see ``required_distances``).
-        NoFeasibleTrajectoryError: no obstacle-free route or spline was found.
+        NoFeasibleTrajectoryError: no rung of ``ladder`` gave an obstacle-free
+            route and spline.
     """
     start = as_finite_array("start_position", start_position, shape=(2,))
     velocity = as_finite_array("start_velocity", start_velocity, shape=(2,))
@@ -365,17 +461,9 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     acceleration_limit = as_positive("acceleration_limit", acceleration_limit)
     jerk_limit = np.inf if jerk_limit is None else as_positive("jerk_limit", jerk_limit)
     discs = as_obstacles(obstacles)
+    tiers = ladder_tiers(FULL_CLEARANCE_LADDER if ladder is None else ladder)
     body = discs[:, 2] + vehicle_radius
     _check_outside("start_position", start[None, :], discs, body, "radius + vehicle_radius")
-    required = body + clearance
-    if len(discs):
-        # A measured start that drifted into the clearance margin (but not into the
-        # obstacle) is planned with that disc's margin halved to what the start has.
-        start_distance = np.linalg.norm(discs[:, :2] - start, axis=1)
-        required = np.where(start_distance < required,
-                            body + 0.5 * (start_distance - body), required)
-    _check_outside("goals", goals, discs, required,
-                   "radius + vehicle_radius + clearance")
 
     # A start faster than v_max cannot slow down at once, and a start that turns or
     # whose acceleration pushes it on briefly speeds up: the first route segment's
@@ -389,41 +477,90 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     start_norm = 0.0 if acceleration is None else float(np.linalg.norm(acceleration))
     first_acceleration_cap = (acceleration_limit if start_norm <= acceleration_limit
                               else 1.02 * start_norm)
-    # The jerk limit is soft: clearance and the speed limit come first. When no plan
-    # keeps it (a start close to an obstacle and moving toward it has to turn
-    # sharply), it is raised 4x at a time, then dropped.
-    jerk_limits = [jerk_limit] if not np.isfinite(jerk_limit) else [
-        jerk_limit, 4.0 * jerk_limit, 16.0 * jerk_limit, np.inf]
-    for attempt in jerk_limits:
+
+    # The fallback ladder (module docstring): tier by tier, the first with a
+    # feasible plan gives the earliest arrival among its rungs. Tiers that come to
+    # the same clearance and jerk limit (e.g. every jerk scale without a limit) are
+    # tried once; routes are made once per clearance.
+    required_by_clearance, routes = {}, {}
+    tried = set()
+    error, message = None, "the fallback ladder made no attempt"
+    for tier in tiers:
+        clearance_scale, jerk_scale = tier[0][1].tier
+        margin = clearance * clearance_scale
+        limit = jerk_limit * jerk_scale
+        if (margin, limit) in tried:
+            continue
+        tried.add((margin, limit))
+        if margin not in required_by_clearance:
+            required_by_clearance[margin] = _required_distances(start, goals, discs, body,
+                                                                margin)
+        required = required_by_clearance[margin]
         caps = (speed_limit, first_speed_cap, acceleration_limit, first_acceleration_cap,
-                attempt)
-        continued = _continued_route(previous, start, velocity, acceleration, start_time,
-                                     goals, discs, required, detour_margin, attempt)
-        if continued is not None:
-            points, goal_index, durations, kept = continued
+                limit)
+        candidates = []
+        for rung, attempt in tier:
+            if attempt.warm:
+                continued = _continued_route(previous, start, velocity, acceleration,
+                                             start_time, goals, discs, required,
+                                             detour_margin, limit)
+                if continued is None:
+                    continue    # nothing to continue: the tier's fresh rung plans
+                points, goal_index, durations, kept = continued
+                try:
+                    candidates.append((_plan_route(
+                        points, goal_index, durations, kept, velocity, acceleration, caps,
+                        start_time, goals, discs, required, shrink=False), rung, attempt))
+                except NoFeasibleTrajectoryError:
+                    pass    # the stretch-only timing of the old route failed
+                continue
             try:
-                return _plan_route(points, goal_index, durations, kept, velocity,
-                                   acceleration, caps, start_time, goals, discs, required,
-                                   shrink=False)
-            except NoFeasibleTrajectoryError:
-                pass  # The stretch-only timing of the old route failed: plan afresh.
-        points, goal_index = _route(start, velocity, goals, discs, required, detour_margin)
-        try:
-            return _plan_route(points, goal_index, None, (None, None), velocity,
-                               acceleration, caps, start_time, goals, discs, required,
-                               shrink=True)
-        except _ClearanceNotKept as failure:
-            error = failure
-            certified, repair, knots = failure.args
-            message = (
-                f"could not keep the clearance R = radius + {vehicle_radius:g} + "
-                f"{clearance:g} m from every obstacle (certified margin {certified:.3g} m "
-                f"after {repair} repairs, {knots} knots; a start close to an obstacle "
-                f"and moving toward it may have no room to turn at acceleration_limit "
-                f"{acceleration_limit:g} m/s^2); obstacles {discs.tolist()}")
-        except NoFeasibleTrajectoryError as failure:
-            error, message = failure, str(failure)
-    raise NoFeasibleTrajectoryError(message) from error
+                if margin not in routes:
+                    try:
+                        routes[margin] = _route(start, velocity, goals, discs, required,
+                                                detour_margin)
+                    except NoFeasibleTrajectoryError as failure:
+                        routes[margin] = failure
+                if isinstance(routes[margin], NoFeasibleTrajectoryError):
+                    raise routes[margin]
+                points, goal_index = routes[margin]
+                candidates.append((_plan_route(
+                    points, goal_index, None, (None, None), velocity, acceleration, caps,
+                    start_time, goals, discs, required, shrink=True), rung, attempt))
+            except _ClearanceNotKept as failure:
+                error = failure
+                certified, repair, knots = failure.args
+                message = (
+                    f"could not keep the clearance R = radius + {vehicle_radius:g} + "
+                    f"{margin:g} m from every obstacle (certified margin {certified:.3g} m "
+                    f"after {repair} repairs, {knots} knots; a start close to an "
+                    f"obstacle and moving toward it may have no room to turn at "
+                    f"acceleration_limit {acceleration_limit:g} m/s^2); obstacles "
+                    f"{discs.tolist()}")
+            except NoFeasibleTrajectoryError as failure:
+                error, message = failure, str(failure)
+        if candidates:
+            # The earliest arrival at the final goal; min keeps the first on a tie.
+            trajectory, rung, attempt = min(candidates, key=lambda c: c[0].end_time)
+            return replace(trajectory, attempt=attempt, rung=rung)
+    raise NoFeasibleTrajectoryError(
+        f"no rung of the fallback ladder ({len(tried)} tiers) gave a plan; last: "
+        f"{message}") from error
+
+
+def _required_distances(start, goals, discs, body, clearance):
+    """R_j = radius_j + vehicle_radius + clearance, less for a disc whose margin the
+    start has drifted into; ValueError for a goal closer than R_j."""
+    required = body + clearance
+    if len(discs):
+        # A measured start that drifted into the clearance margin (but not into the
+        # obstacle) is planned with that disc's margin halved to what the start has.
+        start_distance = np.linalg.norm(discs[:, :2] - start, axis=1)
+        required = np.where(start_distance < required,
+                            body + 0.5 * (start_distance - body), required)
+    _check_outside("goals", goals, discs, required,
+                   "radius + vehicle_radius + clearance")
+    return required
 
 
 class _ClearanceNotKept(NoFeasibleTrajectoryError):

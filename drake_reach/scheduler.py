@@ -20,8 +20,8 @@ from pydrake.systems.framework import (
 from drake_reach.ellipsoid import Ellipsoid
 from drake_reach.linear_model import LinearModel
 from drake_reach.online_simulation import DEFAULT_GAINS, OpenLoopPlan, replan, simulate_tracking
-from drake_reach.planning import (NoFeasibleTrajectoryError, plan_trajectory, remaining_goals,
-                                  swept_discs)
+from drake_reach.planning import (FALLBACK_LADDER, NoFeasibleTrajectoryError, plan_trajectory,
+                                  remaining_goals, swept_discs)
 from drake_reach.cascade import lag_error_bound
 from drake_reach.player import InputSegment, active_segment
 from drake_reach.reach_tube import (ReachTube, propagate_set, reach_tube,
@@ -265,6 +265,12 @@ class CheckRecord:
     obstacle_forecast: ObstacleForecast | None = None
 
     @property
+    def plan_attempt(self):
+        """The rung of the planner's fallback ladder (``planning.PlanAttempt``:
+        clearance and jerk scales, warm or fresh) that produced ``plan``, or None."""
+        return None if self.plan is None else self.plan.trajectory.attempt
+
+    @property
     def reason(self) -> str | None:
         """Why the next check is at ``next_time``: eq. 6's "collision", "deviation"
         or "horizon"; "goal" when it was moved earlier to the plan's arrival at the
@@ -302,6 +308,15 @@ def _decision_times(record: CheckRecord) -> tuple[float, float]:
         return math.nan, math.nan
     return tuple(math.inf if value is None else float(value)
                  for value in (decision.collision_time, decision.deviation_time))
+
+
+def _rungs_by_clearance(ladder) -> list[tuple]:
+    """``ladder``'s rungs grouped by clearance scale, in order of first appearance
+    (each group in ladder order): the moving-obstacle replan walks one at a time."""
+    groups = {}
+    for attempt in ladder:
+        groups.setdefault(attempt.clearance_scale, []).append(attempt)
+    return [tuple(group) for group in groups.values()]
 
 
 class _Rows(tuple):
@@ -983,82 +998,72 @@ class SelfTriggeredScheduler(LeafSystem):
 
     def _replan(self, state, goals, start_time, whole_mission, previous,
                 start_acceleration, forecast=None) -> OpenLoopPlan:
-        """Algorithm 1, lines 13-14, with the planner's clearance margin relaxed
-        (to half, then none) when no trajectory keeps the full margin: a drifted
-        vehicle close to an obstacle may have no room for it. The margin is the
-        planner's; safety is the tube's to certify against radius + vehicle radius
-        alone, so a relaxed plan is only checked sooner."""
-        s = self._settings
+        """Algorithm 1, lines 13-14: the plan from the first tier of
+        ``planning.FALLBACK_LADDER`` that has one (full clearance margin at the
+        jerk limit, then the jerk limit raised, then the margin halved and
+        dropped; at each, the continued plan and a fresh one, the earlier arrival
+        at the final goal flown). The margin and the jerk limit are the planner's;
+        safety is the tube's to certify against radius + vehicle radius alone
+        (with the plan's own certified lag), so a relaxed plan is only checked
+        sooner. Its ``trajectory.attempt`` says which rung it came from."""
         if forecast is not None:
             return self._replan_moving(state, goals, start_time, whole_mission, previous,
                                        start_acceleration, forecast)
-        for clearance in (s.clearance, 0.5 * s.clearance, 0.0):
-            try:
-                return self._plan(state, goals, start_time, whole_mission, previous,
-                                  start_acceleration, clearance)
-            except NoFeasibleTrajectoryError:
-                if clearance == 0.0:
-                    raise
+        return self._plan(state, goals, start_time, whole_mission, previous,
+                          start_acceleration, FALLBACK_LADDER)
 
     def _replan_moving(self, state, goals, start_time, whole_mission, previous,
                        start_acceleration, forecast) -> OpenLoopPlan:
-        """``_replan`` with moving obstacles: at each clearance, the plan around
-        the static obstacles, then (on a conflict with a moving one) around its
-        sweep (``_plan_around_moving``); when no clearance gives a plan around
-        the sweep, the first plan around the static obstacles (the tube test
-        keeps it safe; it is only checked sooner)."""
-        s = self._settings
+        """``_replan`` with moving obstacles: the same ladder, walked one clearance
+        scale at a time (its rungs in ladder order): the plan around the static
+        obstacles, then (on a conflict with a moving one) around its sweep
+        (``_plan_around_moving``); when no clearance gives a plan around the
+        sweep, the first plan around the static obstacles (the tube test keeps it
+        safe; it is only checked sooner)."""
         fallback = None
-        for clearance in (s.clearance, 0.5 * s.clearance, 0.0):
+        rungs = _rungs_by_clearance(FALLBACK_LADDER)
+        for index, ladder in enumerate(rungs):
             try:
                 plan = self._plan(state, goals, start_time, whole_mission, previous,
-                                  start_acceleration, clearance)
+                                  start_acceleration, ladder)
             except NoFeasibleTrajectoryError:
-                if clearance == 0.0 and fallback is None:
+                if index == len(rungs) - 1 and fallback is None:
                     raise
                 continue
             fallback = plan if fallback is None else fallback
             moved = self._plan_around_moving(plan, forecast, state, goals, start_time,
-                                             whole_mission, start_acceleration, clearance)
+                                             whole_mission, start_acceleration, ladder)
             if moved is not None:
                 return moved
         return fallback
 
     def _plan(self, state, goals, start_time, whole_mission, previous,
-              start_acceleration, clearance, obstacles=None) -> OpenLoopPlan:
+              start_acceleration, ladder, obstacles=None) -> OpenLoopPlan:
+        """The plan from ``ladder``'s rungs (``planning.plan_trajectory``) and its
+        online simulation: over the horizon, or for the whole mission (open loop,
+        the closed-loop baseline: to the final goal's arrival, plus a second of
+        hover)."""
         s = self._settings
         obstacles = s.obstacles if obstacles is None else obstacles
         gains = DEFAULT_GAINS if s.gains is None else s.gains
         drag = tuple(np.diag(s.model.G[2:, :]))
         limits = {} if s.jerk_limit is None else {"jerk_limit": s.jerk_limit}
         if not whole_mission:
-            # The plan that continues the one in force keeps its route and only
-            # stretches its timing, which after several replans near a corner can
-            # stretch very far; a fresh plan re-times from scratch. Both are
-            # certified plans from the same state and seam acceleration: fly the one
+            # The warm rungs continue the plan in force (its route, stretch-only
+            # timing, which after several replans near a corner can stretch very
+            # far); the fresh ones re-time from scratch. Both are certified plans
+            # from the same state and seam acceleration: the ladder flies the one
             # that arrives first.
-            candidates = []
-            for warm_start in ((previous, None) if previous is not None else (None,)):
-                try:
-                    candidates.append(replan(
-                        state, goals, obstacles, start_time=start_time,
-                        horizon_steps=s.horizon_steps, dt=s.dt, max_speed=s.max_speed,
-                        clearance=clearance, vehicle_radius=s.vehicle_radius, drag=drag,
-                        gains=gains, previous=warm_start,
-                        start_acceleration=start_acceleration, **limits))
-                except NoFeasibleTrajectoryError:
-                    continue
-            if not candidates:
-                raise NoFeasibleTrajectoryError(
-                    f"no trajectory from {state} to {goals.tolist()} keeps clearance "
-                    f"{clearance} m")
-            return min(candidates, key=lambda plan: plan.trajectory.end_time)
-        # One plan for the whole mission: to the final goal's arrival, plus a
-        # second of hover.
+            return replan(state, goals, obstacles, start_time=start_time,
+                          horizon_steps=s.horizon_steps, dt=s.dt, max_speed=s.max_speed,
+                          clearance=s.clearance, vehicle_radius=s.vehicle_radius,
+                          drag=drag, gains=gains, previous=previous,
+                          start_acceleration=start_acceleration, ladder=ladder, **limits)
         trajectory = plan_trajectory(
             state[:2], state[2:], goals, obstacles, max_speed=s.max_speed,
-            clearance=clearance, vehicle_radius=s.vehicle_radius,
-            start_time=start_time, start_acceleration=start_acceleration, **limits)
+            clearance=s.clearance, vehicle_radius=s.vehicle_radius,
+            start_time=start_time, start_acceleration=start_acceleration, ladder=ladder,
+            **limits)
         steps = math.ceil((trajectory.end_time - start_time) / s.dt - 1e-9)
         return simulate_tracking(trajectory, state, start_time=start_time,
                                  horizon_steps=steps + round(1.0 / s.dt), dt=s.dt,
@@ -1086,7 +1091,7 @@ class SelfTriggeredScheduler(LeafSystem):
         return int(inside[0]) if len(inside) else None
 
     def _plan_around_moving(self, plan, forecast, state, goals, start_time, whole_mission,
-                            start_acceleration, clearance) -> OpenLoopPlan:
+                            start_acceleration, ladder) -> OpenLoopPlan:
         """The planner's answer to moving obstacles (docs/planning.md).
 
         A plan around the static obstacles is kept unless, within one horizon T
@@ -1099,11 +1104,14 @@ class SelfTriggeredScheduler(LeafSystem):
         little before the first plan comes closest to it (by the time it needs to
         cover the required distance, its set's growth included): a long sweep
         makes passing behind the obstacle the short way round. Sweep discs that hold the start or a goal are left out
-        (the planner needs both outside). Returns None if no such plan exists
-        (``_replan_moving`` then relaxes the clearance, and in the end keeps the
-        first plan: safety is the tube's to certify, t_c sees the obstacle's set).
+        (the planner needs both outside). ``ladder``: the rungs of one clearance
+        scale (``_replan_moving``); the sweep plan is made from their fresh rungs.
+        Returns None if no such plan exists (``_replan_moving`` then relaxes the
+        clearance, and in the end keeps the first plan: safety is the tube's to
+        certify, t_c sees the obstacle's set).
         """
         s = self._settings
+        clearance = s.clearance * ladder[0].clearance_scale
         horizon = s.horizon_steps * s.dt
         window = plan.times <= start_time + horizon + _GRID_TOLERANCE
         times = plan.times[window]
@@ -1135,7 +1143,7 @@ class SelfTriggeredScheduler(LeafSystem):
                                discs[keep]])
         try:
             return self._plan(state, goals, start_time, whole_mission, None,
-                              start_acceleration, clearance, obstacles=obstacles)
+                              start_acceleration, ladder, obstacles=obstacles)
         except NoFeasibleTrajectoryError:
             return None
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from drake_reach.mission import build_mission_diagram, simulate
+from drake_reach.planning import FALLBACK_LADDER, PlanAttempt
 from drake_reach.scenario import load_scenario
 from drake_reach.scheduler import MODES
 
@@ -195,3 +196,18 @@ def test_summary_has_the_json_keys(flights):
         assert key in summary
     assert summary["checks"] == len(summary["check_times_s"])
     assert math.isfinite(summary["max_drift_m"])
+
+
+def test_every_plan_reports_its_rung_of_the_fallback_ladder(flights):
+    # The scheduler plans from planning.FALLBACK_LADDER for every mode; the first
+    # plan has nothing to continue (fresh rung), later ones continue the plan in
+    # force or re-time it, whichever arrives first.
+    for mode in MODES:
+        records = flights(mode).records
+        attempts = [record.plan_attempt for record in records if record.plan is not None]
+        assert attempts and all(attempt in FALLBACK_LADDER for attempt in attempts), mode
+        assert records[0].plan_attempt == PlanAttempt(1.0, 1.0, warm=False), mode
+        assert all(record.plan_attempt is None for record in records if record.plan is None)
+    attempts = [record.plan_attempt for record in flights("safety-liveness").records[1:]
+                if record.plan is not None]
+    assert {attempt.warm for attempt in attempts} == {True, False}

@@ -7,10 +7,12 @@ from drake_reach.linear_model import LinearModel
 from drake_reach.online_simulation import (
     DEFAULT_GAINS, OpenLoopPlan, replan, seam_acceleration, simulate_tracking)
 from tracking_reference import simulate_tracking_loop
-from drake_reach.planning import plan_trajectory, remaining_goals
+from drake_reach.planning import PlanAttempt, plan_trajectory, remaining_goals
 
 SQUARE_GOALS = np.array([[2.0, 0.0], [2.0, 2.0], [0.0, 2.0], [0.0, 0.0]])
 SQUARE_OBSTACLES = [[0.50, 2.15], [2.10, 1.00]]
+#: Only the warm rung of the fallback ladder: the continuation itself.
+CONTINUE = (PlanAttempt(1.0, 1.0, warm=True),)
 # The square scenario: dt = 5 s / 200, v_max 0.75, vehicle 0.05 m, clearance 0.1 m.
 SQUARE = dict(horizon_steps=200, dt=1 / 40, max_speed=0.75, clearance=0.1,
               vehicle_radius=0.05, drag=(0.1, 0.1))
@@ -261,7 +263,7 @@ def test_replan_from_a_perturbed_state_continues_smoothly(square_from_hover, ste
     goals = remaining_goals(SQUARE_GOALS, square, t, state[:2], 0.05)
     commanded = seam_acceleration(square, t)
     later = replan(state, goals, SQUARE_OBSTACLES, start_time=t, previous=square,
-                   start_acceleration=commanded, **SQUARE)
+                   start_acceleration=commanded, **SQUARE, ladder=CONTINUE)
     # It starts at the measured state ...
     np.testing.assert_allclose(later.planned_positions[0], state[:2], atol=1e-14)
     np.testing.assert_allclose(later.planned_velocities[0], state[2:], atol=1e-14)
@@ -289,7 +291,7 @@ def test_replan_from_a_perturbed_state_continues_smoothly(square_from_hover, ste
     for acceleration, bound in ((square.trajectory.evaluate([t])[2][0], 1e-4),
                                 (commanded, 3e-4)):
         exact = replan(square.states[step], goals, SQUARE_OBSTACLES, start_time=t,
-                       previous=square, start_acceleration=acceleration, **SQUARE)
+                       previous=square, start_acceleration=acceleration, **SQUARE, ladder=CONTINUE)
         assert np.linalg.norm(exact.trajectory.evaluate(times)[0]
                               - square.trajectory.evaluate(times)[0], axis=1).max() < bound
         assert exact.trajectory.end_time == pytest.approx(square.trajectory.end_time,

@@ -7,8 +7,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 
 from drake_reach.planning import (
-    DEFAULT_ACCELERATION_LIMIT, DEFAULT_JERK_LIMIT, NoFeasibleTrajectoryError,
-    PlannedTrajectory, as_obstacles, plan_trajectory, remaining_goals)
+    DEFAULT_ACCELERATION_LIMIT, DEFAULT_JERK_LIMIT, FALLBACK_LADDER, FULL_CLEARANCE_LADDER,
+    NoFeasibleTrajectoryError, PlanAttempt, PlannedTrajectory, as_obstacles, ladder_tiers,
+    plan_trajectory, remaining_goals)
 
 # The paper's square (Sec. VI) with the square scenario's vehicle radius and
 # clearance, and the experiment (Sec. VII) with a 0.2 m disc on the straight line.
@@ -17,6 +18,9 @@ SQUARE = dict(start=(0.0, 0.0), goals=[[2, 0], [2, 2], [0, 2], [0, 0]],
               vehicle_radius=0.05, clearance=0.1)
 EXPERIMENT = dict(start=(0.4, -1.75), goals=[[0.4, 1.75]], obstacles=[[0.4, 0.0, 0.2]],
                   max_speed=0.5, vehicle_radius=0.05, clearance=0.1)
+#: Only the warm rung: the continuation of ``previous`` itself (the default ladder
+#: also plans afresh and returns the earlier arrival).
+CONTINUE = (PlanAttempt(1.0, 1.0, warm=True),)
 
 
 def plan(case, velocity=(0.0, 0.0), **overrides):
@@ -511,7 +515,7 @@ def test_warm_start_reproduces_the_remainder(square):
     t = 5.0
     position, velocity, _ = square.evaluate([t])
     continued = plan(dict(SQUARE, start=position[0], goals=SQUARE["goals"][1:]),
-                     velocity=velocity[0], start_time=t, previous=square)
+                     velocity=velocity[0], start_time=t, previous=square, ladder=CONTINUE)
     times = np.linspace(t, square.end_time + 1.0, 2001)
     np.testing.assert_allclose(continued.evaluate(times)[0], square.evaluate(times)[0],
                                atol=1e-9)
@@ -532,7 +536,7 @@ def test_warm_start_with_start_acceleration_reproduces_the_remainder(square_from
     position, velocity, acceleration = (value[0] for value in old.evaluate([t]))
     goals = remaining_goals(SQUARE["goals"], old, t, position, 0.0)
     continued = plan(dict(SQUARE, start=position, goals=goals), velocity=velocity,
-                     start_time=t, previous=old, start_acceleration=acceleration)
+                     start_time=t, previous=old, start_acceleration=acceleration, ladder=CONTINUE)
     times = np.linspace(t, old.end_time + 1.0, 2001)
     for new, reference in zip(continued.evaluate(times), old.evaluate(times)):
         np.testing.assert_allclose(new, reference, atol=1e-9)
@@ -557,7 +561,7 @@ def test_warm_start_drops_a_detour_point_it_cannot_reach_smoothly(square_from_ho
     goals = remaining_goals(SQUARE["goals"], old, t, position, 0.05)
     continued = plan(dict(SQUARE, start=position + [0.01, -0.01], goals=goals),
                      velocity=velocity + [0.01, 0.01], start_time=t, previous=old,
-                     start_acceleration=acceleration)
+                     start_acceleration=acceleration, ladder=CONTINUE)
     assert not np.any(np.all(np.isclose(continued.route_points, old.knot_positions[detour]),
                              axis=1))
     after = old.knot_positions[detour + 1:][~old.free_knots[detour + 1:]]
@@ -569,7 +573,7 @@ def test_warm_start_drops_a_detour_point_it_cannot_reach_smoothly(square_from_ho
     # beyond the limit.
     kept = plan(dict(SQUARE, start=position + [0.01, -0.01], goals=goals),
                 velocity=velocity + [0.01, 0.01], start_time=t, previous=old,
-                start_acceleration=acceleration, jerk_limit=None)
+                start_acceleration=acceleration, jerk_limit=None, ladder=CONTINUE)
     assert np.any(np.all(np.isclose(kept.route_points, old.knot_positions[detour]), axis=1))
     assert kept.max_jerk > 2.0 * DEFAULT_JERK_LIMIT
 
@@ -642,8 +646,113 @@ def test_perturbed_replan_just_before_the_start_free_knot_starts_a_new_ramp():
     offset = 0.0125 * np.array([np.sqrt(0.5), -np.sqrt(0.5)])
     new = plan(dict(SQUARE, start=position + offset), velocity=velocity + offset,
                start_time=t, previous=old, start_acceleration=acceleration,
-               jerk_limit=jerk_limit)
+               jerk_limit=jerk_limit, ladder=CONTINUE)
     assert new.max_jerk <= jerk_limit * (1.0 + 1e-12)
     np.testing.assert_allclose(new.start_acceleration, acceleration, atol=1e-12)
     delay = new.goal_times[0] - old.goal_times[0]
     assert delay < 2.0, delay
+
+
+class TestFallbackLadder:
+    """The planner's one fallback ladder (docs/planning.md, "Fallback ladder")."""
+
+    # A start 0.33-0.45 m before a point obstacle, flying at it at v_max: the
+    # first keeps the full margin only above the jerk limit, the next ones need
+    # half the margin or none (R = 0.15, 0.10, 0.05 m).
+    OBSTACLE = [[1.0, 0.0, 0.0]]
+    CASES = {"jerk 16x": 0.55, "half margin": 0.63, "no margin": 0.67, "no jerk limit": 0.73}
+
+    @staticmethod
+    def head_on(x, ladder=FALLBACK_LADDER, **overrides):
+        arguments = dict(max_speed=0.75, clearance=0.1, vehicle_radius=0.05,
+                         start_acceleration=(0.0, 0.0), jerk_limit=0.7, ladder=ladder)
+        arguments.update(overrides)
+        return plan_trajectory((x, 0.0), (0.75, 0.0), [[2.0, 0.0]],
+                               TestFallbackLadder.OBSTACLE, **arguments)
+
+    def test_the_order_is_margin_then_jerk_then_warm_before_fresh(self):
+        tiers = ladder_tiers(FALLBACK_LADDER)
+        assert [tier[0][1].tier for tier in tiers] == [
+            (c, j) for c in (1.0, 0.5, 0.0) for j in (1.0, 4.0, 16.0, np.inf)]
+        assert all([attempt.warm for _, attempt in tier] == [True, False] for tier in tiers)
+        assert [index for tier in tiers for index, _ in tier] == list(range(24))
+        assert FULL_CLEARANCE_LADDER == FALLBACK_LADDER[:8]
+
+    @staticmethod
+    def expected_rung(plan_one, ladder):
+        """The rung the walk must report, found rung by rung: the earliest
+        arrival in the first tier where some rung alone gives a plan."""
+        for tier in ladder_tiers(ladder):
+            found = []
+            for index, attempt in tier:
+                try:
+                    found.append((plan_one((attempt,)).end_time, index))
+                except NoFeasibleTrajectoryError:
+                    pass
+            if found:
+                return min(found)[1]
+        return None
+
+    @pytest.mark.parametrize("case", CASES)
+    def test_the_walk_reports_the_first_tier_that_plans(self, case):
+        x = self.CASES[case]
+        rung = self.expected_rung(lambda ladder: self.head_on(x, ladder), FALLBACK_LADDER)
+        planned = self.head_on(x)
+        assert planned.rung == rung and planned.attempt == FALLBACK_LADDER[rung]
+        alone = self.head_on(x, (planned.attempt,))
+        np.testing.assert_array_equal(planned.knot_times - planned.start_time,
+                                      alone.knot_times - alone.start_time)
+        attempt = planned.attempt
+        assert {"jerk 16x": (1.0, 16.0), "half margin": (0.5, 16.0),
+                "no margin": (0.0, 16.0), "no jerk limit": (0.0, np.inf)}[case] == attempt.tier
+        # What the rung relaxed, and nothing more: the margin it planned with
+        # (certified), and a jerk above the limit only on a raised rung.
+        np.testing.assert_allclose(planned.required_distances,
+                                   0.05 + 0.1 * attempt.clearance_scale)
+        assert planned.clearance_margin >= 0.0
+        assert planned.max_jerk <= 0.7 * attempt.jerk_scale * (1 + 1e-12)
+        assert planned.max_jerk > 0.7
+        if attempt.clearance_scale < 1.0:
+            with pytest.raises(NoFeasibleTrajectoryError, match="fallback ladder"):
+                self.head_on(x, FULL_CLEARANCE_LADDER)
+
+    @pytest.mark.parametrize("t", [1.0, 3.3, 5.0, 12.0, 15.0])
+    def test_warm_and_fresh_rungs_fly_the_earlier_arrival(self, square_from_hover, t):
+        old = square_from_hover
+        position, velocity, acceleration = (value[0] for value in old.evaluate([t]))
+        goals = remaining_goals(SQUARE["goals"], old, t, position, 0.0)
+        offset = np.array([0.02, -0.015])
+
+        def replan(ladder):
+            return plan(dict(SQUARE, start=position + offset, goals=goals),
+                        velocity=velocity - offset, start_time=t, previous=old,
+                        start_acceleration=acceleration, ladder=ladder)
+
+        planned = replan(FULL_CLEARANCE_LADDER)
+        assert planned.rung == self.expected_rung(replan, FULL_CLEARANCE_LADDER)
+        warm, fresh = (replan((PlanAttempt(1.0, 1.0, w),)) for w in (True, False))
+        assert planned.end_time == min(warm.end_time, fresh.end_time)
+        assert planned.attempt.warm == (warm.end_time <= fresh.end_time)
+
+    def test_from_hover_the_fresh_rung_plans(self, square_from_hover):
+        # No previous plan: the warm rungs are skipped, not failed.
+        assert square_from_hover.attempt == PlanAttempt(1.0, 1.0, warm=False)
+        assert square_from_hover.rung == 1
+
+    def test_without_a_jerk_limit_tiers_that_coincide_are_tried_once(self):
+        with pytest.raises(NoFeasibleTrajectoryError, match=r"\(3 tiers\)"):
+            self.head_on(0.8, jerk_limit=None)
+        with pytest.raises(NoFeasibleTrajectoryError, match=r"\(12 tiers\)"):
+            self.head_on(0.8)
+
+    def test_bad_rungs(self):
+        with pytest.raises(ValueError, match="clearance_scale must be in"):
+            PlanAttempt(1.5, 1.0, True)
+        with pytest.raises(ValueError, match="jerk_scale must be >= 1"):
+            PlanAttempt(1.0, 0.5, True)
+        with pytest.raises(ValueError, match="warm must be a bool"):
+            PlanAttempt(1.0, 1.0, 1)
+        with pytest.raises(ValueError, match="at least one PlanAttempt"):
+            self.head_on(0.5, ())
+        with pytest.raises(ValueError, match=r"ladder\[0\] must be a PlanAttempt"):
+            self.head_on(0.5, ((1.0, 1.0, True),))
