@@ -82,7 +82,11 @@ or plans afresh. ``plan_trajectory`` walks the rungs in order; consecutive rungs
 with the same clearance and jerk scales form a *tier*, whose feasible plans are
 compared by arrival at the final goal (the earliest is kept; a tie keeps the
 earlier rung); the first tier with a feasible plan gives the result, and the
-trajectory's ``attempt`` and ``rung`` say which rung it was. The default
+trajectory's ``attempt`` and ``rung`` say which rung it was. Catch-up tiers
+(``PlanAttempt.catch_up``: twice the jerk limit) are the exception: they are
+tried only when the plan found arrives more than ``CATCH_UP_DELAY`` later than
+``previous``, and replace it only if they arrive that much earlier (a replan
+should not make the arrival later than the plan in force unless it must). The default
 ``ladder`` keeps the full clearance (``FULL_CLEARANCE_LADDER``); the scheduler
 passes ``FALLBACK_LADDER``, which also halves the margin, then drops it. Why each
 rung is sound: the margin and the jerk limit are the planner's, not Lemma 1's
@@ -152,11 +156,17 @@ class PlanAttempt:
             free knots, stretch-only timing; skipped when there is no previous
             plan or its route does not fit); False plans afresh (a new route and
             timing that may also shrink).
+        catch_up: a rung tried only to catch up: when the plan of the tier before
+            arrives at the final goal more than ``CATCH_UP_DELAY`` later than
+            ``previous`` (the plan in force), and flown only if it arrives more
+            than ``CATCH_UP_DELAY`` earlier than that plan. Skipped otherwise,
+            and when no earlier tier has a plan.
     """
 
     clearance_scale: float
     jerk_scale: float
     warm: bool
+    catch_up: bool = False
 
     def __post_init__(self):
         if not 0.0 <= self.clearance_scale <= 1.0:
@@ -165,23 +175,35 @@ class PlanAttempt:
             raise ValueError(f"jerk_scale must be >= 1 (or inf), got {self.jerk_scale!r}")
         if not isinstance(self.warm, bool):
             raise ValueError(f"warm must be a bool, got {self.warm!r}")
+        if not isinstance(self.catch_up, bool):
+            raise ValueError(f"catch_up must be a bool, got {self.catch_up!r}")
 
     @property
-    def tier(self) -> tuple[float, float]:
-        """(clearance_scale, jerk_scale): the rungs of a tier are compared by arrival."""
-        return (self.clearance_scale, self.jerk_scale)
+    def tier(self) -> tuple[float, float, bool]:
+        """(clearance_scale, jerk_scale, catch_up): the rungs of a tier are
+        compared by arrival."""
+        return (self.clearance_scale, self.jerk_scale, self.catch_up)
 
 
+#: A replan that arrives at the final goal more than this (s) later than the plan
+#: in force tries the catch-up rungs (``PlanAttempt.catch_up``), and flies one only
+#: if it arrives more than this earlier.
+CATCH_UP_DELAY = 0.2
+#: The jerk scale of the catch-up rungs: a replan may spend up to twice the jerk
+#: limit to keep the plan's timing (a perturbed start a second before a goal it
+#: must pass cannot take up its deviation within the limit; docs/planning.md).
+CATCH_UP_JERK_SCALE = 2.0
 #: The planner's fallbacks, in the order they are tried: the full clearance margin
-#: at the jerk limit, 4x, 16x, then none (the jerk limit is soft: a start close to
-#: an obstacle and moving toward it must turn sharply; the clearance comes first),
-#: then the same at half the margin and at none (a drifted vehicle close to an
-#: obstacle may have no room for the margin); at each (a tier) the continued plan
-#: and a fresh one, the earlier arrival flown. docs/planning.md, "Fallback ladder".
+#: at the jerk limit (then, if that plan is late, catching up at twice the limit),
+#: 4x, 16x, then none (the jerk limit is soft: a start close to an obstacle and
+#: moving toward it must turn sharply; the clearance comes first), then the same
+#: at half the margin and at none (a drifted vehicle close to an obstacle may have
+#: no room for the margin); at each (a tier) the continued plan and a fresh one,
+#: the earlier arrival flown. docs/planning.md, "Fallback ladder".
 FALLBACK_LADDER = tuple(
-    PlanAttempt(clearance_scale, jerk_scale, warm)
+    PlanAttempt(clearance_scale, jerk_scale, warm, catch_up=jerk_scale == CATCH_UP_JERK_SCALE)
     for clearance_scale in (1.0, 0.5, 0.0)
-    for jerk_scale in (1.0, 4.0, 16.0, math.inf)
+    for jerk_scale in (1.0, CATCH_UP_JERK_SCALE, 4.0, 16.0, math.inf)
     for warm in (True, False))
 #: The rungs of ``FALLBACK_LADDER`` that keep the full clearance margin: the
 #: default of ``plan_trajectory`` (a caller that asks for a clearance gets it).
@@ -485,8 +507,13 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     required_by_clearance, routes = {}, {}
     tried = set()
     error, message = None, "the fallback ladder made no attempt"
+    best = None
     for tier in tiers:
-        clearance_scale, jerk_scale = tier[0][1].tier
+        clearance_scale, jerk_scale, catch_up = tier[0][1].tier
+        if best is not None and not catch_up:
+            break
+        if catch_up and not _late(best, previous):
+            continue
         margin = clearance * clearance_scale
         limit = jerk_limit * jerk_scale
         if (margin, limit) in tried:
@@ -541,11 +568,28 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
                 error, message = failure, str(failure)
         if candidates:
             # The earliest arrival at the final goal; min keeps the first on a tie.
-            trajectory, rung, attempt = min(candidates, key=lambda c: c[0].end_time)
-            return replace(trajectory, attempt=attempt, rung=rung)
+            earliest = min(candidates, key=lambda c: c[0].end_time)
+            if not catch_up or (earliest[0].end_time
+                                < best[0].end_time - CATCH_UP_DELAY):
+                best = earliest
+    if best is not None:
+        trajectory, rung, attempt = best
+        return replace(trajectory, attempt=attempt, rung=rung)
     raise NoFeasibleTrajectoryError(
-        f"no rung of the fallback ladder ({len(tried)} tiers) gave a plan; last: "
+        f"no rung of the fallback ladder gave a plan ({len(tried)} tiers tried); last: "
         f"{message}") from error
+
+
+def _late(best, previous) -> bool:
+    """Whether the walk's plan so far arrives more than ``CATCH_UP_DELAY`` later
+    than the plan in force (False without either)."""
+    if best is None or previous is None:
+        return False
+    trajectory = previous if isinstance(previous, PlannedTrajectory) else getattr(
+        previous, "trajectory", None)
+    if not isinstance(trajectory, PlannedTrajectory):
+        return False
+    return best[0].end_time > trajectory.end_time + CATCH_UP_DELAY
 
 
 def _required_distances(start, goals, discs, body, clearance):

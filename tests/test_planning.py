@@ -7,7 +7,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 
 from drake_reach.planning import (
-    DEFAULT_ACCELERATION_LIMIT, DEFAULT_JERK_LIMIT, FALLBACK_LADDER, FULL_CLEARANCE_LADDER,
+    CATCH_UP_DELAY, CATCH_UP_JERK_SCALE, DEFAULT_ACCELERATION_LIMIT, DEFAULT_JERK_LIMIT,
+    FALLBACK_LADDER, FULL_CLEARANCE_LADDER,
     NoFeasibleTrajectoryError, PlanAttempt, PlannedTrajectory, as_obstacles, ladder_tiers,
     plan_trajectory, remaining_goals)
 
@@ -673,16 +674,18 @@ class TestFallbackLadder:
     def test_the_order_is_margin_then_jerk_then_warm_before_fresh(self):
         tiers = ladder_tiers(FALLBACK_LADDER)
         assert [tier[0][1].tier for tier in tiers] == [
-            (c, j) for c in (1.0, 0.5, 0.0) for j in (1.0, 4.0, 16.0, np.inf)]
+            (c, j, j == 2.0) for c in (1.0, 0.5, 0.0) for j in (1.0, 2.0, 4.0, 16.0, np.inf)]
         assert all([attempt.warm for _, attempt in tier] == [True, False] for tier in tiers)
-        assert [index for tier in tiers for index, _ in tier] == list(range(24))
-        assert FULL_CLEARANCE_LADDER == FALLBACK_LADDER[:8]
+        assert [index for tier in tiers for index, _ in tier] == list(range(30))
+        assert FULL_CLEARANCE_LADDER == FALLBACK_LADDER[:10]
 
     @staticmethod
     def expected_rung(plan_one, ladder):
         """The rung the walk must report, found rung by rung: the earliest
         arrival in the first tier where some rung alone gives a plan."""
         for tier in ladder_tiers(ladder):
+            if tier[0][1].catch_up:
+                continue    # without a plan in force (or on time): skipped
             found = []
             for index, attempt in tier:
                 try:
@@ -704,7 +707,7 @@ class TestFallbackLadder:
                                       alone.knot_times - alone.start_time)
         attempt = planned.attempt
         assert {"jerk 16x": (1.0, 16.0), "half margin": (0.5, 16.0),
-                "no margin": (0.0, 16.0), "no jerk limit": (0.0, np.inf)}[case] == attempt.tier
+                "no margin": (0.0, 16.0), "no jerk limit": (0.0, np.inf)}[case] == attempt.tier[:2]
         # What the rung relaxed, and nothing more: the margin it planned with
         # (certified), and a jerk above the limit only on a raised rung.
         np.testing.assert_allclose(planned.required_distances,
@@ -740,9 +743,9 @@ class TestFallbackLadder:
         assert square_from_hover.rung == 1
 
     def test_without_a_jerk_limit_tiers_that_coincide_are_tried_once(self):
-        with pytest.raises(NoFeasibleTrajectoryError, match=r"\(3 tiers\)"):
+        with pytest.raises(NoFeasibleTrajectoryError, match=r"\(3 tiers tried\)"):
             self.head_on(0.8, jerk_limit=None)
-        with pytest.raises(NoFeasibleTrajectoryError, match=r"\(12 tiers\)"):
+        with pytest.raises(NoFeasibleTrajectoryError, match=r"\(12 tiers tried\)"):
             self.head_on(0.8)
 
     def test_bad_rungs(self):
@@ -756,3 +759,60 @@ class TestFallbackLadder:
             self.head_on(0.5, ())
         with pytest.raises(ValueError, match=r"ladder\[0\] must be a PlanAttempt"):
             self.head_on(0.5, ((1.0, 1.0, True),))
+
+
+#: The mission's jerk limit on the square (mission.jerk_limit: 80 % of the
+#: cascade-lag allowance), at which the catch-up rungs matter.
+MISSION_JERK = 0.6826
+
+
+@pytest.fixture(scope="module")
+def square_at_mission_jerk():
+    return plan(SQUARE, start_acceleration=(0.0, 0.0), jerk_limit=MISSION_JERK)
+
+
+def test_a_replan_from_a_state_on_the_plan_keeps_the_arrival(square_at_mission_jerk):
+    # Every 0.1 s along the plan from hover, from the exact state with a_0 =
+    # p_tau''(t): the ladder's plan arrives at the final goal no later than the
+    # plan in force (the warm rung reproduces it; a fresh one only flies if it is
+    # earlier), and never needs the catch-up rungs.
+    old = square_at_mission_jerk
+    for t in np.arange(0.1, old.end_time, 0.1):
+        position, velocity, acceleration = (value[0] for value in old.evaluate([t]))
+        goals = remaining_goals(SQUARE["goals"], old, t, position, 0.0)
+        new = plan(dict(SQUARE, start=position, goals=goals), velocity=velocity,
+                   start_time=t, previous=old, start_acceleration=acceleration,
+                   jerk_limit=MISSION_JERK)
+        assert new.end_time <= old.end_time + 1e-9, t
+        assert not new.attempt.catch_up and new.max_jerk <= MISSION_JERK * (1 + 1e-12), t
+
+
+@pytest.mark.parametrize("corner", range(4))
+@pytest.mark.parametrize("lead", [1.0, 1.5])
+def test_a_perturbed_replan_before_a_goal_catches_up(square_at_mission_jerk, corner, lead):
+    # 1 s or 1.5 s before a corner, 6.3 cm ahead of the plan and 5 cm/s faster
+    # (the drift of a square mission's checks): at the jerk limit the replan
+    # overshoots the corner and arrives 0.67-2.0 s late; the catch-up rungs (twice
+    # the limit) keep the arrival within 0.51 s (measured; most arrive earlier).
+    old = square_at_mission_jerk
+    t = old.goal_times[corner] - lead
+    position, velocity, acceleration = (value[0] for value in old.evaluate([t]))
+    goals = remaining_goals(SQUARE["goals"], old, t, position, 0.0)
+    ahead = velocity / np.linalg.norm(velocity)
+    case = dict(SQUARE, start=position + 0.063 * ahead, goals=goals)
+
+    def replan(ladder):
+        return plan(case, velocity=velocity + 0.05 * ahead, start_time=t, previous=old,
+                    start_acceleration=acceleration, jerk_limit=MISSION_JERK, ladder=ladder)
+
+    at_limit = replan(FULL_CLEARANCE_LADDER[:2])
+    new = replan(FULL_CLEARANCE_LADDER)
+    late = at_limit.end_time - old.end_time
+    assert late > 0.6
+    assert new.attempt.catch_up and new.attempt.jerk_scale == CATCH_UP_JERK_SCALE
+    assert new.end_time < at_limit.end_time - CATCH_UP_DELAY
+    assert new.end_time - old.end_time < min(0.55, 0.5 * late)
+    assert new.max_jerk <= CATCH_UP_JERK_SCALE * MISSION_JERK * (1 + 1e-12)
+    assert new.clearance_margin >= 0.0
+    assert new.max_speed <= max(SQUARE["max_speed"],
+                                1.02 * np.linalg.norm(velocity + 0.05 * ahead))
