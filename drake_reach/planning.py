@@ -136,6 +136,13 @@ _MAX_KNOTS = 200
 #: Where the free knots sit: at this fraction of the first route segment (the ramp
 #: from the start acceleration) and 1 - this of the last (the ramp down to 0).
 _RAMP_FRACTION = 0.25
+#: A plan that places a new start ramp (from a start acceleration) also tries one
+#: at this fraction of its first route segment (when that is not the last) and
+#: the earlier arrival is kept: a ramp of 0.25 of a short first segment can be too
+#: short to take the start's acceleration up within the jerk limit, and the
+#: timing then lengthens the whole segment (a continued plan's 0.76 s segment to
+#: 3.0 s, 2.3 s late, in a square mission; with 0.5, on time).
+_LONG_RAMP_FRACTION = 0.5
 
 
 class NoFeasibleTrajectoryError(RuntimeError):
@@ -534,12 +541,14 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
                 if continued is None:
                     continue    # nothing to continue: the tier's fresh rung plans
                 points, goal_index, durations, kept = continued
-                try:
-                    candidates.append((_plan_route(
-                        points, goal_index, durations, kept, velocity, acceleration, caps,
-                        start_time, goals, discs, required, shrink=False), rung, attempt))
-                except NoFeasibleTrajectoryError:
-                    pass    # the stretch-only timing of the old route failed
+                for ramp in _start_ramps(kept, acceleration, points):
+                    try:
+                        candidates.append((_plan_route(
+                            points, goal_index, durations, ramp, velocity, acceleration,
+                            caps, start_time, goals, discs, required, shrink=False),
+                            rung, attempt))
+                    except NoFeasibleTrajectoryError:
+                        pass    # the stretch-only timing of the old route failed
                 continue
             try:
                 if margin not in routes:
@@ -551,9 +560,15 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
                 if isinstance(routes[margin], NoFeasibleTrajectoryError):
                     raise routes[margin]
                 points, goal_index = routes[margin]
-                candidates.append((_plan_route(
-                    points, goal_index, None, (None, None), velocity, acceleration, caps,
-                    start_time, goals, discs, required, shrink=True), rung, attempt))
+                for number, ramp in enumerate(_start_ramps((None, None), acceleration,
+                                                           points)):
+                    try:
+                        candidates.append((_plan_route(
+                            points, goal_index, None, ramp, velocity, acceleration, caps,
+                            start_time, goals, discs, required, shrink=True), rung, attempt))
+                    except NoFeasibleTrajectoryError:
+                        if number == 0:
+                            raise   # the default ramp's failure is the rung's
             except _ClearanceNotKept as failure:
                 error = failure
                 certified, repair, knots = failure.args
@@ -578,6 +593,15 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     raise NoFeasibleTrajectoryError(
         f"no rung of the fallback ladder gave a plan ({len(tried)} tiers tried); last: "
         f"{message}") from error
+
+
+def _start_ramps(kept, acceleration, points) -> list[tuple]:
+    """The free-knot fractions (``kept``) a rung plans with: ``kept``, and, when it
+    places a new start ramp (a start acceleration, no old ramp kept) in a first
+    route segment that is not the last, also ``_LONG_RAMP_FRACTION``."""
+    if kept[0] is None and acceleration is not None and len(points) > 2:
+        return [kept, (_LONG_RAMP_FRACTION, kept[1])]
+    return [kept]
 
 
 def _late(best, previous) -> bool:

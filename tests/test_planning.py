@@ -792,7 +792,7 @@ def test_a_replan_from_a_state_on_the_plan_keeps_the_arrival(square_at_mission_j
 def test_a_perturbed_replan_before_a_goal_catches_up(square_at_mission_jerk, corner, lead):
     # 1 s or 1.5 s before a corner, 6.3 cm ahead of the plan and 5 cm/s faster
     # (the drift of a square mission's checks): at the jerk limit the replan
-    # overshoots the corner and arrives 0.67-2.0 s late; the catch-up rungs (twice
+    # overshoots the corner and arrives 0.34-2.0 s late; the catch-up rungs (twice
     # the limit) keep the arrival within 0.51 s (measured; most arrive earlier).
     old = square_at_mission_jerk
     t = old.goal_times[corner] - lead
@@ -808,7 +808,7 @@ def test_a_perturbed_replan_before_a_goal_catches_up(square_at_mission_jerk, cor
     at_limit = replan(FULL_CLEARANCE_LADDER[:2])
     new = replan(FULL_CLEARANCE_LADDER)
     late = at_limit.end_time - old.end_time
-    assert late > 0.6
+    assert late > 0.3
     assert new.attempt.catch_up and new.attempt.jerk_scale == CATCH_UP_JERK_SCALE
     assert new.end_time < at_limit.end_time - CATCH_UP_DELAY
     assert new.end_time - old.end_time < min(0.55, 0.5 * late)
@@ -816,3 +816,25 @@ def test_a_perturbed_replan_before_a_goal_catches_up(square_at_mission_jerk, cor
     assert new.clearance_margin >= 0.0
     assert new.max_speed <= max(SQUARE["max_speed"],
                                 1.02 * np.linalg.norm(velocity + 0.05 * ahead))
+
+
+def test_a_new_start_ramp_may_be_long_enough_to_keep_the_arrival(square_at_mission_jerk):
+    # 0.13 s past the first corner, 1.2 cm, 1.3 cm/s and 0.046 m/s^2 off the plan:
+    # the continuation needs a new start ramp (the old one is behind), and at 0.25
+    # of its 2 s first route segment the ramp is too short to take the start's
+    # acceleration up within the jerk limit: the stretch-only timing then arrived
+    # 4.0 s late (measured). The ramp at 0.5 keeps the arrival, within the limit.
+    old = square_at_mission_jerk
+    t = 4.5
+    position, velocity, acceleration = (value[0] for value in old.evaluate([t]))
+    goals = remaining_goals(SQUARE["goals"], old, t, position, 0.0)
+    new = plan(dict(SQUARE, start=position + [-0.01, 0.006], goals=goals),
+               velocity=velocity + [-0.009, 0.009], start_time=t, previous=old,
+               start_acceleration=acceleration + [-0.038, 0.025], jerk_limit=MISSION_JERK,
+               ladder=CONTINUE)
+    assert abs(new.end_time - old.end_time) < 1e-6
+    np.testing.assert_allclose(new.goal_times, old.goal_times[1:], atol=1e-6)
+    assert new.max_jerk <= MISSION_JERK * (1 + 1e-12)
+    first_route_segment = new.knot_times[2] - new.knot_times[0]
+    assert new.free_knots[1]
+    assert new.knot_times[1] - t == pytest.approx(0.5 * first_route_segment)
