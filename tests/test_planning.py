@@ -7,8 +7,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 
 from drake_reach.planning import (
-    DEFAULT_ACCELERATION_LIMIT, DEFAULT_JERK_LIMIT, NoFeasibleTrajectoryError,
-    PlannedTrajectory, as_obstacles, plan_trajectory, remaining_goals)
+    CATCH_UP_DELAY, CATCH_UP_JERK_SCALE, DEFAULT_ACCELERATION_LIMIT, DEFAULT_JERK_LIMIT,
+    FALLBACK_LADDER, FULL_CLEARANCE_LADDER,
+    NoFeasibleTrajectoryError, PlanAttempt, PlannedTrajectory, as_obstacles, ladder_tiers,
+    plan_trajectory, remaining_goals)
 
 # The paper's square (Sec. VI) with the square scenario's vehicle radius and
 # clearance, and the experiment (Sec. VII) with a 0.2 m disc on the straight line.
@@ -17,6 +19,9 @@ SQUARE = dict(start=(0.0, 0.0), goals=[[2, 0], [2, 2], [0, 2], [0, 0]],
               vehicle_radius=0.05, clearance=0.1)
 EXPERIMENT = dict(start=(0.4, -1.75), goals=[[0.4, 1.75]], obstacles=[[0.4, 0.0, 0.2]],
                   max_speed=0.5, vehicle_radius=0.05, clearance=0.1)
+#: Only the warm rung: the continuation of ``previous`` itself (the default ladder
+#: also plans afresh and returns the earlier arrival).
+CONTINUE = (PlanAttempt(1.0, 1.0, warm=True),)
 
 
 def plan(case, velocity=(0.0, 0.0), **overrides):
@@ -511,7 +516,7 @@ def test_warm_start_reproduces_the_remainder(square):
     t = 5.0
     position, velocity, _ = square.evaluate([t])
     continued = plan(dict(SQUARE, start=position[0], goals=SQUARE["goals"][1:]),
-                     velocity=velocity[0], start_time=t, previous=square)
+                     velocity=velocity[0], start_time=t, previous=square, ladder=CONTINUE)
     times = np.linspace(t, square.end_time + 1.0, 2001)
     np.testing.assert_allclose(continued.evaluate(times)[0], square.evaluate(times)[0],
                                atol=1e-9)
@@ -532,7 +537,7 @@ def test_warm_start_with_start_acceleration_reproduces_the_remainder(square_from
     position, velocity, acceleration = (value[0] for value in old.evaluate([t]))
     goals = remaining_goals(SQUARE["goals"], old, t, position, 0.0)
     continued = plan(dict(SQUARE, start=position, goals=goals), velocity=velocity,
-                     start_time=t, previous=old, start_acceleration=acceleration)
+                     start_time=t, previous=old, start_acceleration=acceleration, ladder=CONTINUE)
     times = np.linspace(t, old.end_time + 1.0, 2001)
     for new, reference in zip(continued.evaluate(times), old.evaluate(times)):
         np.testing.assert_allclose(new, reference, atol=1e-9)
@@ -557,7 +562,7 @@ def test_warm_start_drops_a_detour_point_it_cannot_reach_smoothly(square_from_ho
     goals = remaining_goals(SQUARE["goals"], old, t, position, 0.05)
     continued = plan(dict(SQUARE, start=position + [0.01, -0.01], goals=goals),
                      velocity=velocity + [0.01, 0.01], start_time=t, previous=old,
-                     start_acceleration=acceleration)
+                     start_acceleration=acceleration, ladder=CONTINUE)
     assert not np.any(np.all(np.isclose(continued.route_points, old.knot_positions[detour]),
                              axis=1))
     after = old.knot_positions[detour + 1:][~old.free_knots[detour + 1:]]
@@ -569,7 +574,7 @@ def test_warm_start_drops_a_detour_point_it_cannot_reach_smoothly(square_from_ho
     # beyond the limit.
     kept = plan(dict(SQUARE, start=position + [0.01, -0.01], goals=goals),
                 velocity=velocity + [0.01, 0.01], start_time=t, previous=old,
-                start_acceleration=acceleration, jerk_limit=None)
+                start_acceleration=acceleration, jerk_limit=None, ladder=CONTINUE)
     assert np.any(np.all(np.isclose(kept.route_points, old.knot_positions[detour]), axis=1))
     assert kept.max_jerk > 2.0 * DEFAULT_JERK_LIMIT
 
@@ -642,8 +647,194 @@ def test_perturbed_replan_just_before_the_start_free_knot_starts_a_new_ramp():
     offset = 0.0125 * np.array([np.sqrt(0.5), -np.sqrt(0.5)])
     new = plan(dict(SQUARE, start=position + offset), velocity=velocity + offset,
                start_time=t, previous=old, start_acceleration=acceleration,
-               jerk_limit=jerk_limit)
+               jerk_limit=jerk_limit, ladder=CONTINUE)
     assert new.max_jerk <= jerk_limit * (1.0 + 1e-12)
     np.testing.assert_allclose(new.start_acceleration, acceleration, atol=1e-12)
     delay = new.goal_times[0] - old.goal_times[0]
     assert delay < 2.0, delay
+
+
+class TestFallbackLadder:
+    """The planner's one fallback ladder (docs/planning.md, "Fallback ladder")."""
+
+    # A start 0.33-0.45 m before a point obstacle, flying at it at v_max: the
+    # first keeps the full margin only above the jerk limit, the next ones need
+    # half the margin or none (R = 0.15, 0.10, 0.05 m).
+    OBSTACLE = [[1.0, 0.0, 0.0]]
+    CASES = {"jerk 16x": 0.55, "half margin": 0.63, "no margin": 0.67, "no jerk limit": 0.73}
+
+    @staticmethod
+    def head_on(x, ladder=FALLBACK_LADDER, **overrides):
+        arguments = dict(max_speed=0.75, clearance=0.1, vehicle_radius=0.05,
+                         start_acceleration=(0.0, 0.0), jerk_limit=0.7, ladder=ladder)
+        arguments.update(overrides)
+        return plan_trajectory((x, 0.0), (0.75, 0.0), [[2.0, 0.0]],
+                               TestFallbackLadder.OBSTACLE, **arguments)
+
+    def test_the_order_is_margin_then_jerk_then_warm_before_fresh(self):
+        tiers = ladder_tiers(FALLBACK_LADDER)
+        assert [tier[0][1].tier for tier in tiers] == [
+            (c, j, j == 2.0) for c in (1.0, 0.5, 0.0) for j in (1.0, 2.0, 4.0, 16.0, np.inf)]
+        assert all([attempt.warm for _, attempt in tier] == [True, False] for tier in tiers)
+        assert [index for tier in tiers for index, _ in tier] == list(range(30))
+        assert FULL_CLEARANCE_LADDER == FALLBACK_LADDER[:10]
+
+    @staticmethod
+    def expected_rung(plan_one, ladder):
+        """The rung the walk must report, found rung by rung: the earliest
+        arrival in the first tier where some rung alone gives a plan."""
+        for tier in ladder_tiers(ladder):
+            if tier[0][1].catch_up:
+                continue    # without a plan in force (or on time): skipped
+            found = []
+            for index, attempt in tier:
+                try:
+                    found.append((plan_one((attempt,)).end_time, index))
+                except NoFeasibleTrajectoryError:
+                    pass
+            if found:
+                return min(found)[1]
+        return None
+
+    @pytest.mark.parametrize("case", CASES)
+    def test_the_walk_reports_the_first_tier_that_plans(self, case):
+        x = self.CASES[case]
+        rung = self.expected_rung(lambda ladder: self.head_on(x, ladder), FALLBACK_LADDER)
+        planned = self.head_on(x)
+        assert planned.rung == rung and planned.attempt == FALLBACK_LADDER[rung]
+        alone = self.head_on(x, (planned.attempt,))
+        np.testing.assert_array_equal(planned.knot_times - planned.start_time,
+                                      alone.knot_times - alone.start_time)
+        attempt = planned.attempt
+        assert {"jerk 16x": (1.0, 16.0), "half margin": (0.5, 16.0),
+                "no margin": (0.0, 16.0), "no jerk limit": (0.0, np.inf)}[case] == attempt.tier[:2]
+        # What the rung relaxed, and nothing more: the margin it planned with
+        # (certified), and a jerk above the limit only on a raised rung.
+        np.testing.assert_allclose(planned.required_distances,
+                                   0.05 + 0.1 * attempt.clearance_scale)
+        assert planned.clearance_margin >= 0.0
+        assert planned.max_jerk <= 0.7 * attempt.jerk_scale * (1 + 1e-12)
+        assert planned.max_jerk > 0.7
+        if attempt.clearance_scale < 1.0:
+            with pytest.raises(NoFeasibleTrajectoryError, match="fallback ladder"):
+                self.head_on(x, FULL_CLEARANCE_LADDER)
+
+    @pytest.mark.parametrize("t", [1.0, 3.3, 5.0, 12.0, 15.0])
+    def test_warm_and_fresh_rungs_fly_the_earlier_arrival(self, square_from_hover, t):
+        old = square_from_hover
+        position, velocity, acceleration = (value[0] for value in old.evaluate([t]))
+        goals = remaining_goals(SQUARE["goals"], old, t, position, 0.0)
+        offset = np.array([0.02, -0.015])
+
+        def replan(ladder):
+            return plan(dict(SQUARE, start=position + offset, goals=goals),
+                        velocity=velocity - offset, start_time=t, previous=old,
+                        start_acceleration=acceleration, ladder=ladder)
+
+        planned = replan(FULL_CLEARANCE_LADDER)
+        assert planned.rung == self.expected_rung(replan, FULL_CLEARANCE_LADDER)
+        warm, fresh = (replan((PlanAttempt(1.0, 1.0, w),)) for w in (True, False))
+        assert planned.end_time == min(warm.end_time, fresh.end_time)
+        assert planned.attempt.warm == (warm.end_time <= fresh.end_time)
+
+    def test_from_hover_the_fresh_rung_plans(self, square_from_hover):
+        # No previous plan: the warm rungs are skipped, not failed.
+        assert square_from_hover.attempt == PlanAttempt(1.0, 1.0, warm=False)
+        assert square_from_hover.rung == 1
+
+    def test_without_a_jerk_limit_tiers_that_coincide_are_tried_once(self):
+        with pytest.raises(NoFeasibleTrajectoryError, match=r"\(3 tiers tried\)"):
+            self.head_on(0.8, jerk_limit=None)
+        with pytest.raises(NoFeasibleTrajectoryError, match=r"\(12 tiers tried\)"):
+            self.head_on(0.8)
+
+    def test_bad_rungs(self):
+        with pytest.raises(ValueError, match="clearance_scale must be in"):
+            PlanAttempt(1.5, 1.0, True)
+        with pytest.raises(ValueError, match="jerk_scale must be >= 1"):
+            PlanAttempt(1.0, 0.5, True)
+        with pytest.raises(ValueError, match="warm must be a bool"):
+            PlanAttempt(1.0, 1.0, 1)
+        with pytest.raises(ValueError, match="at least one PlanAttempt"):
+            self.head_on(0.5, ())
+        with pytest.raises(ValueError, match=r"ladder\[0\] must be a PlanAttempt"):
+            self.head_on(0.5, ((1.0, 1.0, True),))
+
+
+#: The mission's jerk limit on the square (mission.jerk_limit: 80 % of the
+#: cascade-lag allowance), at which the catch-up rungs matter.
+MISSION_JERK = 0.6826
+
+
+@pytest.fixture(scope="module")
+def square_at_mission_jerk():
+    return plan(SQUARE, start_acceleration=(0.0, 0.0), jerk_limit=MISSION_JERK)
+
+
+def test_a_replan_from_a_state_on_the_plan_keeps_the_arrival(square_at_mission_jerk):
+    # Every 0.1 s along the plan from hover, from the exact state with a_0 =
+    # p_tau''(t): the ladder's plan arrives at the final goal no later than the
+    # plan in force (the warm rung reproduces it; a fresh one only flies if it is
+    # earlier), and never needs the catch-up rungs.
+    old = square_at_mission_jerk
+    for t in np.arange(0.1, old.end_time, 0.1):
+        position, velocity, acceleration = (value[0] for value in old.evaluate([t]))
+        goals = remaining_goals(SQUARE["goals"], old, t, position, 0.0)
+        new = plan(dict(SQUARE, start=position, goals=goals), velocity=velocity,
+                   start_time=t, previous=old, start_acceleration=acceleration,
+                   jerk_limit=MISSION_JERK)
+        assert new.end_time <= old.end_time + 1e-9, t
+        assert not new.attempt.catch_up and new.max_jerk <= MISSION_JERK * (1 + 1e-12), t
+
+
+@pytest.mark.parametrize("corner", range(4))
+@pytest.mark.parametrize("lead", [1.0, 1.5])
+def test_a_perturbed_replan_before_a_goal_catches_up(square_at_mission_jerk, corner, lead):
+    # 1 s or 1.5 s before a corner, 6.3 cm ahead of the plan and 5 cm/s faster
+    # (the drift of a square mission's checks): at the jerk limit the replan
+    # overshoots the corner and arrives 0.34-2.0 s late; the catch-up rungs (twice
+    # the limit) keep the arrival within 0.51 s (measured; most arrive earlier).
+    old = square_at_mission_jerk
+    t = old.goal_times[corner] - lead
+    position, velocity, acceleration = (value[0] for value in old.evaluate([t]))
+    goals = remaining_goals(SQUARE["goals"], old, t, position, 0.0)
+    ahead = velocity / np.linalg.norm(velocity)
+    case = dict(SQUARE, start=position + 0.063 * ahead, goals=goals)
+
+    def replan(ladder):
+        return plan(case, velocity=velocity + 0.05 * ahead, start_time=t, previous=old,
+                    start_acceleration=acceleration, jerk_limit=MISSION_JERK, ladder=ladder)
+
+    at_limit = replan(FULL_CLEARANCE_LADDER[:2])
+    new = replan(FULL_CLEARANCE_LADDER)
+    late = at_limit.end_time - old.end_time
+    assert late > 0.3
+    assert new.attempt.catch_up and new.attempt.jerk_scale == CATCH_UP_JERK_SCALE
+    assert new.end_time < at_limit.end_time - CATCH_UP_DELAY
+    assert new.end_time - old.end_time < min(0.55, 0.5 * late)
+    assert new.max_jerk <= CATCH_UP_JERK_SCALE * MISSION_JERK * (1 + 1e-12)
+    assert new.clearance_margin >= 0.0
+    assert new.max_speed <= max(SQUARE["max_speed"],
+                                1.02 * np.linalg.norm(velocity + 0.05 * ahead))
+
+
+def test_a_new_start_ramp_may_be_long_enough_to_keep_the_arrival(square_at_mission_jerk):
+    # 0.13 s past the first corner, 1.2 cm, 1.3 cm/s and 0.046 m/s^2 off the plan:
+    # the continuation needs a new start ramp (the old one is behind), and at 0.25
+    # of its 2 s first route segment the ramp is too short to take the start's
+    # acceleration up within the jerk limit: the stretch-only timing then arrived
+    # 4.0 s late (measured). The ramp at 0.5 keeps the arrival, within the limit.
+    old = square_at_mission_jerk
+    t = 4.5
+    position, velocity, acceleration = (value[0] for value in old.evaluate([t]))
+    goals = remaining_goals(SQUARE["goals"], old, t, position, 0.0)
+    new = plan(dict(SQUARE, start=position + [-0.01, 0.006], goals=goals),
+               velocity=velocity + [-0.009, 0.009], start_time=t, previous=old,
+               start_acceleration=acceleration + [-0.038, 0.025], jerk_limit=MISSION_JERK,
+               ladder=CONTINUE)
+    assert abs(new.end_time - old.end_time) < 1e-6
+    np.testing.assert_allclose(new.goal_times, old.goal_times[1:], atol=1e-6)
+    assert new.max_jerk <= MISSION_JERK * (1 + 1e-12)
+    first_route_segment = new.knot_times[2] - new.knot_times[0]
+    assert new.free_knots[1]
+    assert new.knot_times[1] - t == pytest.approx(0.5 * first_route_segment)
