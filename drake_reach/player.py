@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,7 +58,9 @@ class InputSegment:
 
     def input_at(self, time: float) -> np.ndarray:
         """The held input at ``time`` (>= start_time)."""
-        step = int(np.floor((time - self.start_time) / self.dt + _TIME_TOLERANCE / self.dt))
+        # math.floor of the same float expression as np.floor, without numpy's
+        # scalar overhead (this runs at every controller tick).
+        step = math.floor((time - self.start_time) / self.dt + _TIME_TOLERANCE / self.dt)
         if step < len(self.inputs):
             return self.inputs[max(step, 0)]
         return self.inputs[-1] if self.hold_last else np.zeros(2)

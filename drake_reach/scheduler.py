@@ -486,7 +486,10 @@ class SelfTriggeredScheduler(LeafSystem):
         return context.get_abstract_state(self._state_index).get_value()
 
     def _time_to_check(self, context):
-        next_time = self._state(context).next_measurement_time
+        # Evaluated at both ends of every integrator step (about 9 times per
+        # controller tick): the state read is inlined rather than via _state.
+        next_time = context.get_abstract_state(self._state_index).get_value() \
+            .next_measurement_time
         # A large finite value keeps the witness well defined after the last check.
         return ((next_time if math.isfinite(next_time) else 1e9) - WITNESS_LEAD
                 - context.get_time())

@@ -17,6 +17,12 @@ combination cannot carry the value out of ``E(c, Q)``.
 Samples are keyed on ``(seed, k)`` (``numpy.random.default_rng([seed, k])``), not
 drawn from a running generator: a run is reproducible from its seed alone, and a
 context that is cloned, re-initialized or advanced twice gives the same signal.
+Because a sample is a pure function of ``(seed, k)``, a source computes them
+``SAMPLE_BLOCK`` ticks at a time (``keyed_uniform_samples``: one keyed generator per
+tick, as before, and the map into the ellipsoid vectorized over the block) and its
+tick only reads the next one: the per-tick Python work of the simulation is the
+filter step, and the samples are bit for bit those of one ``uniform_in_ellipsoid``
+call per key.
 
 Wind (``WindSource``): the constant mean wind d plus gusts, a Dryden-like
 low-pass-filtered random process. Actuator noise (``BoundedNoiseSource``): samples
@@ -34,6 +40,10 @@ from drake_reach.validation import as_finite_array, as_positive, as_shape_matrix
 
 #: Samples are drawn in the ellipsoid shrunk by this factor in radius (see above).
 _SAMPLE_RADIUS_FACTOR = 1.0 - 1e-9
+
+#: Ticks whose samples a source computes at once (1.6 s at dt = 1/40 s; a block
+#: computed past the end of a flight costs about 12 us per unused tick).
+SAMPLE_BLOCK = 64
 
 
 def _as_seed(seed) -> int:
@@ -71,6 +81,30 @@ def uniform_in_ellipsoid(factor: np.ndarray, rng: np.random.Generator,
     radius = rng.random((rows, 1)) ** (1.0 / n)
     samples = (radius * direction) @ factor.T
     return samples[0] if count is None else samples
+
+
+def keyed_uniform_samples(factor: np.ndarray, seed: int, first: int,
+                          count: int) -> np.ndarray:
+    """Samples ``first .. first + count - 1`` of the keyed stream, (count, n).
+
+    Row i is ``uniform_in_ellipsoid(factor, numpy.random.default_rng([seed,
+    first + i]))`` bit for bit: each key's generator makes the same two draws in
+    the same order (n normals, then one uniform), and the map into the
+    ellipsoid is the same arithmetic applied to all rows at once (the stacked
+    ``(1, n) @ (n, n)`` products round like the single one; the 2-D product of a
+    whole block would not). Only the generators are made one by one.
+    """
+    n = factor.shape[0]
+    direction = np.empty((count, n))
+    uniform = np.empty((count, 1))
+    for i in range(count):
+        rng = np.random.default_rng([seed, first + i])
+        direction[i] = rng.standard_normal(n)
+        uniform[i] = rng.random()
+    norms = np.linalg.norm(direction, axis=1, keepdims=True)
+    direction = np.divide(direction, norms, out=np.zeros_like(direction), where=norms > 0)
+    radius = uniform ** (1.0 / n)
+    return ((radius * direction)[:, None, :] @ factor.T)[:, 0, :]
 
 
 class BoundedRandomSource(LeafSystem):
@@ -119,6 +153,9 @@ class BoundedRandomSource(LeafSystem):
             self._decay = float(np.exp(-self._period / self._time_constant))
         self._factor = ellipsoid_factor(self._shape) * _SAMPLE_RADIUS_FACTOR
         self._spread = bool(np.any(self._factor != 0.0))
+        # Block index -> the (SAMPLE_BLOCK, n) samples s_k of that block: a pure
+        # function of (seed, k), so one cache serves every context.
+        self._blocks = {}
         self._state_index = self.DeclareDiscreteState(BasicVector(self._center))
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         # Offset 0, like every periodic event of the mission diagram: ticks at
@@ -153,8 +190,14 @@ class BoundedRandomSource(LeafSystem):
             # A point set (e.g. a constant wind, gust 0): the sample is its center,
             # without drawing (the same value: c + 0).
             return self._center + 0.0
-        rng = np.random.default_rng([self._seed, int(index)])
-        return self._center + uniform_in_ellipsoid(self._factor, rng)
+        block, offset = divmod(int(index), SAMPLE_BLOCK)
+        samples = self._blocks.get(block)
+        if samples is None:
+            samples = self._center + keyed_uniform_samples(
+                self._factor, self._seed, block * SAMPLE_BLOCK, SAMPLE_BLOCK)
+            samples.setflags(write=False)
+            self._blocks[block] = samples
+        return samples[offset].copy()
 
     def values(self, count: int) -> np.ndarray:
         """The held values x_0 .. x_{count-1} (count, n), without simulating."""

@@ -7,8 +7,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_reach.wind import BoundedNoiseSource, BoundedRandomSource, WindSource, \
-    ellipsoid_factor, uniform_in_ellipsoid
+from drake_reach.wind import SAMPLE_BLOCK, BoundedNoiseSource, BoundedRandomSource, \
+    WindSource, ellipsoid_factor, keyed_uniform_samples, uniform_in_ellipsoid
 
 
 def simulate(source, duration, log_period):
@@ -96,6 +96,40 @@ def test_noise_source_is_piecewise_constant_uniform_in_its_ellipsoid():
     np.testing.assert_array_equal(noise[0], source.sample(0))
     np.testing.assert_array_equal(noise[5], source.sample(1))
     np.testing.assert_allclose(np.mean(radius**2 <= 0.25), 0.25, atol=0.03)
+
+
+@pytest.mark.parametrize("shape", [
+    np.array([[4e-4, 1e-4], [1e-4, 3e-4]]), np.diag([4e-4, 0.0]),
+    np.array([[2.0, 0.3, 0.0, 0.1], [0.3, 1.0, 0.2, 0.0], [0.0, 0.2, 0.5, 0.0],
+              [0.1, 0.0, 0.0, 0.7]]) * 1e-3])
+def test_block_samples_are_the_keyed_samples_bit_for_bit(shape):
+    # The sources draw SAMPLE_BLOCK ticks at once; each row must be what one
+    # uniform_in_ellipsoid call with that tick's keyed generator gives, exactly
+    # (so the flown signal did not change), and inside the ellipsoid.
+    factor = ellipsoid_factor(shape) * (1.0 - 1e-9)
+    seed, first, count = 2654435761, 3 * SAMPLE_BLOCK, 2 * SAMPLE_BLOCK + 5
+    block = keyed_uniform_samples(factor, seed, first, count)
+    one_by_one = np.array([uniform_in_ellipsoid(factor, np.random.default_rng([seed, k]))
+                           for k in range(first, first + count)])
+    assert block.shape == (count, len(shape))
+    np.testing.assert_array_equal(block, one_by_one)
+    values, vectors = np.linalg.eigh(shape)
+    kept = values > 0
+    coordinates = block @ vectors[:, kept]
+    assert np.all(np.sum(coordinates**2 / values[kept], axis=1) <= 1.0)
+    np.testing.assert_allclose(block @ vectors[:, ~kept], 0.0, atol=1e-18)
+
+
+def test_source_samples_across_block_edges_are_the_keyed_ones():
+    source = BoundedNoiseSource(shape=np.diag([4e-4, 1e-4]), seed=11, period=1.0 / 40)
+    factor = ellipsoid_factor(np.diag([4e-4, 1e-4])) * (1.0 - 1e-9)
+    for k in (0, SAMPLE_BLOCK - 1, SAMPLE_BLOCK, 5 * SAMPLE_BLOCK + 3, 0):
+        np.testing.assert_array_equal(
+            source.sample(k), uniform_in_ellipsoid(factor, np.random.default_rng([11, k])))
+    # A caller may modify what it was given without changing the source.
+    first = source.sample(1)
+    first += 1.0
+    assert np.all(source.sample(1) != first)
 
 
 @pytest.mark.parametrize("kwargs, words", [
