@@ -947,6 +947,19 @@ def _sample_escapes(tube, ks, states) -> int:
     return int(np.sum(~inside))
 
 
+def _position_form(shapes, offsets) -> np.ndarray:
+    """``d^T X^{-1} d`` for (N, 2, 2) shapes X and (N, 2) offsets d, by the 2x2
+    inverse's closed form; inf where X is not safely positive definite (those
+    points get the full test)."""
+    a, b, c = shapes[:, 0, 0], 0.5 * (shapes[:, 0, 1] + shapes[:, 1, 0]), shapes[:, 1, 1]
+    determinant = a * c - b * b
+    safe = (a > 0.0) & (determinant > 1e-6 * a * c)
+    x, y = offsets[:, 0], offsets[:, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        form = (c * x * x - 2.0 * b * x * y + a * y * y) / determinant
+    return np.where(safe, form, np.inf)
+
+
 def _between_sample_escapes(tube, steps, positions) -> int:
     """Positions logged between tube samples (``steps`` = fractional sample
     indices) outside the set the tube promises there (reach_tube module doc):
@@ -957,6 +970,19 @@ def _between_sample_escapes(tube, steps, positions) -> int:
     k = np.minimum(np.floor(steps).astype(int), len(tube) - 2)
     fraction = (steps - k)[:, None]
     centers = (1 - fraction) * tube.centers[k, :2] + fraction * tube.centers[k + 1, :2]
+
+    # Most points lie inside both E_k^p and E_{k+1}^p (about their centre c_s):
+    # then p - c_s = (1 - s) a + s b with a = b = p - c_s, so p is in the set
+    # and no direction can show otherwise; the margin dwarfs the round-off of
+    # either test. Only the other points are tried along the 512 directions
+    # below, which gives the count the test of every point gives.
+    offsets = positions - centers
+    inside = ((_position_form(tube.shapes[k, :2, :2], offsets) <= 1.0 - 1e-6)
+              & (_position_form(tube.shapes[k + 1, :2, :2], offsets) <= 1.0 - 1e-6))
+    if np.all(inside):
+        return 0
+    keep = ~inside
+    k, fraction, centers, positions = k[keep], fraction[keep], centers[keep], positions[keep]
 
     # sqrt(l^T X l) for every tube sample used and direction, once per sample
     # (about three logged points share each step).

@@ -319,6 +319,34 @@ def test_escapes_between_controller_ticks_are_caught():
     assert _between_sample_escapes(tube, steps[1:], points[1:]) == 0
 
 
+def test_between_sample_escapes_prefilter_changes_no_count():
+    # _between_sample_escapes skips the 512-direction test for points inside both
+    # neighbouring position sets; the count must be the one the direction test
+    # of every point gives, for points well inside, near the edge and outside.
+    from drake_reach.mission import _DIRECTIONS, _between_sample_escapes
+
+    model = LinearModel.double_integrator(drag=(0.1, 0.1))
+    tube = reach_tube(model, Ellipsoid([0.0, 0.0, 0.5, 0.0], np.diag([1e-4, 4e-4, 1e-4, 1e-4])),
+                      np.zeros((10, 2)), 0.025, 0.0225,
+                      disturbance=Ellipsoid(np.zeros(2), 0.01**2))
+    rng = np.random.default_rng(3)
+    steps = rng.uniform(0.0, len(tube) - 1.0, 4000)
+    k = np.minimum(np.floor(steps).astype(int), len(tube) - 2)
+    s = (steps - k)[:, None]
+    centers = (1 - s) * tube.centers[k, :2] + s * tube.centers[k + 1, :2]
+    support = np.sqrt(np.einsum("di,kij,dj->kd", _DIRECTIONS, tube.shapes[:, :2, :2],
+                                _DIRECTIONS))
+    bound = (1 - s) * support[k] + s * support[k + 1] + tube.interpolation_error[k][:, None]
+    # Points at 0.2 .. 1.3 times the bound along a random direction.
+    direction = rng.integers(0, len(_DIRECTIONS), len(steps))
+    scale = rng.uniform(0.2, 1.3, len(steps))
+    points = centers + (scale * bound[np.arange(len(steps)), direction])[:, None] * \
+        _DIRECTIONS[direction]
+    reference = int(np.sum(np.any((points - centers) @ _DIRECTIONS.T > bound + 1e-9, axis=1)))
+    assert 0 < reference < len(steps)
+    assert _between_sample_escapes(tube, steps, points) == reference
+
+
 def test_realized_input_noise_beyond_U_is_counted():
     # Ten times the actuator noise share (0.3 m/s^2 against U's 0.15): steps whose
     # mean eta_u left U are counted from the log; with the declared noise, none.
