@@ -391,10 +391,16 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
         except (OSError, TimeoutError) as error:
             raise ValueError(f"cannot reach the Dask scheduler {scheduler}: "
                              f"{' '.join(str(error).split())}") from None
+    import dask
+
     # One thread per worker: a flight is single-threaded Python (the GIL), and
-    # pydrake's systems are not meant to be shared across threads.
-    cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
-                           processes=True, dashboard_address=None)
+    # pydrake's systems are not meant to be shared across threads. No statistical
+    # profiler in the workers: it samples the flying thread's Python stack every
+    # 10 ms, taking the GIL from the flight each time, for a dashboard this
+    # cluster does not have (the nannies pass the setting on to their workers).
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
+                               processes=True, dashboard_address=None)
     return Client(cluster)
 
 

@@ -155,6 +155,26 @@ def test_dask_local_cluster_gives_the_same_records(inprocess_records):
             == [experiments.flight_values(r) for r in inprocess_records])
 
 
+def _profiling(dask_worker) -> bool:
+    return "profile" in dask_worker.periodic_callbacks
+
+
+def test_local_cluster_workers_do_not_sample_the_flights_stacks():
+    # dask_client's LocalCluster turns the workers' statistical profiler off (it
+    # takes the GIL from the flight every 10 ms); other Dask settings are left.
+    pytest.importorskip("dask.distributed", reason='needs pip install -e ".[dask]"')
+    import dask
+
+    client = experiments.dask_client(workers=1)
+    try:
+        assert list(client.run(_profiling).values()) == [False]
+        assert dask.config.get("distributed.worker.profile.enabled") is True
+    finally:
+        cluster = client.cluster
+        client.close()
+        cluster.close()
+
+
 def test_every_executor_gives_the_same_records(inprocess_records):
     records = {"inprocess": inprocess_records,
                "processes": fly(tiny_jobs(), executor="processes", workers=2)}
