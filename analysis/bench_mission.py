@@ -40,6 +40,42 @@ RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "bench_mission.m
 os.environ["DRAKE_REACH_CACHE"] = ""
 
 
+def integration_work(result) -> tuple[int, int]:
+    """(integrator steps, derivative evaluations) of ``result``'s flight, flown
+    again (not timed) to read the integrator: ``simulate`` does not return it."""
+    from pydrake.systems.analysis import Simulator
+
+    from drake_reach.mission import build_mission_diagram, configure_simulator
+
+    diagram, parts = build_mission_diagram(result.scenario, result.mode, result.seed)
+    simulator = Simulator(diagram)
+    configure_simulator(simulator, parts)
+    simulator.Initialize()
+    simulator.AdvanceTo(result.mission_time)
+    integrator = simulator.get_integrator()
+    return integrator.get_num_steps_taken(), integrator.get_num_derivative_evaluations()
+
+
+def baseline_work(commands, dt, drag) -> tuple[int, int]:
+    """(steps, derivative evaluations) of the baseline flight (``fly_commands``'s
+    Diagram and integrator settings, not timed)."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+
+    from cascade_flight import build_cascade_diagram
+
+    diagram, parts = build_cascade_diagram(commands, dt, drag=drag)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-4,
+                                         max_step_size=dt), simulator)
+    plant = parts["plant"]
+    plant.SetState(plant.GetMyContextFromRoot(simulator.get_mutable_context()),
+                   np.array([0.0, 0.0, 1.0] + [0.0] * 9))
+    simulator.Initialize()
+    simulator.AdvanceTo(len(commands) * dt)
+    integrator = simulator.get_integrator()
+    return integrator.get_num_steps_taken(), integrator.get_num_derivative_evaluations()
+
+
 def measure(seeds: int) -> list[dict]:
     square = load_scenario("square")
     rows = []
@@ -69,6 +105,18 @@ def measure(seeds: int) -> list[dict]:
             "checks": statistics.median(r.checks for r in warm),
             "compute": statistics.median(r.compute_time for r in warm),
             "baseline_rtf": len(commands) * square.dt / baseline_wall,
+            # The wall time without the checks' own compute (replans, tubes,
+            # decisions), against the baseline's: what the rest of the Diagram
+            # (sources, player, witness, loggers, more integration) costs.
+            "without_checks": statistics.median(
+                (r.wall_time - r.compute_time) / r.mission_time for r in warm)
+            * len(commands) * square.dt / baseline_wall,
+            # The physics both integrate: the mission's derivative evaluations
+            # (seed 0) per simulated second against the baseline's.
+            "work": integration_work(first),
+            "baseline_work": baseline_work(commands, square.dt, square.uncertainty.drag),
+            "work_time": first.mission_time,
+            "baseline_time": len(commands) * square.dt,
         })
     return rows
 
@@ -113,7 +161,7 @@ def replan_at_mission_settings(runs: int = 60) -> dict:
     return result
 
 
-def markdown(rows, seeds, replans) -> str:
+def markdown(rows, seeds, replans, load=None) -> str:
     lines = [
         "# Benchmark: the mission Diagram on `square`",
         "",
@@ -125,22 +173,40 @@ def markdown(rows, seeds, replans) -> str:
         "in the order of the table in one process, so the first safety flight (seed "
         "0) is the one that computes the configuration's SDP shapes, once; the other "
         "modes' first flights find them cached. Baseline: plant + cascade "
-        "alone flying the same commands for the same time, measured in the same run.",
+        "alone flying the same commands for the same time, measured in the same run. "
+        "'Same without the checks' compute' subtracts each flight's check compute "
+        "(replans, tubes, decisions) from its wall time before the ratio; the last "
+        "column compares the physics both integrate: derivative evaluations per "
+        "simulated second (the mission's seed-0 flight, flown again untimed, against "
+        "the baseline's; the mission's actuator noise, wind and check-time witness "
+        "isolation make its error-controlled steps shorter).",
         "",
+        *([f"Load average (1 min) before -> after the run: {load[0]:.2f} -> {load[1]:.2f} "
+           "on 2 cores shared with other engineers (2.0: both cores busy).", ""]
+          if load is not None else []),
         "| mode | real-time factor (median) | worst | mission time s | wall s | checks | "
         "check compute s | seed 0 RTF | baseline RTF | "
-        "mission / baseline wall |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "mission / baseline wall | same without the checks' compute | "
+        "derivative evaluations per s, mission / baseline |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
+        mission_rate = row["work"][1] / row["work_time"]
+        baseline_rate = row["baseline_work"][1] / row["baseline_time"]
         lines.append(
             f"| {row['mode']} | {row['rtf']:.0f}x | {row['rtf_min']:.0f}x | "
             f"{row['mission_time']:.1f} | {row['wall']:.3f} | {row['checks']:.0f} | "
             f"{row['compute']:.3f} | {row['first_rtf']:.0f}x ({row['first_wall']:.2f} s) | "
-            f"{row['baseline_rtf']:.0f}x | {row['baseline_rtf'] / row['rtf']:.2f} |")
+            f"{row['baseline_rtf']:.0f}x | {row['baseline_rtf'] / row['rtf']:.2f} | "
+            f"{row['without_checks']:.2f} | {mission_rate:.0f} / {baseline_rate:.0f} = "
+            f"{mission_rate / baseline_rate:.2f} |")
     target = next(r for r in rows if r["mode"] == "safety-liveness")
     lines += ["", f"Target (issue 5): `square` in safety-liveness >= 20x real time: "
-              f"**{target['rtf']:.0f}x** (warm median). A process's first tube pays "
+              f"**{target['rtf']:.0f}x** (warm median). Goals of issue 12: >= 100x "
+              f"(**{target['rtf']:.0f}x**) and mission / baseline wall <= 1.6 "
+              f"(**{target['baseline_rtf'] / target['rtf']:.2f}**; "
+              f"{target['without_checks']:.2f} without the checks' compute). "
+              "A process's first tube pays "
               f"{next(r for r in rows if r['mode'] == 'safety')['first_wall']:.2f} s "
               "(the SDP shapes, cached for the rest of the process; with the disk cache, "
               "`reach_tube.disk_cache_directory`, which this benchmark turns off, later "
@@ -166,8 +232,10 @@ def main(argv=None):
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--out", type=pathlib.Path, default=RESULTS)
     args = parser.parse_args(argv)
+    load_before = os.getloadavg()[0]
     rows = measure(args.seeds)
-    text = markdown(rows, args.seeds, replan_at_mission_settings())
+    replans = replan_at_mission_settings()
+    text = markdown(rows, args.seeds, replans, (load_before, os.getloadavg()[0]))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
     print(text)

@@ -14,7 +14,8 @@ Executors (``executor=``):
 - ``"processes"`` (default): a local pool of ``workers`` fresh interpreters
   (``concurrent.futures`` with "spawn");
 - ``"dask"``: ``dask.distributed`` (the optional extra ``pip install -e ".[dask]"``):
-  a ``LocalCluster`` of ``workers`` single-threaded processes when ``scheduler`` is
+  a ``LocalCluster`` of ``workers`` single-threaded processes (without Dask's
+  statistical profiler, which would sample the flights' stacks) when ``scheduler`` is
   None, else the running cluster at ``scheduler`` (``"tcp://HOST:PORT"``), whose
   workers must have drake_reach installed.
 
