@@ -137,7 +137,8 @@ _MAX_KNOTS = 200
 #: from the start acceleration) and 1 - this of the last (the ramp down to 0).
 _RAMP_FRACTION = 0.25
 #: A plan that places a new start ramp (from a start acceleration) also tries one
-#: at this fraction of its first route segment (when that is not the last) and
+#: at this fraction of its first route segment (when that is not the last; a
+#: continued plan only if it is late by more than CATCH_UP_DELAY or fails), and
 #: the earlier arrival is kept: a ramp of 0.25 of a short first segment can be too
 #: short to take the start's acceleration up within the jerk limit, and the
 #: timing then lengthens the whole segment (a continued plan's 0.76 s segment to
@@ -519,7 +520,7 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
         clearance_scale, jerk_scale, catch_up = tier[0][1].tier
         if best is not None and not catch_up:
             break
-        if catch_up and not _late(best, previous):
+        if catch_up and not _late(None if best is None else best[0], previous):
             continue
         margin = clearance * clearance_scale
         limit = jerk_limit * jerk_scale
@@ -541,14 +542,14 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
                 if continued is None:
                     continue    # nothing to continue: the tier's fresh rung plans
                 points, goal_index, durations, kept = continued
-                for ramp in _start_ramps(kept, acceleration, points):
-                    try:
-                        candidates.append((_plan_route(
+                try:
+                    candidates.append((_ramped(
+                        lambda ramp: _plan_route(
                             points, goal_index, durations, ramp, velocity, acceleration,
                             caps, start_time, goals, discs, required, shrink=False),
-                            rung, attempt))
-                    except NoFeasibleTrajectoryError:
-                        pass    # the stretch-only timing of the old route failed
+                        kept, acceleration, points, previous, fresh=False), rung, attempt))
+                except NoFeasibleTrajectoryError:
+                    pass    # the stretch-only timing of the old route failed
                 continue
             try:
                 if margin not in routes:
@@ -560,15 +561,11 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
                 if isinstance(routes[margin], NoFeasibleTrajectoryError):
                     raise routes[margin]
                 points, goal_index = routes[margin]
-                for number, ramp in enumerate(_start_ramps((None, None), acceleration,
-                                                           points)):
-                    try:
-                        candidates.append((_plan_route(
-                            points, goal_index, None, ramp, velocity, acceleration, caps,
-                            start_time, goals, discs, required, shrink=True), rung, attempt))
-                    except NoFeasibleTrajectoryError:
-                        if number == 0:
-                            raise   # the default ramp's failure is the rung's
+                candidates.append((_ramped(
+                    lambda ramp: _plan_route(
+                        points, goal_index, None, ramp, velocity, acceleration, caps,
+                        start_time, goals, discs, required, shrink=True),
+                    (None, None), acceleration, points, previous, fresh=True), rung, attempt))
             except _ClearanceNotKept as failure:
                 error = failure
                 certified, repair, knots = failure.args
@@ -595,25 +592,40 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
         f"{message}") from error
 
 
-def _start_ramps(kept, acceleration, points) -> list[tuple]:
-    """The free-knot fractions (``kept``) a rung plans with: ``kept``, and, when it
-    places a new start ramp (a start acceleration, no old ramp kept) in a first
-    route segment that is not the last, also ``_LONG_RAMP_FRACTION``."""
-    if kept[0] is None and acceleration is not None and len(points) > 2:
-        return [kept, (_LONG_RAMP_FRACTION, kept[1])]
-    return [kept]
+def _ramped(plan_route, kept, acceleration, points, previous, fresh) -> PlannedTrajectory:
+    """``plan_route(kept)``; when that places a new start ramp (a start
+    acceleration, no old ramp kept) in a first route segment that is not the last,
+    also ``plan_route`` with the ramp at ``_LONG_RAMP_FRACTION``, and the earlier
+    of the two. A fresh plan (``fresh``) always tries both (its timing is redone
+    anyway); a continued one only when the first fails or arrives more than
+    ``CATCH_UP_DELAY`` later than ``previous`` (on time, it keeps the timing)."""
+    try:
+        planned, error = plan_route(kept), None
+    except NoFeasibleTrajectoryError as failure:
+        planned, error = None, failure
+    if (kept[0] is None and acceleration is not None and len(points) > 2
+            and (fresh or planned is None or _late(planned, previous))):
+        try:
+            longer = plan_route((_LONG_RAMP_FRACTION, kept[1]))
+        except NoFeasibleTrajectoryError:
+            longer = None
+        if longer is not None and (planned is None or longer.end_time < planned.end_time):
+            return longer
+    if planned is None:
+        raise error
+    return planned
 
 
-def _late(best, previous) -> bool:
-    """Whether the walk's plan so far arrives more than ``CATCH_UP_DELAY`` later
-    than the plan in force (False without either)."""
-    if best is None or previous is None:
+def _late(trajectory, previous) -> bool:
+    """Whether ``trajectory`` arrives more than ``CATCH_UP_DELAY`` later than the
+    plan in force (False without either)."""
+    if trajectory is None or previous is None:
         return False
-    trajectory = previous if isinstance(previous, PlannedTrajectory) else getattr(
+    old = previous if isinstance(previous, PlannedTrajectory) else getattr(
         previous, "trajectory", None)
-    if not isinstance(trajectory, PlannedTrajectory):
+    if not isinstance(old, PlannedTrajectory):
         return False
-    return best[0].end_time > trajectory.end_time + CATCH_UP_DELAY
+    return trajectory.end_time > old.end_time + CATCH_UP_DELAY
 
 
 def _required_distances(start, goals, discs, body, clearance):
