@@ -104,6 +104,37 @@ def _step_kernel(count: int, dt: float, frequency: float) -> np.ndarray:
     return np.diff(antiderivative) / dt
 
 
+def filter_state(dt: float, history, attitude_frequency: float, num_inputs: int = 2):
+    """(2m,) the lag filter's state [y; y'] after ``history`` (y: the delivered
+    acceleration), as ``predict_lag`` starts it: at rest after a hover, or at steady
+    state at the first command of a full second of history."""
+    model = LinearModel.double_integrator()
+    if num_inputs != model.num_inputs:
+        raise ValueError(f"num_inputs must be {model.num_inputs}, got {num_inputs}")
+    history = np.asarray(history, dtype=float).reshape(-1, num_inputs)
+    n, m = model.num_states, num_inputs
+    Ad, Bd = _discretization(model, dt, attitude_frequency)
+    z = np.zeros(n + 2 * m)
+    if len(history) >= int(np.ceil(1.0 / dt - 1e-9)):
+        z[n:n + m] = history[0]
+    for command in history:
+        z = Ad @ z + Bd @ command
+    return z[n:]
+
+
+def lagged_discretization(model: LinearModel, dt: float, attitude_frequency: float):
+    """(Ad, Bd) of the model with the lag filter in front of its inputs, state
+    [x; y; y'] (exact ZOH): x' = A x + B y, y'' = -2 w y' - w^2 y + w^2 u."""
+    n, m = model.num_states, model.num_inputs
+    Ad, Bd = _discretization(model, dt, attitude_frequency)
+    # _discretization's first block is delta = x_lagged - x_plain (input -B u); the
+    # lagged state itself adds the plain response back.
+    plain_Bd = model.discretize(dt)[1]
+    lagged_Bd = Bd.copy()
+    lagged_Bd[:n] = Bd[:n] + plain_Bd
+    return Ad, lagged_Bd
+
+
 def predict_lag(model: LinearModel, dt: float, history, inputs,
                 attitude_frequency: float) -> PredictedLag:
     """The predicted lag of the cascade behind ``inputs`` flown after ``history``.

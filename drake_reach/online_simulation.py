@@ -211,7 +211,9 @@ def _operator(ad_bytes, bd_bytes, gain_bytes, steps):
 
 def simulate_tracking(trajectory: PlannedTrajectory, initial_state, *, start_time: float,
                       horizon_steps: int, dt: float, model: LinearModel | None = None,
-                      gains=DEFAULT_GAINS, feedforward: bool = True) -> OpenLoopPlan:
+                      gains=DEFAULT_GAINS, feedforward: bool = True,
+                      attitude_frequency: float | None = None,
+                      lag_state=None) -> OpenLoopPlan:
     """Runs the PD online simulation of Sec. IV-B on the nominal model.
 
     Args:
@@ -224,6 +226,13 @@ def simulate_tracking(trajectory: PlannedTrajectory, initial_state, *, start_tim
             drag-free double integrator. Its wind input is not used.
         gains: (K_P, K_D), scalars or per-axis (2,) arrays, > 0.
         feedforward: include a_tau in the law (see the module docstring).
+        attitude_frequency: with ``lag_state``, the simulated vehicle delivers
+            its commands through the cascade's lag filter
+            ``omega_n^2 / (s + omega_n)^2`` (``attitude_lag``), so the PD law
+            corrects the lag's drift as it would the vehicle's; ``states`` are then
+            the lagged model's (the tube's centers with the predicted lag).
+        lag_state: (4,) the filter's state [y; y'] at t_s
+            (``attitude_lag.filter_state``).
     """
     if not isinstance(trajectory, PlannedTrajectory):
         raise ValueError(f"trajectory must be a PlannedTrajectory, got {trajectory!r}")
@@ -239,6 +248,10 @@ def simulate_tracking(trajectory: PlannedTrajectory, initial_state, *, start_tim
         raise ValueError(f"model must have 4 states and 2 inputs, got {model.num_states} "
                          f"and {model.num_inputs}")
     proportional, derivative = _gain_vectors(gains)
+    if attitude_frequency is not None:
+        return _simulate_lagged_tracking(trajectory, state, start_time, steps, dt, model,
+                                         proportional, derivative, feedforward,
+                                         attitude_frequency, lag_state)
     Ad, Bd, _ = model.discretize(dt)
     K, axis_wise, phi, gamma = _operator(np.ascontiguousarray(Ad).tobytes(),
                               np.ascontiguousarray(Bd).tobytes(),
@@ -268,6 +281,38 @@ def simulate_tracking(trajectory: PlannedTrajectory, initial_state, *, start_tim
         dt=dt, gains=(proportional, derivative), feedforward=bool(feedforward))
 
 
+def _simulate_lagged_tracking(trajectory, state, start_time, steps, dt, model,
+                              proportional, derivative, feedforward, attitude_frequency,
+                              lag_state) -> OpenLoopPlan:
+    """``simulate_tracking`` on the model with the cascade's lag filter: the same
+    PD law, on the lagged state (a loop over the steps; N is a few hundred)."""
+    from drake_reach.attitude_lag import lagged_discretization
+
+    lag_state = as_finite_array("lag_state", lag_state, shape=(4,))
+    Ad, Bd = lagged_discretization(model, dt, float(attitude_frequency))
+    K = np.hstack([np.diag(proportional), np.diag(derivative)])
+    times = start_time + dt * np.arange(steps + 1)
+    positions, velocities, accelerations = trajectory.evaluate(times)
+    drive = np.hstack([positions, velocities])[:steps] @ K.T
+    if feedforward:
+        drive = drive + np.diff(velocities, axis=0) / dt
+    z = np.concatenate([state, lag_state])
+    states = np.empty((steps + 1, 4))
+    inputs = np.empty((steps, 2))
+    states[0] = state
+    for k in range(steps):
+        inputs[k] = drive[k] - K @ z[:4]
+        z = Ad @ z + Bd @ inputs[k]
+        states[k + 1] = z[:4]
+    for value in (times, inputs, states, positions, velocities, accelerations):
+        value.setflags(write=False)
+    return OpenLoopPlan(
+        times=times, inputs=inputs, states=states, planned_positions=positions,
+        planned_velocities=velocities, planned_accelerations=accelerations,
+        trajectory=trajectory, plan_acceleration_bound=trajectory.max_acceleration,
+        dt=dt, gains=(proportional, derivative), feedforward=bool(feedforward))
+
+
 @lru_cache(maxsize=32)
 def _double_integrator(drag: tuple) -> LinearModel:
     return LinearModel.double_integrator(drag)
@@ -279,7 +324,8 @@ def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: in
            detour_margin: float = DEFAULT_DETOUR_MARGIN,
            acceleration_limit: float = DEFAULT_ACCELERATION_LIMIT,
            jerk_limit: float = DEFAULT_JERK_LIMIT, previous=None,
-           start_acceleration=None, ladder=None) -> OpenLoopPlan:
+           start_acceleration=None, ladder=None, attitude_frequency=None,
+           lag_state=None) -> OpenLoopPlan:
     """One replan (Algorithm 1, lines 13-14): plan_trajectory + simulate_tracking.
 
     Args:
@@ -305,6 +351,7 @@ def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: in
         ladder: the fallback rungs to walk (``planning.PlanAttempt``s), None for
             ``planning.FULL_CLEARANCE_LADDER``; see ``plan_trajectory``. The plan's
             ``trajectory.attempt`` says which rung produced it.
+        attitude_frequency, lag_state: see ``simulate_tracking``.
     """
     state = as_finite_array("state", state, shape=(4,))
     drag = tuple(float(k) for k in as_finite_array("drag", drag, shape=(2,)))
@@ -317,4 +364,5 @@ def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: in
     return simulate_tracking(trajectory, state, start_time=start_time,
                              horizon_steps=horizon_steps, dt=dt,
                              model=_double_integrator(drag), gains=gains,
-                             feedforward=feedforward)
+                             feedforward=feedforward,
+                             attitude_frequency=attitude_frequency, lag_state=lag_state)

@@ -17,7 +17,7 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
-from drake_reach.attitude_lag import RESIDUAL_FLOOR, PredictedLag, predict_lag
+from drake_reach.attitude_lag import RESIDUAL_FLOOR, PredictedLag, filter_state, predict_lag
 from drake_reach.ellipsoid import Ellipsoid
 from drake_reach.linear_model import LinearModel
 from drake_reach.online_simulation import DEFAULT_GAINS, OpenLoopPlan, replan, simulate_tracking
@@ -485,6 +485,11 @@ class SelfTriggeredScheduler(LeafSystem):
                 self._time_to_check, UnrestrictedUpdateEvent(self._on_check))
 
     @property
+    def _predicts_lag(self) -> bool:
+        s = self._settings
+        return s.lag_model == "predicted" and s.attitude_frequency is not None
+
+    @property
     def settings(self) -> SchedulerSettings:
         return self._settings
 
@@ -680,10 +685,16 @@ class SelfTriggeredScheduler(LeafSystem):
         missed = old.missed_arrivals + int(
             previous is not None and len(goals) == 1 and (previous.reason == "goal" or near))
         reapproach = missed >= 2
+        history = self._command_history(old, plan_start)
+        # With the predicted lag, the online simulation flies the lagged model from
+        # the filter state the commands so far leave (the vehicle's acceleration now).
+        lag_state = (filter_state(s.dt, history, s.attitude_frequency)
+                     if self._predicts_lag and not whole_mission else None)
         try:
             plan = self._replan(initial_set.center, goals, plan_start, whole_mission,
                                 previous.plan if previous else None,
-                                self._commanded(old, plan_start), forecast=forecast)
+                                self._commanded(old, plan_start), forecast=forecast,
+                                lag_state=lag_state)
         except NoFeasibleTrajectoryError as error:
             return self._abort(old, record(), now, first, budget,
                                "no feasible trajectory: " + " ".join(str(error).split()))
@@ -698,7 +709,6 @@ class SelfTriggeredScheduler(LeafSystem):
         forced = False
         failure = None
         certified_until = None
-        history = self._command_history(old, plan_start)
         lag, input_shape, predicted = self._lag_certificate(history, plan.inputs)
         input_shape = inflation * np.asarray(input_shape, dtype=float)
         if whole_mission:
@@ -1054,7 +1064,7 @@ class SelfTriggeredScheduler(LeafSystem):
         return Ellipsoid(initial.center, cover)
 
     def _replan(self, state, goals, start_time, whole_mission, previous,
-                start_acceleration, forecast=None) -> OpenLoopPlan:
+                start_acceleration, forecast=None, lag_state=None) -> OpenLoopPlan:
         """Algorithm 1, lines 13-14: the plan from the first tier of
         ``planning.FALLBACK_LADDER`` that has one (full clearance margin at the
         jerk limit, then the jerk limit raised, then the margin halved and
@@ -1065,12 +1075,12 @@ class SelfTriggeredScheduler(LeafSystem):
         sooner. Its ``trajectory.attempt`` says which rung it came from."""
         if forecast is not None:
             return self._replan_moving(state, goals, start_time, whole_mission, previous,
-                                       start_acceleration, forecast)
+                                       start_acceleration, forecast, lag_state)
         return self._plan(state, goals, start_time, whole_mission, previous,
-                          start_acceleration, FALLBACK_LADDER)
+                          start_acceleration, FALLBACK_LADDER, lag_state=lag_state)
 
     def _replan_moving(self, state, goals, start_time, whole_mission, previous,
-                       start_acceleration, forecast) -> OpenLoopPlan:
+                       start_acceleration, forecast, lag_state=None) -> OpenLoopPlan:
         """``_replan`` with moving obstacles: the same ladder, walked one clearance
         scale at a time (its rungs in ladder order): the plan around the static
         obstacles, then (on a conflict with a moving one) around its sweep
@@ -1082,20 +1092,21 @@ class SelfTriggeredScheduler(LeafSystem):
         for index, ladder in enumerate(rungs):
             try:
                 plan = self._plan(state, goals, start_time, whole_mission, previous,
-                                  start_acceleration, ladder)
+                                  start_acceleration, ladder, lag_state=lag_state)
             except NoFeasibleTrajectoryError:
                 if index == len(rungs) - 1 and fallback is None:
                     raise
                 continue
             fallback = plan if fallback is None else fallback
             moved = self._plan_around_moving(plan, forecast, state, goals, start_time,
-                                             whole_mission, start_acceleration, ladder)
+                                             whole_mission, start_acceleration, ladder,
+                                             lag_state=lag_state)
             if moved is not None:
                 return moved
         return fallback
 
     def _plan(self, state, goals, start_time, whole_mission, previous,
-              start_acceleration, ladder, obstacles=None) -> OpenLoopPlan:
+              start_acceleration, ladder, obstacles=None, lag_state=None) -> OpenLoopPlan:
         """The plan from ``ladder``'s rungs (``planning.plan_trajectory``) and its
         online simulation: over the horizon, or for the whole mission (open loop,
         the closed-loop baseline: to the final goal's arrival, plus a second of
@@ -1115,7 +1126,9 @@ class SelfTriggeredScheduler(LeafSystem):
                           horizon_steps=s.horizon_steps, dt=s.dt, max_speed=s.max_speed,
                           clearance=s.clearance, vehicle_radius=s.vehicle_radius,
                           drag=drag, gains=gains, previous=previous,
-                          start_acceleration=start_acceleration, ladder=ladder, **limits)
+                          start_acceleration=start_acceleration, ladder=ladder,
+                          attitude_frequency=None if lag_state is None else s.attitude_frequency,
+                          lag_state=lag_state, **limits)
         trajectory = plan_trajectory(
             state[:2], state[2:], goals, obstacles, max_speed=s.max_speed,
             clearance=s.clearance, vehicle_radius=s.vehicle_radius,
@@ -1148,7 +1161,7 @@ class SelfTriggeredScheduler(LeafSystem):
         return int(inside[0]) if len(inside) else None
 
     def _plan_around_moving(self, plan, forecast, state, goals, start_time, whole_mission,
-                            start_acceleration, ladder) -> OpenLoopPlan:
+                            start_acceleration, ladder, lag_state=None) -> OpenLoopPlan:
         """The planner's answer to moving obstacles (docs/planning.md).
 
         A plan around the static obstacles is kept unless, within one horizon T
@@ -1200,7 +1213,8 @@ class SelfTriggeredScheduler(LeafSystem):
                                discs[keep]])
         try:
             return self._plan(state, goals, start_time, whole_mission, None,
-                              start_acceleration, ladder, obstacles=obstacles)
+                              start_acceleration, ladder, obstacles=obstacles,
+                              lag_state=lag_state)
         except NoFeasibleTrajectoryError:
             return None
 

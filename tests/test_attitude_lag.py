@@ -201,3 +201,40 @@ def test_reach_tube_rejects_a_lag_of_the_wrong_length():
     with pytest.raises(ValueError, match="lag must predict 50 steps"):
         reach_tube(MODEL, Ellipsoid(np.zeros(4), 1e-4 * np.eye(4)), commands[10:], DT,
                    0.01, lag=lag)
+
+
+def test_the_online_simulation_corrects_the_lag_it_predicts():
+    # The lagged online simulation flies the PD law on the lagged model: its states
+    # stay near the plan, where the same plan's plain commands, flown through the
+    # lag, drift by centimetres (the overshoot at the corners).
+    from drake_reach.attitude_lag import filter_state, lagged_discretization
+    from drake_reach.online_simulation import replan
+
+    start = np.zeros(4)
+    goals = np.array([[2.0, 0.0], [2.0, 2.0]])
+    common = dict(start_time=0.0, horizon_steps=200, dt=DT, max_speed=0.75, clearance=0.1)
+    plain = replan(start, goals, **common)
+    lagged = replan(start, goals, attitude_frequency=OMEGA,
+                    lag_state=filter_state(DT, np.zeros((0, 2)), OMEGA), **common)
+    assert np.abs(lagged.states[:, :2] - lagged.planned_positions).max() < 0.02
+    Ad, Bd = lagged_discretization(MODEL, DT, OMEGA)
+    z = np.zeros(8)
+    drift = 0.0
+    for k, command in enumerate(plain.inputs):
+        z = Ad @ z + Bd @ command
+        drift = max(drift, float(np.linalg.norm(z[:2] - plain.planned_positions[k + 1])))
+    assert drift > 0.05
+
+
+def test_mission_tubes_are_centred_on_the_lagged_nominal():
+    # The scheduler's two uses of the prediction agree: the online simulation's
+    # lagged states are the tube's centers (eq. 3 plus the predicted lag's
+    # offsets), to rounding, for every plan of a flight.
+    from drake_reach.mission import simulate
+
+    result = simulate("square", "safety-liveness", 0)
+    tubes = [r for r in result.records if r.tube is not None]
+    assert len(tubes) >= 5
+    for record in tubes:
+        assert record.predicted_lag is not None
+        np.testing.assert_allclose(record.tube.centers, record.plan.states, atol=1e-9)

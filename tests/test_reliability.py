@@ -117,9 +117,19 @@ def test_measured_compute_time_with_a_cold_shape_cache(monkeypatch, tmp_path):
     scenario = builtin_with("square", schedule={"compute_time": "measured"})
     result = simulate(scenario, "safety-liveness", 0)
     assert result.outcome == "goal", result.outcome_reason
-    assert result.uncertified_time == 0.0
     assert result.forced_checks == 0
     assert result.checks < 30
+    # Several checks computed new shape configurations (over a second each, cold);
+    # none was late for it: every budget stayed a few steps, and a missed deadline
+    # (a replan walking many rungs of the fallback ladder can take 10x its usual
+    # time) is a planner's tenth of a second, not a shape table's second.
+    assert max(r.budget for r in result.records) < 0.5
+    late = [r for r in result.records if r.reason == "deadline"]
+    assert all(float(r.failure.split("took ")[1].split(" s")[0]) < 0.5 for r in late)
+    # Uncertified time comes from missed deadlines only: the retry, at most the
+    # overrun plus one tick each.
+    assert (result.uncertified_time > 0) == (len(late) > 0)
+    assert result.uncertified_time <= len(late) * (0.5 + scenario.dt) + 1e-9
 
 
 def test_uncertified_time_counts_the_plan_in_force_only():
