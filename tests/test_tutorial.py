@@ -33,6 +33,24 @@ def test_tutorial_runs_and_writes_every_figure_the_markdown_shows(tmp_path):
                                capture_output=True, text=True, timeout=600, check=False)
     assert completed.returncode == 0, completed.stderr[-2000:]
     assert "periodic: 627 checks" in completed.stdout
+    # The prose quotes what the script prints: the checks flown and how long a
+    # check lasts (step 5), with the lag predicted and with it bounded.
+    prose = " ".join(TUTORIAL.read_text(encoding="utf-8").replace("\n# ", " ").split())
+    flown = re.search(r"self-triggered: (\d+) checks in ([\d.]+) s", completed.stdout)
+    assert f"need only about {flown[1]} state checks" in prose
+    assert f"about {flown[1]}, as flown" in prose
+    assert f"A {flown[2]} s mission" in prose
+    lasts = re.search(r"one check buys about ([\d.]+) s", completed.stdout)[1]
+    assert f"reaches lambda_d = 25 cm after about {lasts} s" in prose
+    bounded = re.search(r"lag bounded: about ([\d.]+) s per check.*flown: (\d+) checks",
+                        completed.stdout)
+    assert f"t_d comes after about {bounded[1]} s" in prose
+    assert f"the bounded flight made {bounded[2]}" in prose
+    assert f"did it need about {bounded[2]} while" in prose
+    readme = " ".join((ROOT / "README.md").read_text(encoding="utf-8").split())
+    assert f"the square needs about {flown[1]} checks" in readme
+    assert f"reaches lambda_d = 25 cm about {lasts} s after each check" in readme
+    assert f"t_d about {bounded[1]} s, {bounded[2]} checks" in readme
     named = _figures_named(MARKDOWN.read_text(encoding="utf-8"))
     assert len(named) >= 9
     for name in named:
