@@ -98,7 +98,8 @@ class ModeStatistics:
         position_escapes: (S,) tube samples whose position left R_p.
         input_noise_peak, input_noise_over_steps, input_noise_over_scenario_steps,
             command_peak, enlarged_input_plans, largest_input_radius,
-            largest_lag_bound: (S,) from ``realized_input_noise``.
+            largest_tube_input_radius, largest_lag_bound: (S,) from
+            ``realized_input_noise``.
         first_arrival, final_arrival, late_replans, late_replans_near_goal,
             late_replan_delay, late_replan_delay_near_goal: (S,) from
             ``replan_delays`` (times in s).
@@ -129,6 +130,7 @@ class ModeStatistics:
     command_peak: np.ndarray
     enlarged_input_plans: np.ndarray
     largest_input_radius: np.ndarray
+    largest_tube_input_radius: np.ndarray
     largest_lag_bound: np.ndarray
     first_arrival: np.ndarray
     final_arrival: np.ndarray
@@ -176,6 +178,7 @@ class ModeStatistics:
             command_peak=column("command_peak"),
             enlarged_input_plans=column("enlarged_input_plans", int),
             largest_input_radius=column("largest_input_radius"),
+            largest_tube_input_radius=column("largest_tube_input_radius"),
             largest_lag_bound=column("largest_lag_bound"),
             first_arrival=column("first_arrival_s"),
             final_arrival=column("final_arrival_s"),
@@ -365,7 +368,7 @@ def table1_shape(table: Table1) -> list[ShapeClaim]:
 
 def _scenario_values(scenario: Scenario) -> str:
     from drake_reach.cascade import CascadeGains
-    from drake_reach.mission import input_budget, jerk_limit
+    from drake_reach.mission import LAG_MARGIN, input_budget, jerk_limit
     from drake_reach.online_simulation import DEFAULT_GAINS
 
     u, s, m = scenario.uncertainty, scenario.schedule, scenario.mission
@@ -373,13 +376,23 @@ def _scenario_values(scenario: Scenario) -> str:
     input_radius = float(np.sqrt(np.linalg.eigvalsh(u.input)[-1]))
     lag_allowance, injected = input_budget(scenario)
     jerk = jerk_limit(scenario, CascadeGains().attitude_frequency)
+    if s.cascade_lag == "predicted":
+        lag_text = (f"input noise budget U = {input_radius**2:g} I (radius "
+                    f"{input_radius:.3f} m/s^2): {injected:.3f} m/s^2 injected actuator noise, "
+                    "while the PID cascade's lag behind the commands is predicted "
+                    "(attitude_lag: the tubes' centers follow it and the online simulation "
+                    "corrects it), so each tube's U covers only the injected noise plus "
+                    f"{LAG_MARGIN - 1:.0%} of the plan's lag bound (docs/vehicle.md)")
+    else:
+        lag_text = (f"input noise eta_u in a ball of {input_radius:.3f} m/s^2 (U = "
+                    f"{input_radius**2:g} I), of which {lag_allowance:.3f} m/s^2 is allowed "
+                    "for the PID cascade's lag behind the commands (certified per plan by "
+                    f"cascade.lag_error_bound) and {injected:.3f} m/s^2 is injected actuator "
+                    "noise")
     return (f"sensor noise eta_x in a ball of radius {100 * sensor:.1f} cm, cm/s "
-            f"(N_x); input noise eta_u in a ball of {input_radius:.3f} m/s^2 (U = "
-            f"{input_radius**2:g} I), of which {lag_allowance:.3f} m/s^2 is allowed for the "
-            "PID cascade's lag behind the commands (certified per plan by "
-            f"cascade.lag_error_bound) and {injected:.3f} m/s^2 is injected actuator noise; "
-            f"planner jerk limit {jerk:.3f} m/s^3 (mission.jerk_limit: keeps the lag inside "
-            f"its allowance); wind d = {list(map(float, u.wind))} m/s with gust shape "
+            f"(N_x); {lag_text}; "
+            f"planner jerk limit {jerk:.3f} m/s^3 (mission.jerk_limit: the lag allowance's "
+            f"jerk); wind d = {list(map(float, u.wind))} m/s with gust shape "
             f"{float(np.linalg.eigvalsh(u.gust)[-1]):g} I; drag k = "
             f"{list(map(float, u.drag))} 1/s; horizon T = {s.horizon:g} s with N = "
             f"{s.reach_sets} reach sets (dt = {scenario.dt:g} s); lambda_d = "
@@ -503,14 +516,21 @@ def _input_noise_sentences(row, scenario) -> str:
     text = (f"the step mean of eta_u peaked at {np.median(row.input_noise_peak):.3f} m/s^2 "
             f"(median over flights; max {row.input_noise_peak.max():.3f}) against the "
             f"scenario's bound {bound:.3f} m/s^2. ")
+    predicted = scenario.schedule.cascade_lag == "predicted"
+    if predicted:
+        text = ("with the predicted cascade lag added back (the tube's input is u - e_hat), "
+                + text)
+        text += (f"Each tube's U had radius up to {np.nanmax(row.largest_tube_input_radius):.3f} "
+                 "m/s^2. ")
     if np.any(over_scenario):
-        text += (f"Its step mean left the scenario's U in {int(over_scenario.sum())} of "
+        text += (f"{'Without the prediction (the whole lag, as the bounded reading counts it) its' if predicted else 'Its'} "
+                 f"step mean left the scenario's U in {int(over_scenario.sum())} of "
                  f"{row.flights} "
                  f"flights (at most {100 * row.input_noise_over_scenario_steps.max():.1f} % of "
                  "a flight's steps). ")
     else:
         text += "Its step mean never left the scenario's U. "
-    if np.any(enlarged):
+    if np.any(enlarged) and not predicted:
         text += (f"{int(enlarged.sum())} of {row.flights} flights had plans whose certified "
                  f"lag exceeded the allowance (up to {row.largest_lag_bound.max():.3f} m/s^2), "
                  f"and their tubes used a larger U (radius up to "
@@ -584,8 +604,12 @@ def _table1_notes(table: Table1) -> list[str]:
             f"{PAPER_TABLE1['safety-liveness'][0]}. Per second of mission that is "
             f"{ours[0]:.2f} and {ours[1]:.2f} checks/s; the paper's, if its self-triggered "
             f"missions took as long as its periodic one ({paper_time:.1f} s), "
-            f"{theirs[0]:.2f} and {theirs[1]:.2f} checks/s. Most of our extra checks come "
-            "with the longer missions.")
+            f"{theirs[0]:.2f} and {theirs[1]:.2f} checks/s. "
+            + ("Most of our extra checks come with the longer missions."
+               if ours[0] > theirs[0] or ours[1] > theirs[1] else
+               "Both rates are below the paper's: the tubes grow with the injected noise "
+               "and the prediction's margin only, because the cascade's lag is predicted "
+               "and corrected rather than bounded (analysis/results/ablation.md)."))
     if "periodic" in rows:
         row = rows["periodic"]
         notes.append(
@@ -597,7 +621,8 @@ def _table1_notes(table: Table1) -> list[str]:
         row = rows["open-loop"]
         notes.append(
             f"- No checking: the drift is the integral of the unknown wind and of eta_u "
-            f"(cascade lag plus injected noise) over the whole {row.mission_time.mean():.1f} s "
+            f"(the injected noise; the cascade's lag is corrected only by checks) over the whole "
+            f"{row.mission_time.mean():.1f} s "
             f"plan, so it scales with the noise bounds the paper does not print "
             f"(ours {100 * row.max_drift.mean():.1f} cm, the paper's "
             f"{PAPER_TABLE1['open-loop'][1]:.2f} cm). The paper's point vehicle 'collides' with "
@@ -728,14 +753,26 @@ def _input_noise_reading(rows, scenario) -> list[str]:
 
     lag_allowance, injected = input_budget(scenario)
     flown = {mode: row for mode, row in rows.items() if row.flights}
-    lines = ["## Realized input noise against the tube's bound", "",
-             "The tube assumes v' = u + eta_u + k d with eta_u in E(0, U), |eta_u| <= "
-             f"{bound:.3f} m/s^2 here: {lag_allowance:.3f} m/s^2 allowed for the PID cascade's "
-             "lag behind the commands, certified per plan by cascade.lag_error_bound "
-             f"(docs/vehicle.md), and {injected:.3f} m/s^2 of injected actuator noise. A plan "
-             "whose certified lag exceeds the allowance gets a tube with a larger U. The "
-             "realized step mean of eta_u ((v(t_k + dt) - v(t_k)) / dt - u_k - k d, from the "
-             "log) is compared with the scenario's U and with the U of the tube in force:", ""]
+    if scenario.schedule.cascade_lag == "predicted":
+        assumption = ("The tube assumes v' = u - e_hat + eta_u + k d, where e_hat is the PID "
+                      "cascade's predicted lag behind the commands (attitude_lag, "
+                      "docs/vehicle.md) and eta_u in E(0, U) covers the "
+                      f"{injected:.3f} m/s^2 of injected actuator noise plus 25% of the plan's "
+                      "lag bound (a U per plan; the scenario's U, radius "
+                      f"{bound:.3f} m/s^2, is the budget). The realized step mean of eta_u "
+                      "((v(t_k + dt) - v(t_k)) / dt - u_k - k d + mean(e_hat), from the log) "
+                      "is compared with the U of the tube in force, and without e_hat with "
+                      "the scenario's U:")
+    else:
+        assumption = ("The tube assumes v' = u + eta_u + k d with eta_u in E(0, U), |eta_u| "
+                      f"<= {bound:.3f} m/s^2 here: {lag_allowance:.3f} m/s^2 allowed for the "
+                      "PID cascade's lag behind the commands, certified per plan by "
+                      f"cascade.lag_error_bound (docs/vehicle.md), and {injected:.3f} m/s^2 of "
+                      "injected actuator noise. A plan whose certified lag exceeds the "
+                      "allowance gets a tube with a larger U. The realized step mean of eta_u "
+                      "((v(t_k + dt) - v(t_k)) / dt - u_k - k d, from the log) is compared with "
+                      "the scenario's U and with the U of the tube in force:")
+    lines = ["## Realized input noise against the tube's bound", "", assumption, ""]
     for mode, row in flown.items():
         lines.append(f"- {mode}: {_input_noise_sentences(row, scenario)}.")
     premise_failed = any(np.any(row.input_noise_over_steps > 0) for row in flown.values())

@@ -61,7 +61,8 @@ def summary(mode, seed, *, checks=10, drift=0.1, clearance=0.1, escapes=0, live=
         "worst_state_check_time": 4.0, "worst_late_state_ratio": 0.5,
         "input_noise_peak": 0.05, "input_noise_bound": 0.15, "input_noise_over_steps": 0.0,
         "input_noise_over_scenario_steps": 0.0, "command_peak": 0.5,
-        "enlarged_input_plans": 0, "largest_input_radius": 0.15, "largest_lag_bound": 0.09,
+        "enlarged_input_plans": 0, "largest_input_radius": 0.15,
+        "largest_tube_input_radius": 0.05, "largest_lag_bound": 0.09,
         "first_arrival_s": 16.5, "final_arrival_s": mission_time, "late_replans": 0,
         "late_replans_near_goal": 0, "late_replan_delay_s": 0.0,
         "late_replan_delay_near_goal_s": 0.0}
