@@ -248,14 +248,14 @@ def simulate_tracking(trajectory: PlannedTrajectory, initial_state, *, start_tim
         raise ValueError(f"model must have 4 states and 2 inputs, got {model.num_states} "
                          f"and {model.num_inputs}")
     proportional, derivative = _gain_vectors(gains)
-    if attitude_frequency is not None:
-        return _simulate_lagged_tracking(trajectory, state, start_time, steps, dt, model,
-                                         proportional, derivative, feedforward,
-                                         attitude_frequency, lag_state)
-    Ad, Bd, _ = model.discretize(dt)
-    K, axis_wise, phi, gamma = _operator(np.ascontiguousarray(Ad).tobytes(),
-                              np.ascontiguousarray(Bd).tobytes(),
-                              np.concatenate([proportional, derivative]).tobytes(), steps)
+    if attitude_frequency is None:
+        Ad, Bd, _ = model.discretize(dt)
+        K, axis_wise, phi, gamma = _operator(np.ascontiguousarray(Ad).tobytes(),
+                                             np.ascontiguousarray(Bd).tobytes(),
+                                             np.concatenate([proportional, derivative]).tobytes(),
+                                             steps)
+    else:
+        K = np.hstack([np.diag(proportional), np.diag(derivative)])
     times = start_time + dt * np.arange(steps + 1)
     positions, velocities, accelerations = trajectory.evaluate(times)
     reference = np.hstack([positions, velocities])          # r_k, (N+1, 4)
@@ -265,13 +265,17 @@ def simulate_tracking(trajectory: PlannedTrajectory, initial_state, *, start_tim
         # the step it reproduces v_tau at the next sample exactly, where a_tau(t_k)
         # would lag it by half a step of jerk.
         drive = drive + np.diff(velocities, axis=0) / dt
-    if axis_wise:
-        # Columns are the axes; rows alternate p, v per step.
-        columns = phi @ state.reshape(2, 2) + gamma @ drive
-        states = columns.reshape(steps + 1, 2, 2).reshape(steps + 1, 4)
+    if attitude_frequency is not None:
+        inputs, states = _lagged_tracking(state, drive, K, model, dt, attitude_frequency,
+                                          lag_state)
     else:
-        states = (phi @ state + gamma @ drive.ravel()).reshape(steps + 1, 4)
-    inputs = drive - states[:steps] @ K.T
+        if axis_wise:
+            # Columns are the axes; rows alternate p, v per step.
+            columns = phi @ state.reshape(2, 2) + gamma @ drive
+            states = columns.reshape(steps + 1, 2, 2).reshape(steps + 1, 4)
+        else:
+            states = (phi @ state + gamma @ drive.ravel()).reshape(steps + 1, 4)
+        inputs = drive - states[:steps] @ K.T
     for value in (times, inputs, states, positions, velocities, accelerations):
         value.setflags(write=False)
     return OpenLoopPlan(
@@ -281,21 +285,16 @@ def simulate_tracking(trajectory: PlannedTrajectory, initial_state, *, start_tim
         dt=dt, gains=(proportional, derivative), feedforward=bool(feedforward))
 
 
-def _simulate_lagged_tracking(trajectory, state, start_time, steps, dt, model,
-                              proportional, derivative, feedforward, attitude_frequency,
-                              lag_state) -> OpenLoopPlan:
-    """``simulate_tracking`` on the model with the cascade's lag filter: the same
-    PD law, on the lagged state (a loop over the steps; N is a few hundred)."""
+def _lagged_tracking(state, drive, K, model, dt, attitude_frequency, lag_state):
+    """(inputs, states) of the PD law u_k = drive_k - K x_k on the model with the
+    cascade's lag filter in front of it (``attitude_lag.lagged_discretization``),
+    from ``state`` and the filter's ``lag_state``: a loop over the steps (N is a
+    few hundred)."""
     from drake_reach.attitude_lag import lagged_discretization
 
     lag_state = as_finite_array("lag_state", lag_state, shape=(4,))
     Ad, Bd = lagged_discretization(model, dt, float(attitude_frequency))
-    K = np.hstack([np.diag(proportional), np.diag(derivative)])
-    times = start_time + dt * np.arange(steps + 1)
-    positions, velocities, accelerations = trajectory.evaluate(times)
-    drive = np.hstack([positions, velocities])[:steps] @ K.T
-    if feedforward:
-        drive = drive + np.diff(velocities, axis=0) / dt
+    steps = len(drive)
     z = np.concatenate([state, lag_state])
     states = np.empty((steps + 1, 4))
     inputs = np.empty((steps, 2))
@@ -304,13 +303,7 @@ def _simulate_lagged_tracking(trajectory, state, start_time, steps, dt, model,
         inputs[k] = drive[k] - K @ z[:4]
         z = Ad @ z + Bd @ inputs[k]
         states[k + 1] = z[:4]
-    for value in (times, inputs, states, positions, velocities, accelerations):
-        value.setflags(write=False)
-    return OpenLoopPlan(
-        times=times, inputs=inputs, states=states, planned_positions=positions,
-        planned_velocities=velocities, planned_accelerations=accelerations,
-        trajectory=trajectory, plan_acceleration_bound=trajectory.max_acceleration,
-        dt=dt, gains=(proportional, derivative), feedforward=bool(feedforward))
+    return inputs, states
 
 
 @lru_cache(maxsize=32)
