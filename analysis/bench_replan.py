@@ -33,7 +33,7 @@ import numpy as np
 
 from drake_reach import planning
 from drake_reach.online_simulation import replan, seam_acceleration, simulate_tracking
-from drake_reach.planning import plan_trajectory, remaining_goals
+from drake_reach.planning import PlanAttempt, plan_trajectory, remaining_goals
 
 # analysis/_report.py: `python analysis/<script>.py` puts analysis/ on sys.path.
 from _report import write_report
@@ -41,6 +41,7 @@ from tracking_reference import simulate_tracking_loop
 
 RUNS = 200
 STEPS = 200
+WARM = (PlanAttempt(1.0, 1.0, warm=True),)
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "bench_replan.md"
 
 SQUARE = dict(goals=np.array([[2.0, 0.0], [2.0, 2.0], [0.0, 2.0], [0.0, 0.0]]),
@@ -52,10 +53,16 @@ EXPERIMENT = dict(goals=np.array([[0.4, 1.75]]), obstacles=np.array([[0.4, 0.0, 
                                drag=(0.1, 0.1)))
 
 
+def ladder_of(previous):
+    """The warm-start rows time the continuation itself (the warm rung of the
+    fallback ladder); the default ladder would also plan afresh."""
+    return None if previous is None else WARM
+
+
 def fast_replan(state, case, start_time, previous=None, steps=STEPS, acceleration=None):
     return replan(state, case["goals_now"], case["obstacles"], start_time=start_time,
                   horizon_steps=steps, previous=previous, start_acceleration=acceleration,
-                  **case["options"])
+                  ladder=ladder_of(previous), **case["options"])
 
 
 def baseline_replan(state, case, start_time, previous=None, steps=STEPS, acceleration=None):
@@ -64,7 +71,8 @@ def baseline_replan(state, case, start_time, previous=None, steps=STEPS, acceler
     options.pop("drag")
     trajectory = plan_trajectory(state[:2], state[2:], case["goals_now"], case["obstacles"],
                                  start_time=start_time, previous=previous,
-                                 start_acceleration=acceleration, **options)
+                                 start_acceleration=acceleration, ladder=ladder_of(previous),
+                                 **options)
     return simulate_tracking_loop(trajectory, state, start_time=start_time,
                                   horizon_steps=steps, dt=dt)
 
@@ -164,7 +172,8 @@ def main():
             lambda: baseline_replan(state, case, t, previous, acceleration=acceleration),
             lambda: plan_trajectory(state[:2], state[2:], case["goals_now"],
                                     case["obstacles"], start_time=t, previous=previous,
-                                    start_acceleration=acceleration, **options),
+                                    start_acceleration=acceleration,
+                                    ladder=ladder_of(previous), **options),
         ])
         cold = cold_plan_time(state, case, t, acceleration) if previous is None else (
             float("nan"))

@@ -23,7 +23,9 @@ guarantee that the tests check on a fine grid:
    one *free knot*: a break inside the first (last) route segment, at
    ``_RAMP_FRACTION`` (``1 - _RAMP_FRACTION``) of it, whose position is left free
    (the classical construction of a cubic spline with given end velocities and
-   accelerations). For fixed knot times the spline is unique, and it is the
+   accelerations; a plan that places a new start ramp also tries it at
+   ``_LONG_RAMP_FRACTION`` of a first segment that is not the last, and keeps the
+   earlier arrival). For fixed knot times the spline is unique, and it is the
    minimum-acceleration curve in this sense: through the route points and the
    free knots' points it is the unique minimizer of ``int |p''|^2 dt`` over all
    curves with square-integrable p'' and those end velocities (Holladay's theorem:
@@ -544,12 +546,15 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
                 points, goal_index, durations, kept = continued
                 try:
                     candidates.append((_ramped(
-                        lambda ramp: _plan_route(
+                        lambda ramp, repairs: _plan_route(
                             points, goal_index, durations, ramp, velocity, acceleration,
-                            caps, start_time, goals, discs, required, shrink=False),
+                            caps, start_time, goals, discs, required, shrink=False,
+                            repairs=repairs, **_second_try(repairs)),
                         kept, acceleration, points, previous, fresh=False), rung, attempt))
-                except NoFeasibleTrajectoryError:
-                    pass    # the stretch-only timing of the old route failed
+                except NoFeasibleTrajectoryError as failure:
+                    error = failure
+                    message = ("the continued plan's stretch-only timing or clearance "
+                               "repair failed")
                 continue
             try:
                 if margin not in routes:
@@ -562,9 +567,10 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
                     raise routes[margin]
                 points, goal_index = routes[margin]
                 candidates.append((_ramped(
-                    lambda ramp: _plan_route(
+                    lambda ramp, repairs: _plan_route(
                         points, goal_index, None, ramp, velocity, acceleration, caps,
-                        start_time, goals, discs, required, shrink=True),
+                        start_time, goals, discs, required, shrink=True, repairs=repairs,
+                        **_second_try(repairs)),
                     (None, None), acceleration, points, previous, fresh=True), rung, attempt))
             except _ClearanceNotKept as failure:
                 error = failure
@@ -593,20 +599,23 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
 
 
 def _ramped(plan_route, kept, acceleration, points, previous, fresh) -> PlannedTrajectory:
-    """``plan_route(kept)``; when that places a new start ramp (a start
+    """``plan_route(kept, repairs)``; when that places a new start ramp (a start
     acceleration, no old ramp kept) in a first route segment that is not the last,
     also ``plan_route`` with the ramp at ``_LONG_RAMP_FRACTION``, and the earlier
     of the two. A fresh plan (``fresh``) always tries both (its timing is redone
     anyway); a continued one only when the first fails or arrives more than
     ``CATCH_UP_DELAY`` later than ``previous`` (on time, it keeps the timing)."""
     try:
-        planned, error = plan_route(kept), None
+        planned, error = plan_route(kept, _MAX_REPAIRS), None
     except NoFeasibleTrajectoryError as failure:
         planned, error = None, failure
     if (kept[0] is None and acceleration is not None and len(points) > 2
             and (fresh or planned is None or _late(planned, previous))):
         try:
-            longer = plan_route((_LONG_RAMP_FRACTION, kept[1]))
+            # Without clearance repairs or ramp shortening: the long ramp is a
+            # cheap second try, not a fallback (a rung's failure is its default
+            # ramp's).
+            longer = plan_route((_LONG_RAMP_FRACTION, kept[1]), 0)
         except NoFeasibleTrajectoryError:
             longer = None
         if longer is not None and (planned is None or longer.end_time < planned.end_time):
@@ -614,6 +623,14 @@ def _ramped(plan_route, kept, acceleration, points, previous, fresh) -> PlannedT
     if planned is None:
         raise error
     return planned
+
+
+def _second_try(repairs) -> dict:
+    # The long ramp's second try (no repairs) is not shortened either, and its
+    # timing gets a third of the iterations: it bounds the cost of a check.
+    if repairs:
+        return {}
+    return dict(shortening=(1.0,), iterations=_MAX_TIMING_ITERATIONS // 3)
 
 
 def _late(trajectory, previous) -> bool:
@@ -648,28 +665,31 @@ class _ClearanceNotKept(NoFeasibleTrajectoryError):
 
 
 def _plan_route(points, goal_index, durations, kept, velocity, acceleration, caps,
-                start_time, goals, discs, required, shrink):
-    """Time scaling and clearance repair of one route (steps 2-3 of the module
-    docstring); the assembled ``PlannedTrajectory``."""
+                start_time, goals, discs, required, shrink, repairs=_MAX_REPAIRS,
+                shortening=_RAMP_SHORTENING, iterations=_MAX_TIMING_ITERATIONS):
+    """Time scaling and clearance repair (at most ``repairs`` rounds, the start
+    ramp shortened by ``shortening`` when no timing works) of one route (steps 2-3
+    of the module docstring); the assembled ``PlannedTrajectory``."""
     speed_limit, first_speed_cap, acceleration_limit, first_acceleration_cap, jerk_limit = caps
     free = _free_fractions(len(points) - 1, acceleration is not None, kept)
-    for repair in range(_MAX_REPAIRS + 1):
+    for repair in range(repairs + 1):
         count = len(points) - 1
         speed_caps = np.full(count, speed_limit)
         speed_caps[0] = first_speed_cap
         acceleration_caps = np.full(count, acceleration_limit)
         acceleration_caps[0] = first_acceleration_cap
-        for ramp in _RAMP_SHORTENING if free[0] is not None else (1.0,):
+        for ramp in shortening if free[0] is not None else (1.0,):
             # A start acceleration against the way to go adds speed over the whole
             # ramp, however the segment is timed: shorten the ramp when that fails.
             attempt = (None if free[0] is None else ramp * free[0], free[1])
             try:
                 timed = _time_scaled_spline(points, velocity, acceleration, attempt,
                                             speed_caps, acceleration_caps, jerk_limit,
-                                            durations, shrink=shrink)
+                                            durations, shrink=shrink,
+                                            iterations=iterations)
                 break
             except NoFeasibleTrajectoryError:
-                if ramp == _RAMP_SHORTENING[-1] or free[0] is None:
+                if ramp == shortening[-1] or free[0] is None:
                     raise
         (durations, spline), free = timed, attempt
         certified = _certified_distance(spline, discs, required)
@@ -678,7 +698,7 @@ def _plan_route(points, goal_index, durations, kept, velocity, acceleration, cap
         if not np.any(violating):
             return _assemble(spline, certified, start_time, goals, goal_index,
                              speed_limit, discs, required)
-        if repair == _MAX_REPAIRS or len(points) + np.count_nonzero(violating) > _MAX_KNOTS:
+        if repair == repairs or len(points) + np.count_nonzero(violating) > _MAX_KNOTS:
             break
         points, goal_index, durations, free = _split_legs(points, goal_index, durations,
                                                           free, violating)
@@ -1137,7 +1157,8 @@ def _make_spline(points, durations, free, start_velocity, start_acceleration):
 
 
 def _time_scaled_spline(points, start_velocity, start_acceleration, free, speed_cap,
-                        acceleration_cap, jerk_cap, durations=None, shrink=True):
+                        acceleration_cap, jerk_cap, durations=None, shrink=True,
+                        iterations=_MAX_TIMING_ITERATIONS):
     """Stretches (and, with ``shrink``, shrinks) each route segment until its
     certified speed is <= speed_cap, its acceleration <= acceleration_cap and its
     jerk <= jerk_cap, and, when shrinking, one of them is near its limit (>= _LOW of
@@ -1148,7 +1169,7 @@ def _time_scaled_spline(points, start_velocity, start_acceleration, free, speed_
         lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
         durations = np.maximum(lengths / (0.8 * speed_cap), _MIN_DURATION)
     best = None
-    for iteration in range(_MAX_TIMING_ITERATIONS):
+    for iteration in range(iterations):
         spline = _make_spline(points, durations, free, start_velocity, start_acceleration)
         ratio = np.maximum.reduce([
             spline.per_route_segment(spline.speed_bounds) / speed_cap,
@@ -1158,7 +1179,7 @@ def _time_scaled_spline(points, start_velocity, start_acceleration, free, speed_
         feasible = not np.any(over)
         if feasible:
             best = spline
-        adjust = over | ((ratio < _LOW) & shrink & (iteration < _MAX_TIMING_ITERATIONS // 2))
+        adjust = over | ((ratio < _LOW) & shrink & (iteration < iterations // 2))
         if feasible and not np.any(adjust):
             break
         # Shrinking aims into [_LOW, 1]; stretch-only (a continued plan) stretches
