@@ -40,6 +40,12 @@ import time
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "bench_batch.md"
 
 
+def tree_cpu() -> float:
+    """User + system CPU seconds of this process and of its finished children."""
+    times = os.times()
+    return times.user + times.system + times.children_user + times.children_system
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--flights", type=int, default=240,
@@ -67,6 +73,10 @@ def main(argv=None) -> int:
                  "Dask LocalCluster, 1 worker": dict(executor="dask", workers=1)}
     rates = {label: [] for label in executors}
     cpu_per_flight = []  # CPU seconds of the in-process flights: independent of the load
+    # CPU seconds of this process and every worker process it started (counted when
+    # they exit, at the end of each fly call): the work an executor did, whatever
+    # share of the cores the other users left it.
+    tree_cpu_per_flight = {label: [] for label in executors}
     rows, records = [], {label: [] for label in executors}
     for round_index in range(arguments.rounds):
         subset = jobs[round_index * chunk:(round_index + 1) * chunk]
@@ -78,17 +88,21 @@ def main(argv=None) -> int:
         for label, flights in plan:
             load_before = os.getloadavg()[0]
             cpu_started = time.process_time()
+            tree_started = tree_cpu()
             started = time.perf_counter()
             flown = experiments.fly(flights, progress=experiments.ProgressBar(
                 len(flights), f"round {round_index + 1}, {label}"), **executors[label])
             wall = time.perf_counter() - started
+            tree = tree_cpu() - tree_started
+            tree_cpu_per_flight[label].append(tree / len(flights))
             if executors[label]["executor"] == "inprocess":
                 cpu_per_flight.append((time.process_time() - cpu_started) / len(flights))
             load_after = os.getloadavg()[0]
             rates[label].append(len(flights) / wall)
             records[label] += flown
             rows.append((round_index + 1, label, len(flights), wall, len(flights) / wall,
-                         load_before, load_after, sum(1 for r in flown if "error" in r)))
+                         load_before, load_after, sum(1 for r in flown if "error" in r),
+                         tree))
             print(f"round {round_index + 1}, {label}: {len(flights)} flights in {wall:.1f} s "
                   f"({len(flights) / wall:.2f}/s), load {load_before:.2f} -> "
                   f"{load_after:.2f}", file=sys.stderr)
@@ -111,7 +125,8 @@ def main(argv=None) -> int:
         f"--rounds {arguments.rounds} --single {arguments.single}`. Machine: "
         f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
         "**shared with three other engineers during the run**: the load average (1 min) "
-        "is given before and after each measurement, 2.0 meaning both cores busy.", "",
+        "is given before and after each measurement, 2.0 meaning both cores busy "
+        "(above 2, this benchmark got less than the two cores).", "",
         "Job: `monte_carlo_jobs(\"square\", \"safety-liveness\", N, first_seed=1000)`: "
         "random mean wind in the declared bound, gusts filling the rest, fresh noise "
         "per flight. Wall times include starting the pool or cluster; the SDP disk "
@@ -120,12 +135,13 @@ def main(argv=None) -> int:
         "then its first flights on one worker in this process and on a 1-worker "
         "LocalCluster.", "",
         "| round | executor | flights | wall (s) | flights/s | load before -> after "
-        "| failed |",
-        "|---:|---|---:|---:|---:|---|---:|",
+        "| failed | CPU s, all processes | CPU s per flight |",
+        "|---:|---|---:|---:|---:|---|---:|---:|---:|",
     ]
-    for round_number, label, count, wall, rate, before, after, failed in rows:
+    for round_number, label, count, wall, rate, before, after, failed, tree in rows:
         lines.append(f"| {round_number} | {label} | {count} | {wall:.1f} | {rate:.2f} "
-                     f"| {before:.2f} -> {after:.2f} | {failed} |")
+                     f"| {before:.2f} -> {after:.2f} | {failed} | {tree:.1f} "
+                     f"| {tree / count:.3f} |")
     lines += ["", "| executor | median flights/s over the rounds |", "|---|---:|"]
     for label in executors:
         lines.append(f"| {label} | {statistics.median(rates[label]):.2f} |")
@@ -142,6 +158,12 @@ def main(argv=None) -> int:
         f"wall, median of the per-round ratios = **{dask_over_local:.3f}** "
         f"({'met' if dask_over_local <= 1.15 else 'not met'}); per round "
         + ", ".join(f"{value:.3f}" for value in ratios(local, dask)) + ".",
+        f"- CPU-seconds per flight of all processes (this one, the pool's or the "
+        f"cluster's; start-up included; median over the rounds): local pool "
+        f"{statistics.median(tree_cpu_per_flight[local]):.3f}, Dask "
+        f"{statistics.median(tree_cpu_per_flight[dask]):.3f} (Dask / local "
+        f"{statistics.median(tree_cpu_per_flight[dask]) / statistics.median(tree_cpu_per_flight[local]):.3f}): "
+        "the executors' own overhead, which the load does not change much.",
         f"- Throughput, 2 workers / 1 worker (median of the per-round ratios): local pool "
         f"/ in-process {statistics.median(ratios(local, one_local)):.2f}x; Dask 2 / Dask 1 "
         f"{statistics.median(ratios(dask, one_dask)):.2f}x (ideal 2.00x on 2 idle cores).",
