@@ -588,9 +588,11 @@ def _table1_notes(table: Table1) -> list[str]:
                      f"plan must pass within lambda_g = {scenario.mission.goal_tolerance:g} m, "
                      "it turns slowly or "
                      "overshoots and comes back, and the arrival moves later (docs/planning.md, "
-                     "'Known cost'). The scheduler flies the earlier-arriving of the "
-                     "warm-started and the fresh replan, which bounds this but does not remove "
-                     "it. Measured: " + "; ".join(f"{mode}: {_replan_reading(rows[mode])}"
+                     "'Known cost'). The scheduler walks the planner's fallback ladder "
+                     "(planning.FALLBACK_LADDER: the continued and the fresh plan, and a "
+                     "catch-up plan at twice the jerk limit when those arrive late) and flies "
+                     "the earliest arrival, which bounds this but does not remove it. "
+                     "Measured: " + "; ".join(f"{mode}: {_replan_reading(rows[mode])}"
                                                 for mode in checked)
                      + ".")
         notes.append(text)
@@ -801,8 +803,10 @@ def _input_noise_reading(rows, scenario) -> list[str]:
               f"final goal), which it must pass within lambda_g = "
               f"{scenario.mission.goal_tolerance:g} m, it turns slowly or "
               "overshoots and comes back, and its arrival at the final goal moves later "
-              "(docs/planning.md, 'Known cost'). The scheduler flies the earlier-arriving of "
-              "the warm-started and the fresh replan.", ""]
+              "(docs/planning.md, 'Known cost'). The scheduler walks the planner's fallback "
+              "ladder (planning.FALLBACK_LADDER: the continued and the fresh plan, and a "
+              "catch-up plan at twice the jerk limit when those arrive late) and flies the "
+              "earliest arrival.", ""]
     for mode, row in flown.items():
         first = row.first_arrival[np.isfinite(row.first_arrival)]
         lines.append(
