@@ -213,9 +213,10 @@ def markdown(rows, seeds, replans, load=None) -> str:
               "processes load them instead).", "",
               "## One replan at the mission's settings", "",
               f"The mission plans with jerk limit {replans['jerk_limit']:.3f} m/s^3 "
-              "(`mission.jerk_limit`: the cascade's lag must fit its share of eta_u), and "
-              "at every check it plans twice, continuing the plan in force and afresh, "
-              "and flies the earlier arrival. Median of 60 calls of `replan` "
+              "(`mission.jerk_limit`: the cascade's lag allowance's jerk), and at every "
+              "check it walks the fallback ladder (planning.FALLBACK_LADDER: continuing "
+              "the plan in force and afresh, and at twice the limit when those arrive "
+              "late) and flies the earliest arrival. Median of 60 calls of `replan` "
               "(trajectory + 200-step inputs) on `square`, with the planner's default "
               "jerk limit beside it:", "",
               "| case | mission jerk limit (ms) | default jerk limit (ms) |",
