@@ -104,6 +104,11 @@ def _step_kernel(count: int, dt: float, frequency: float) -> np.ndarray:
     return np.diff(antiderivative) / dt
 
 
+def _full_history(dt: float) -> int:
+    """Commands in a full second of history (a shorter one starts at a hover)."""
+    return int(np.ceil(1.0 / dt - 1e-9))
+
+
 def filter_state(dt: float, history, attitude_frequency: float, num_inputs: int = 2):
     """(2m,) the lag filter's state [y; y'] after ``history`` (y: the delivered
     acceleration), as ``predict_lag`` starts it: at rest after a hover, or at steady
@@ -115,7 +120,7 @@ def filter_state(dt: float, history, attitude_frequency: float, num_inputs: int 
     n, m = model.num_states, num_inputs
     Ad, Bd = _discretization(model, dt, attitude_frequency)
     z = np.zeros(n + 2 * m)
-    if len(history) >= int(np.ceil(1.0 / dt - 1e-9)):
+    if len(history) >= _full_history(dt):
         z[n:n + m] = history[0]
     for command in history:
         z = Ad @ z + Bd @ command
@@ -155,16 +160,9 @@ def predict_lag(model: LinearModel, dt: float, history, inputs,
     n, m = model.num_states, model.num_inputs
     Ad, Bd = _discretization(model, dt, attitude_frequency)
     commands = np.vstack([history, inputs])
-    # The filter state (y, y') at the plan's start. A full second of history starts
-    # at steady state at its first command (older steps have decayed); a shorter
-    # one is everything since the hover (at rest, commanding zero).
-    start_at_rest = len(history) < int(np.ceil(1.0 / dt - 1e-9))
-    z = np.zeros(n + 2 * m)
-    if not start_at_rest:
-        z[n:n + m] = history[0]
-    for command in history:
-        z = Ad @ z + Bd @ command
-    z[:n] = 0.0
+    # The filter state (y, y') at the plan's start, and the offsets from zero.
+    z = np.concatenate([np.zeros(n), filter_state(dt, history, attitude_frequency, m)])
+    start_at_rest = len(history) < _full_history(dt)
     offsets = np.empty((len(inputs) + 1, n))
     offsets[0] = 0.0
     # The recursion is linear: one pass over the plan (N is at most a few hundred).
