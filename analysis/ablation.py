@@ -49,6 +49,14 @@ SCENARIOS = ("square", "experiment")
 MODES = ("safety", "safety-liveness")
 BASE = "predicted lag"
 
+#: Table I on `square` (seeds 0-19) where this work started, as recorded in
+#: analysis/results/table1.md at commit 9047b50 (`git show 9047b50:analysis/results/
+#: table1.md`): mode -> (checks mean, checks std, mission time s, mean max drift cm).
+#: The lag bounded as noise, the planner's earlier fallbacks. Quoted, not flown here.
+RECORDED_BEFORE = {"safety": (11.7, 1.8, 25.23, 22.59),
+                   "safety-liveness": (14.4, 0.9, 20.07, 7.96)}
+RECORDED_COMMIT = "9047b50"
+
 
 def configurations(scenario_name: str) -> dict:
     """Row label -> (scenario overrides, scheduler-settings overrides)."""
@@ -96,6 +104,7 @@ def summarize(records) -> dict:
         "checks": column("checks"),
         "mission_time": column("mission_time_s"),
         "max_drift": column("max_drift_m"),
+        "mean_drift": float(column("max_drift_m").mean()),
         "escapes": int(column("tube_escapes").sum()),
         "samples": int(column("tube_samples_checked").sum()),
         "liveness": int(column("liveness_violations").sum()),
@@ -245,6 +254,18 @@ def markdown(rows: dict, seeds: int, tight, command: str) -> list[str]:
                     f"| {row['collisions']} | {row['uncertified']:g} "
                     f"| {row['goals']} / {row['flights']} |")
             lines.append("")
+    lines += ["## Before and after, `square`", "",
+              f"Table I where this work started (recorded at commit {RECORDED_COMMIT}, "
+              "quoted) beside this run's default row:", "",
+              "| mode | checks before | checks now | mission time s before | now "
+              "| mean max drift cm before | now |", "|---|---:|---:|---:|---:|---:|---:|"]
+    for mode in MODES:
+        checks, spread, time, drift = RECORDED_BEFORE[mode]
+        row = rows[("square", mode)][BASE]
+        lines.append(f"| {mode} | {checks:.1f} ± {spread:.1f} | {_mean(row['checks'])} "
+                     f"| {time:.2f} | {row['mission_time'].mean():.2f} | {drift:.2f} "
+                     f"| {100 * row['mean_drift']:.2f} |")
+    lines.append("")
     lines += ["## How tight each bound is on its own (square, seed 0's first tube)", "",
               "| bound | measured | reading |", "|---|---|---|"]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in tight]

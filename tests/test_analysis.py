@@ -431,3 +431,30 @@ def test_reliability_script_writes_both_tables(tmp_path):
             assert f"| {label} | {monitor} |" in text
     # A 0.1 s overrun with t_r = 0 misses every deadline: the mission is aborted.
     assert re.search(r"^\| compute overrun 0\.1 s \| respond \|.*\| 1 aborted \|", text, re.M)
+
+
+def test_ablation_script_writes_every_row_with_its_counters(tmp_path):
+    script = load_script("ablation")
+    out = tmp_path / "ablation.md"
+    assert script.main(["--seeds", "1", "--workers", "2", "--out", str(out)]) == 0
+    text = out.read_text()
+    for scenario in script.SCENARIOS:
+        for mode in script.MODES:
+            assert f"## {scenario}, {mode}" in text
+    for label in script.configurations("square"):
+        # Every row: the sound ones keep Lemma 1 (0 escapes, 0 collisions, 0
+        # uncertified seconds, the goal); the oracle rows are flown the same way.
+        rows = re.findall(rf"^\| {re.escape(label)} \|(.*)$", text, re.M)
+        assert len(rows) == 4, label
+        for row in rows:
+            cells = [c.strip() for c in row.split("|")]
+            escapes, collisions, uncertified, goals = cells[4], cells[6], cells[7], cells[8]
+            assert escapes.startswith("0 / ") and collisions == "0" and uncertified == "0"
+            assert goals == "1 / 1"
+    # The predicted lag needs fewer checks than the bounded one on square.
+    def checks(label, mode):
+        section = text.split(f"## square, {mode}")[1]
+        return float(re.search(rf"^\| {re.escape(label)} \| ([0-9.]+)", section, re.M).group(1))
+    assert checks("predicted lag", "safety-liveness") < checks("bounded lag", "safety-liveness")
+    assert "## Before and after, `square`" in text
+    assert "1.000000x" in text          # the exact-support ratio of the tightness table
