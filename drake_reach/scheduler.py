@@ -122,6 +122,12 @@ REASON_NAMES = {REASON_NONE: "none", REASON_COLLISION: "collision",
 REASON_CODES = {name: code for code, name in REASON_NAMES.items()}
 
 
+def _input_ball(radius: float) -> np.ndarray:
+    """The shape of the 2-D ball whose radius is ``radius`` rounded up to
+    ``INPUT_RADIUS_STEP`` (never below it: a tube's U must cover eta_u)."""
+    return (math.ceil(radius / INPUT_RADIUS_STEP) * INPUT_RADIUS_STEP)**2 * np.eye(2)
+
+
 @dataclass(frozen=True)
 class SchedulerSettings:
     """Everything Algorithm 1 needs to know, in SI units.
@@ -1005,20 +1011,18 @@ class SelfTriggeredScheduler(LeafSystem):
         s = self._settings
         if s.attitude_frequency is None:
             return None, s.input_shape, None
-        if s.lag_model == "predicted":
+        if self._predicts_lag:
             predicted = predict_lag(s.model, s.dt, history, inputs, s.attitude_frequency)
             linear = float(predicted.step_bounds.max())
             residual = (s.lag_margin - 1.0) * linear + RESIDUAL_FLOOR
-            radius = (math.ceil((residual + s.injected_noise_radius) / INPUT_RADIUS_STEP
-                                - 1e-9) * INPUT_RADIUS_STEP)
-            return s.lag_margin * linear, radius**2 * np.eye(2), predicted
+            return (s.lag_margin * linear,
+                    _input_ball(residual + s.injected_noise_radius), predicted)
         commands = np.vstack([history, inputs])
         lag = s.lag_margin * float(lag_error_bound(commands, s.dt, s.attitude_frequency)
                                    [len(history):].max())
         if lag <= s.lag_allowance:
             return lag, s.input_shape, None
-        radius = math.ceil((lag + s.injected_noise_radius) / INPUT_RADIUS_STEP) * INPUT_RADIUS_STEP
-        return lag, radius**2 * np.eye(2), None
+        return lag, _input_ball(lag + s.injected_noise_radius), None
 
     @staticmethod
     def _unpredicted_shape(record: CheckRecord) -> np.ndarray:
