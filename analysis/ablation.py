@@ -104,7 +104,6 @@ def summarize(records) -> dict:
         "checks": column("checks"),
         "mission_time": column("mission_time_s"),
         "max_drift": column("max_drift_m"),
-        "mean_drift": float(column("max_drift_m").mean()),
         "escapes": int(column("tube_escapes").sum()),
         "samples": int(column("tube_samples_checked").sum()),
         "liveness": int(column("liveness_violations").sum()),
@@ -264,7 +263,7 @@ def markdown(rows: dict, seeds: int, tight, command: str) -> list[str]:
         row = rows[("square", mode)][BASE]
         lines.append(f"| {mode} | {checks:.1f} ± {spread:.1f} | {_mean(row['checks'])} "
                      f"| {time:.2f} | {row['mission_time'].mean():.2f} | {drift:.2f} "
-                     f"| {100 * row['mean_drift']:.2f} |")
+                     f"| {100 * row['max_drift'].mean():.2f} |")
     lines.append("")
     lines += ["## How tight each bound is on its own (square, seed 0's first tube)", "",
               "| bound | measured | reading |", "|---|---|---|"]

@@ -162,17 +162,19 @@ def realized_input_noise(result) -> dict:
     records = [r for r in getattr(result, "records", ()) if r.plan is not None]
     shapes = [scenario_shape if r.input_shape is None else np.asarray(r.input_shape)
               for r in records]
+    # lambda_max of each tube's U (plans without one fly the scenario's).
+    tube_largest = [float(np.linalg.eigvalsh(np.asarray(r.input_shape))[-1])
+                    for r in records if r.input_shape is not None]
+    scenario_largest = float(np.linalg.eigvalsh(scenario_shape)[-1])
     lags = [r.lag_bound for r in records if r.lag_bound is not None]
     plan_diagnostics = {
-        "enlarged_input_plans": int(sum(
-            np.linalg.eigvalsh(shape)[-1] > np.linalg.eigvalsh(scenario_shape)[-1] * (1 + 1e-12)
-            for shape in shapes)),
+        "enlarged_input_plans": int(sum(value > scenario_largest * (1 + 1e-12)
+                                        for value in tube_largest)),
         "largest_input_radius": float(max(
-            [scenario_radius] + [np.sqrt(np.linalg.eigvalsh(shape)[-1]) for shape in shapes])),
+            [scenario_radius] + [np.sqrt(value) for value in tube_largest])),
         "largest_lag_bound": float(max(lags, default=0.0)),
         "largest_tube_input_radius": float(max(
-            [np.sqrt(np.linalg.eigvalsh(np.asarray(r.input_shape))[-1])
-             for r in records if r.input_shape is not None], default=math.nan)),
+            (np.sqrt(value) for value in tube_largest), default=math.nan)),
     }
     grid = np.arange(0.0, times[-1] - dt + 1e-9, dt)
     if len(grid) == 0:

@@ -715,7 +715,10 @@ class SelfTriggeredScheduler(LeafSystem):
         forced = False
         failure = None
         certified_until = None
-        lag, input_shape, predicted = self._lag_certificate(history, plan.inputs)
+        # A whole-mission plan (open loop, the closed-loop baseline) has no tube and
+        # its online simulation does not fly the lag: it keeps the bounded reading.
+        lag, input_shape, predicted = self._lag_certificate(history, plan.inputs,
+                                                            predict=not whole_mission)
         input_shape = inflation * np.asarray(input_shape, dtype=float)
         if whole_mission:
             next_time = math.inf
@@ -768,7 +771,7 @@ class SelfTriggeredScheduler(LeafSystem):
         new_record = record(plan=plan, tube=tube, decision=decision,
                             next_time=self._snap(next_time), forced=forced,
                             compute_time=elapsed, lag_bound=lag, input_shape=input_shape,
-                            predicted_lag=None if whole_mission else predicted,
+                            predicted_lag=predicted,
                             certified_until=certified_until, failure=failure)
         failures = old.failures + 1 if failure else 0
         if failures >= MAX_FAILED_CHECKS:
@@ -994,7 +997,8 @@ class SelfTriggeredScheduler(LeafSystem):
             last + k * s.dt) for k in range(steps)]).reshape(-1, 2)
         return np.vstack([old.history, played])[-count:]
 
-    def _lag_certificate(self, history: np.ndarray, inputs: np.ndarray):
+    def _lag_certificate(self, history: np.ndarray, inputs: np.ndarray,
+                         predict: bool = True):
         """(certified lag, U for the tube, predicted lag or None) for a plan flown
         after ``history``.
 
@@ -1007,11 +1011,13 @@ class SelfTriggeredScheduler(LeafSystem):
         noise, ``(lag_margin - 1)`` times the linear bound and
         ``attitude_lag.RESIDUAL_FLOOR``. Radii are rounded up to
         ``INPUT_RADIUS_STEP`` so the tubes share a few cached configurations.
+        ``predict=False`` gives the "bounded" answer whatever the lag model (for
+        plans whose online simulation did not fly the lag).
         """
         s = self._settings
         if s.attitude_frequency is None:
             return None, s.input_shape, None
-        if self._predicts_lag:
+        if self._predicts_lag and predict:
             predicted = predict_lag(s.model, s.dt, history, inputs, s.attitude_frequency)
             linear = float(predicted.step_bounds.max())
             residual = (s.lag_margin - 1.0) * linear + RESIDUAL_FLOOR
