@@ -10,7 +10,11 @@ flights. The baseline in the same run is plant + cascade alone flying the same
 duration of commands (``cascade.fly_commands``): what the vehicle costs without
 the scheduler, the player's plans and the checks.
 
-    python analysis/bench_mission.py [--seeds 5]
+    python analysis/bench_mission.py [--seeds 5] [--repeats 7]
+
+It then takes the wall time apart (``decomposition``): the mission Diagram built up
+from plant + cascade one kind of block at a time, flying one flight's commands,
+next to that flight with and without its checks' compute.
 
 Writes analysis/results/bench_mission.md.
 """
@@ -90,10 +94,15 @@ def measure(seeds: int) -> list[dict]:
         commands = np.array([first.player_commands[np.searchsorted(
             first.player_times, t, side="right") - 1] for t in
             np.arange(0.0, first.mission_time - square.dt, square.dt)])
-        started = time.perf_counter()
-        baseline = fly_commands(commands, square.dt, drag=square.uncertainty.drag,
-                                log_period=None)
-        baseline_wall = time.perf_counter() - started
+        # The median of five runs: one run of 0.1-0.2 s is at the mercy of the
+        # machine's load (single runs of the same Diagram varied by 1.5x).
+        baseline_walls = []
+        for _ in range(5):
+            started = time.perf_counter()
+            fly_commands(commands, square.dt, drag=square.uncertainty.drag,
+                         log_period=None)
+            baseline_walls.append(time.perf_counter() - started)
+        baseline_wall = statistics.median(baseline_walls)
         rows.append({
             "mode": mode,
             "first_rtf": first.real_time_factor,
@@ -119,6 +128,191 @@ def measure(seeds: int) -> list[dict]:
             "baseline_time": len(commands) * square.dt,
         })
     return rows
+
+
+#: The steps of ``decomposition``: the mission Diagram built up from plant + cascade
+#: one kind of block at a time (each row adds to the one before it).
+LADDER = (
+    ("plant + cascade, C++ ZOH commands", "the baseline's Diagram (build_cascade_diagram: "
+     "no wind, two logs at dt)"),
+    ("+ wind and actuator-noise sources", "the mission's two BoundedRandomSource "
+     "LeafSystems (Python ticks at dt) and the Adder"),
+    ("+ the player instead of the C++ ZOH", "OpenLoopInputPlayer (a Python tick at dt) "
+     "playing the same commands as one InputSegment"),
+    ("+ the check trigger and the sensor", "a LeafSystem with the scheduler's witness "
+     "(evaluated at both ends of every step) that never fires, and EllipsoidalSensor"),
+    ("+ the five loggers", "the mission's per-step VectorLogSinks: the mission Diagram "
+     "with checks that cost nothing"),
+)
+
+
+class _IdleTrigger:
+    """Made on first use: a LeafSystem whose witness is the scheduler's
+    (``t_m - WITNESS_LEAD - t`` read from abstract state), with t_m never reached."""
+
+    system = None
+
+    @classmethod
+    def make(cls):
+        if cls.system is None:
+            import math
+
+            from pydrake.common.value import AbstractValue
+            from pydrake.systems.framework import (LeafSystem, UnrestrictedUpdateEvent,
+                                                   WitnessFunctionDirection)
+
+            from drake_reach.scheduler import WITNESS_LEAD
+
+            class IdleTrigger(LeafSystem):
+                def __init__(self):
+                    super().__init__()
+                    self._next = self.DeclareAbstractState(AbstractValue.Make(math.inf))
+                    self._witness = self.MakeWitnessFunction(
+                        "next check", WitnessFunctionDirection.kPositiveThenNonPositive,
+                        self._time_to_check, UnrestrictedUpdateEvent(self._on_check))
+
+                def DoGetWitnessFunctions(self, context):
+                    return [self._witness]
+
+                def _time_to_check(self, context):
+                    next_time = context.get_abstract_state(self._next).get_value()
+                    return ((next_time if math.isfinite(next_time) else 1e9)
+                            - WITNESS_LEAD - context.get_time())
+
+                def _on_check(self, context, event, state):
+                    raise AssertionError("the idle trigger never fires")
+
+            cls.system = IdleTrigger
+        return cls.system()
+
+
+def ladder_simulator(scenario, commands, seed: int, level: int, cpp_sources: bool = False):
+    """``(simulator, plant)``: a Simulator of ``LADDER[level]``'s Diagram flying
+    ``commands`` (N, 2) with the mission's sources for ``seed``, configured like
+    the mission's. ``cpp_sources``: the sources' held values computed beforehand
+    (``BoundedRandomSource.values``) and played by C++ TrajectorySource +
+    ZeroOrderHold pairs instead, the same signal without the Python ticks."""
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import (Adder, ConstantValueSource,
+                                            ConstantVectorSource, LogVectorOutput,
+                                            TrajectorySource, ZeroOrderHold)
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from drake_reach.cascade import PidCascade
+    from drake_reach.mission import (INTEGRATION_ACCURACY, _mission_seeds,
+                                     disturbance_sources)
+    from drake_reach.player import InputSegment, OpenLoopInputPlayer
+    from drake_reach.quadrotor import QuadrotorParameters, QuadrotorPlant
+    from drake_reach.sensor import EllipsoidalSensor
+
+    dt = scenario.dt
+    builder = DiagramBuilder()
+
+    def held_samples(values):
+        """values[k] held on [k dt, (k+1) dt) by C++ systems (build_cascade_diagram's
+        pair: the source's breaks half a step before the samples)."""
+        breaks = np.concatenate([[0.0], (np.arange(1, len(values)) - 0.5) * dt,
+                                 [len(values) * dt]])
+        source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+            breaks, np.vstack([values, values[-1:]]).T)))
+        hold = builder.AddSystem(ZeroOrderHold(dt, values.shape[1]))
+        builder.Connect(source.get_output_port(), hold.get_input_port())
+        return hold
+
+    plant = builder.AddSystem(QuadrotorPlant(QuadrotorParameters.hummingbird(),
+                                             drag=scenario.uncertainty.drag))
+    cascade = PidCascade.AddToBuilder(builder=builder, plant=plant,
+                                      altitude=scenario.mission.altitude)
+    if level >= 2:
+        player = builder.AddSystem(OpenLoopInputPlayer(dt=dt))
+        plan = builder.AddSystem(ConstantValueSource(AbstractValue.Make(
+            (InputSegment(0.0, dt, commands),))))
+        builder.Connect(plan.get_output_port(), player.GetInputPort("plan"))
+        held = player.GetOutputPort("acceleration")
+    else:
+        held = held_samples(np.vstack([commands, np.zeros((1, 2))])).get_output_port()
+    if level >= 1:
+        wind, noise = disturbance_sources(scenario, _mission_seeds(seed), dt)
+        if cpp_sources:
+            # The same held values, computed before the flight and played by C++.
+            count = len(commands) + 1
+            wind, noise = held_samples(wind.values(count)), held_samples(noise.values(count))
+        else:
+            builder.AddSystem(wind)
+            builder.AddSystem(noise)
+        command = builder.AddSystem(Adder(2, 2))
+        builder.Connect(held, command.get_input_port(0))
+        builder.Connect(noise.get_output_port(), command.get_input_port(1))
+        held = command.get_output_port()
+    else:
+        wind = builder.AddSystem(ConstantVectorSource(np.zeros(2)))
+    builder.Connect(wind.get_output_port(0), plant.GetInputPort("wind"))
+    builder.Connect(held, cascade.GetInputPort("acceleration_command"))
+    # The baseline's two step logs (build_cascade_diagram's), in every row, so that
+    # the first row is the baseline's Diagram.
+    for port in (plant.GetOutputPort("state"), cascade.GetOutputPort("rotor_speeds_squared")):
+        LogVectorOutput(port, builder, dt)
+    if level >= 3:
+        builder.AddSystem(_IdleTrigger.make())
+        sensor = builder.AddSystem(EllipsoidalSensor(scenario.uncertainty.sensor, seed=1))
+        builder.Connect(plant.GetOutputPort("state"), sensor.GetInputPort("state"))
+    if level >= 4:
+        for port in (plant.GetOutputPort("state"),
+                     player.GetOutputPort("acceleration"), held,
+                     cascade.GetOutputPort("rotor_saturation"), wind.get_output_port(0)):
+            LogVectorOutput(port, builder)
+    simulator = Simulator(builder.Build())
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3",
+                                         accuracy=INTEGRATION_ACCURACY,
+                                         max_step_size=dt), simulator)
+    context = simulator.get_mutable_context()
+    context.SetAccuracy(INTEGRATION_ACCURACY)
+    hover = np.zeros(12)
+    hover[:2] = scenario.mission.start
+    hover[2] = scenario.mission.altitude
+    plant.SetState(plant.GetMyContextFromRoot(context), hover)
+    return simulator, plant
+
+
+def decomposition(seed: int = 1, repeats: int = 7) -> dict:
+    """Where the mission's wall time goes: the safety-liveness flight of ``seed``
+    and the ``LADDER`` Diagrams flying its commands with its seeds, for its
+    mission time, interleaved ``repeats`` times (medians: the machine is shared).
+    Each wall is ``Initialize`` + ``AdvanceTo``, as the mission's."""
+    square = load_scenario("square")
+    flight = simulate(square, "safety-liveness", seed)
+    commands = np.array([flight.player_commands[np.searchsorted(
+        flight.player_times, t, side="right") - 1] for t in
+        np.arange(0.0, flight.mission_time - 0.5 * square.dt, square.dt)])
+    duration = len(commands) * square.dt
+    last = len(LADDER) - 1
+    # The keys: the ladder's levels, and "cpp" for the last one with C++ sources.
+    walls = {level: [] for level in (*range(len(LADDER)), "cpp")}
+    work = {}
+    missions = []
+    for _ in range(repeats):
+        for level in walls:
+            simulator, _ = ladder_simulator(square, commands, seed,
+                                            last if level == "cpp" else level,
+                                            cpp_sources=level == "cpp")
+            started = time.perf_counter()
+            simulator.Initialize()
+            simulator.AdvanceTo(duration)
+            walls[level].append(time.perf_counter() - started)
+            integrator = simulator.get_integrator()
+            work[level] = (integrator.get_num_steps_taken(),
+                           integrator.get_num_derivative_evaluations())
+        result = simulate(square, "safety-liveness", seed)
+        missions.append((result.wall_time * duration / result.mission_time,
+                         result.compute_time * duration / result.mission_time))
+    return {"seed": seed, "repeats": repeats, "duration": duration,
+            "walls": {level: statistics.median(w) for level, w in walls.items()},
+            "work": work,
+            "mission": statistics.median(m[0] for m in missions),
+            "mission_checks": statistics.median(m[1] for m in missions),
+            "checks": flight.checks}
 
 
 def replan_at_mission_settings(runs: int = 60) -> dict:
@@ -161,7 +355,64 @@ def replan_at_mission_settings(runs: int = 60) -> dict:
     return result
 
 
-def markdown(rows, seeds, replans, load=None) -> str:
+def decomposition_markdown(parts) -> list[str]:
+    """The ``decomposition`` table and what it implies for issue 12's goals."""
+    base = parts["walls"][0]
+    lines = [
+        "## Where the wall time goes", "",
+        f"The safety-liveness flight of seed {parts['seed']} ({parts['checks']} checks, "
+        f"{parts['duration']:.2f} s), and the mission Diagram built up from plant + "
+        "cascade one kind of block at a time, each flying that flight's commands with "
+        "its seeds for the same time, configured like the mission (RK3, accuracy 1e-4, "
+        f"steps <= dt). Medians of {parts['repeats']} interleaved runs of each; every "
+        "row adds to the row above it.", "",
+        "| Diagram | what it adds | wall s | x plant + cascade | added | steps | "
+        "derivative evaluations |",
+        "|---|---|---|---|---|---|---|"]
+    previous = base
+    for level, (name, what) in enumerate(LADDER):
+        wall = parts["walls"][level]
+        steps, evaluations = parts["work"][level]
+        lines.append(f"| {name} | {what} | {wall:.3f} | {wall / base:.2f} | "
+                     f"{(wall - previous) / base:+.2f} | {steps} | {evaluations} |")
+        previous = wall
+    mission, checks = parts["mission"], parts["mission_checks"]
+    floor = parts["walls"][len(LADDER) - 1] / base
+    cpp_floor = parts["walls"]["cpp"] / base
+    steps, evaluations = parts["work"]["cpp"]
+    lines += [
+        f"| (the row above with C++ sources) | the same wind and noise samples, computed "
+        f"before the flight and played by TrajectorySource + ZeroOrderHold pairs | "
+        f"{parts['walls']['cpp']:.3f} | {cpp_floor:.2f} | {cpp_floor - floor:+.2f} | "
+        f"{steps} | {evaluations} |",
+        f"| the mission, without its checks' compute | the scheduler's plan port, "
+        f"witness isolation at each check, plans that change | {mission - checks:.3f} | "
+        f"{(mission - checks) / base:.2f} | {(mission - checks - previous) / base:+.2f} "
+        "| | |",
+        f"| the mission | the checks' compute (replans, tubes, decisions) | "
+        f"{mission:.3f} | {mission / base:.2f} | {checks / base:+.2f} | | |", "",
+        f"With checks that cost nothing the mission Diagram takes **{floor:.2f}x** the "
+        "wall time of plant + cascade alone: the blocks the design card asks for (the "
+        "wind source, the player, an event-driven scheduler, whose check at a computed "
+        "time can only be a witness in pydrake, which Drake evaluates at both ends of "
+        "every step) and the per-step logs `evaluate_mission` checks the tube against "
+        "cost that much by their Python ticks, their witness calls and their dispatch "
+        "alone, and by the physics the disturbances add (their steps take "
+        f"{parts['work'][1][1] / parts['work'][0][1]:.2f}x the derivative evaluations); "
+        "with the sources' samples played by C++ (which needs every sample "
+        f"of a flight before it starts) {cpp_floor:.2f}x. " + (
+            "Issue 12's goal of <= 1.6x lies below that floor, before any check "
+            "computes anything" if min(floor, cpp_floor) > 1.6 else
+            f"That leaves {1.6 - min(floor, cpp_floor):.2f}x for the checks under "
+            "issue 12's goal "
+            "of <= 1.6x") +
+        "; and 100x real time would need plant + cascade alone "
+        f"to run at >= {100 * min(floor, cpp_floor):.0f}x, where it runs at "
+        f"{parts['duration'] / base:.0f}x here.", ""]
+    return lines
+
+
+def markdown(rows, seeds, replans, load=None, parts=None) -> str:
     lines = [
         "# Benchmark: the mission Diagram on `square`",
         "",
@@ -173,7 +424,8 @@ def markdown(rows, seeds, replans, load=None) -> str:
         "in the order of the table in one process, so the first safety flight (seed "
         "0) is the one that computes the configuration's SDP shapes, once; the other "
         "modes' first flights find them cached. Baseline: plant + cascade "
-        "alone flying the same commands for the same time, measured in the same run. "
+        "alone flying the same commands for the same time, measured in the same run "
+        "(the median of 5 runs of its `AdvanceTo`). "
         "'Same without the checks' compute' subtracts each flight's check compute "
         "(replans, tubes, decisions) from its wall time before the ratio; the last "
         "column compares the physics both integrate: derivative evaluations per "
@@ -205,7 +457,15 @@ def markdown(rows, seeds, replans, load=None) -> str:
               f"**{target['rtf']:.0f}x** (warm median). Goals of issue 12: >= 100x "
               f"(**{target['rtf']:.0f}x**) and mission / baseline wall <= 1.6 "
               f"(**{target['baseline_rtf'] / target['rtf']:.2f}**; "
-              f"{target['without_checks']:.2f} without the checks' compute). "
+              f"{target['without_checks']:.2f} without the checks' compute; the "
+              "baseline a median of 5 runs per mode)"
+              + ("" if parts is None else
+                 f"; the decomposition below (medians of {parts['repeats']} "
+                 f"interleaved runs of one flight) measures "
+                 f"**{parts['mission'] / parts['walls'][0]:.2f}**, and "
+                 f"{parts['walls'][len(LADDER) - 1] / parts['walls'][0]:.2f} with "
+                 "checks that cost nothing")
+              + ". "
               "A process's first tube pays "
               f"{next(r for r in rows if r['mode'] == 'safety')['first_wall']:.2f} s "
               "(the SDP shapes, cached for the rest of the process; with the disk cache, "
@@ -225,18 +485,23 @@ def markdown(rows, seeds, replans, load=None) -> str:
         lines.append(f"| {case} | {1e3 * replans[('mission', case)]:.2f} | "
                      f"{1e3 * replans[('default', case)]:.2f} |")
     lines.append("")
+    if parts is not None:
+        lines += decomposition_markdown(parts)
     return "\n".join(lines)
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=7,
+                        help="interleaved runs of each Diagram of the decomposition")
     parser.add_argument("--out", type=pathlib.Path, default=RESULTS)
     args = parser.parse_args(argv)
     load_before = os.getloadavg()[0]
     rows = measure(args.seeds)
     replans = replan_at_mission_settings()
-    text = markdown(rows, args.seeds, replans, (load_before, os.getloadavg()[0]))
+    parts = decomposition(repeats=args.repeats)
+    text = markdown(rows, args.seeds, replans, (load_before, os.getloadavg()[0]), parts)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
     print(text)

@@ -458,3 +458,35 @@ def test_ablation_script_writes_every_row_with_its_counters(tmp_path):
     assert checks("predicted lag", "safety-liveness") < checks("bounded lag", "safety-liveness")
     assert "## Before and after, `square`" in text
     assert "1.000000x" in text          # the exact-support ratio of the tightness table
+
+
+def test_bench_mission_decomposition_adds_cost_not_physics():
+    # The decomposition's Diagrams must differ in what they cost, not in what they
+    # fly: every block after the sources leaves the flight identical to the bit.
+    bench = load_script("bench_mission")
+    square = load_scenario("square")
+    commands = np.random.default_rng(0).uniform(-0.3, 0.3, (80, 2))
+    finals = []
+    for level in range(len(bench.LADDER)):
+        simulator, plant = bench.ladder_simulator(square, commands, 1, level)
+        simulator.Initialize()
+        simulator.AdvanceTo(len(commands) * square.dt)
+        finals.append(plant.GetOutputPort("state").Eval(
+            plant.GetMyContextFromRoot(simulator.get_context())).copy())
+    simulator, plant = bench.ladder_simulator(square, commands, 1, len(bench.LADDER) - 1,
+                                              cpp_sources=True)
+    simulator.Initialize()
+    simulator.AdvanceTo(len(commands) * square.dt)
+    finals.append(plant.GetOutputPort("state").Eval(
+        plant.GetMyContextFromRoot(simulator.get_context())).copy())
+    assert not np.array_equal(finals[0], finals[1])     # the wind and noise act
+    for final in finals[2:]:      # the C++ sources too: the same samples
+        np.testing.assert_array_equal(final, finals[1])
+    parts = bench.decomposition(seed=1, repeats=1)
+    assert parts["checks"] > 1 and parts["mission_checks"] > 0
+    text = "\n".join(bench.decomposition_markdown(parts))
+    for name, _ in bench.LADDER:
+        assert f"| {name} |" in text
+    assert "| the mission |" in text
+    floor = min(parts["walls"][len(bench.LADDER) - 1], parts["walls"]["cpp"]) / parts["walls"][0]
+    assert ("below that floor" in text) == (floor > 1.6)
