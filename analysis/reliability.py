@@ -12,6 +12,11 @@
    40 times its declared bound, ten times the actuator noise and a 0.1 s compute
    overrun, with the assumption monitor responding (the default) and only
    counting (``schedule.monitor = "count"``).
+3. A moving obstacle beyond its bound: ``crossing`` in safety-liveness over S
+   seeds with the walker deviating from its nominal velocity by up to three times
+   its declared ``velocity_bound`` (``[faults] obstacle_speed_scale = 3``), at
+   random and steering at the vehicle, with the obstacle-side monitor responding
+   and only counting.
 
 Writes analysis/results/reliability.md (docs/reliability.md reads it).
 """
@@ -38,9 +43,19 @@ FAULTS = (
     ("actuator noise x10", {"faults.input_noise_scale": 10.0}),
     ("compute overrun 0.1 s", {"faults.compute_overrun": 0.1}),
 )
+OBSTACLE_FAULTS = (
+    ("walker x3, random", {"faults.obstacle_speed_scale": 3.0}),
+    ("walker x3, steering at the vehicle", {"faults.obstacle_speed_scale": 3.0,
+                                            "faults.adversarial": True}),
+)
 
 
-def _row(labels, rows) -> str:
+#: The extra columns of the moving-obstacle table, and their summary keys.
+OBSTACLE_COLUMNS = ("obstacle bound violations (checks)", "obstacle-set escapes")
+OBSTACLE_KEYS = ("obstacle_bound_violations", "obstacle_set_escapes")
+
+
+def _row(labels, rows, extra=()) -> str:
     def total(key):
         return sum(int(row[key] or 0) for row in rows)
 
@@ -57,7 +72,8 @@ def _row(labels, rows) -> str:
             f"{total('tube_escapes')} of {total('tube_samples_checked')} | "
             f"{max(uncertified):.3f} | {total('assumption_violations')} | "
             f"{total('input_bound_violations')} | {shown} | "
-            f"{checks.mean():.1f} ± {checks.std():.1f} | {drift.mean():.1f} ± {drift.std():.1f} |")
+            f"{checks.mean():.1f} ± {checks.std():.1f} | {drift.mean():.1f} ± {drift.std():.1f} |"
+            + "".join(f" {total(key)} |" for key in extra))
 
 
 COLUMNS = ("collisions", "flights with a liveness violation", "tube escapes / samples",
@@ -65,10 +81,10 @@ COLUMNS = ("collisions", "flights with a liveness violation", "tube escapes / sa
            "outcomes", "checks", "max drift cm")
 
 
-def _header(*labels) -> list[str]:
-    names = labels + COLUMNS
+def _header(*labels, extra=()) -> list[str]:
+    names = labels + COLUMNS + tuple(extra)
     return ["| " + " | ".join(names) + " |",
-            "|" + "---|" * len(labels) + "---:|" * 6 + "---|---:|---:|"]
+            "|" + "---|" * len(labels) + "---:|" * 6 + "---|---:|---:|" + "---:|" * len(extra)]
 
 
 def main(argv=None) -> int:
@@ -91,6 +107,11 @@ def main(argv=None) -> int:
     for _, overrides in FAULTS:
         for monitor in ("respond", "count"):
             jobs += [Job("square", "safety-liveness", seed,
+                         dict(overrides, **{"schedule.monitor": monitor}))
+                     for seed in fault_seeds]
+    for _, overrides in OBSTACLE_FAULTS:
+        for monitor in ("respond", "count"):
+            jobs += [Job("crossing", "safety-liveness", seed,
                          dict(overrides, **{"schedule.monitor": monitor}))
                      for seed in fault_seeds]
     started = time.perf_counter()
@@ -129,6 +150,20 @@ def main(argv=None) -> int:
     for label, _ in FAULTS:
         for monitor in ("respond", "count"):
             lines.append(_row((label, monitor), rows[offset:offset + count]))
+            offset += count
+    lines += ["", f"## A moving obstacle beyond its bound (`crossing`, safety-liveness, "
+              f"seeds 0-{arguments.fault_seeds - 1})", "",
+              "The walker deviates from its nominal 0.8 m/s by up to three times its "
+              "declared 0.2 m/s (`[faults] obstacle_speed_scale = 3`), at random or "
+              "steering at the vehicle. Monitor `respond` multiplies the bound of an "
+              "obstacle whose measurement contradicts the check before's forecast by 4 "
+              "for later forecasts; `count` only counts. Obstacle-set escapes are the "
+              "same assumption checked afterwards against the true track.", "",
+              *_header("fault", "monitor", extra=OBSTACLE_COLUMNS)]
+    for label, _ in OBSTACLE_FAULTS:
+        for monitor in ("respond", "count"):
+            lines.append(_row((label, monitor), rows[offset:offset + count],
+                              extra=OBSTACLE_KEYS))
             offset += count
     arguments.out.parent.mkdir(parents=True, exist_ok=True)
     arguments.out.write_text("\n".join(lines) + "\n", encoding="utf-8")

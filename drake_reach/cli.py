@@ -169,6 +169,9 @@ def format_summary(summary: dict) -> str:
             ("tube escapes", "tube_escapes"), ("uncertified time (s)", "uncertified_time_s"),
             ("assumption violations", "assumption_violations"),
             ("failed checks", "failed_checks"), ("compute time (s)", "compute_time_s")]
+    if "obstacle_bound_violations" in summary:
+        rows.insert(rows.index(("assumption violations", "assumption_violations")) + 1,
+                    ("obstacle violations", "obstacle_bound_violations"))
     for label, key in rows:
         value = summary[key]
         if key == "min_clearance_m" and (value is None or not math.isfinite(value)):

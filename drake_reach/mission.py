@@ -205,7 +205,9 @@ def add_moving_obstacles(builder, scenario: Scenario, seed: int, quadrotor, sche
     source = builder.AddNamedSystem("obstacle_source", MovingObstacleSource(
         positions=scenario.obstacles[moving, :2],
         velocities=scenario.obstacle_velocities[moving],
-        velocity_bounds=scenario.obstacle_velocity_bounds[moving], period=scenario.dt,
+        # [faults] obstacle_speed_scale > 1: the true motion leaves the declared bound.
+        velocity_bounds=scenario.faults.obstacle_speed_scale
+        * scenario.obstacle_velocity_bounds[moving], period=scenario.dt,
         seed=seeds["obstacle_motion"], adversarial=scenario.faults.adversarial))
     sensor = builder.AddNamedSystem("obstacle_sensor", ObstacleSensor(
         count=int(moving.sum()), shape=np.asarray(scenario.uncertainty.sensor)[:2, :2],
@@ -581,6 +583,13 @@ class MissionResult:
             predicted for it (``obstacle_set_escapes``); None without moving
             obstacles.
         obstacle_samples_checked: how many (instant, obstacle) pairs were compared.
+        obstacle_bound_violations: checks at which the obstacle-side assumption
+            monitor found a moving obstacle's measurement outside the set the
+            check before forecast for it (``CheckRecord.obstacle_violations``:
+            it broke its velocity bound, seen in flight; ``obstacle_set_escapes``
+            is the same assumption checked afterwards against the true track);
+            the scheduler enlarged that obstacle's bound after each. None without
+            moving obstacles.
     """
 
     scenario: Scenario
@@ -622,6 +631,7 @@ class MissionResult:
     obstacle_times: np.ndarray | None = None
     obstacle_positions: np.ndarray | None = None
     obstacle_set_escapes: int | None = None
+    obstacle_bound_violations: int | None = None
     obstacle_samples_checked: int = 0
 
     @property
@@ -667,6 +677,8 @@ class MissionResult:
             "input_bound_violations": self.input_bound_violations,
             **({} if self.obstacle_set_escapes is None else
                {"obstacle_set_escapes": self.obstacle_set_escapes}),
+            **({} if self.obstacle_bound_violations is None else
+               {"obstacle_bound_violations": self.obstacle_bound_violations}),
         }
 
     def plot(self, path) -> None:
@@ -823,7 +835,8 @@ def _moving_obstacle_fields(scenario: Scenario, records, times, positions, obsta
     escapes, checked = obstacle_set_escapes(records, obstacle_times, track)
     return dict(min_clearance=float(gaps.min()) if gaps.size else math.inf,
                 obstacle_times=np.asarray(obstacle_times, dtype=float), obstacle_positions=track,
-                obstacle_set_escapes=escapes, obstacle_samples_checked=checked)
+                obstacle_set_escapes=escapes, obstacle_samples_checked=checked,
+                obstacle_bound_violations=sum(1 for r in records if r.obstacle_violations))
 
 
 def obstacle_set_escapes(records, obstacle_times, obstacle_positions) -> tuple[int, int]:

@@ -23,9 +23,12 @@ def ellipse_points(center, shape, count: int = 64) -> np.ndarray:
     return np.asarray(center) + (circle * np.sqrt(np.maximum(eigenvalues, 0.0))) @ eigenvectors.T
 
 
-def draw_obstacles(axes, scenario, *, label: bool = True) -> None:
-    """Red dots at the obstacles, with their radius plus the vehicle's dashed."""
-    for i, (x, y, radius) in enumerate(scenario.obstacles):
+def draw_obstacles(axes, scenario, *, label: bool = True, static_only: bool = False) -> None:
+    """Red dots at the obstacles, with their radius plus the vehicle's dashed (the
+    moving ones where they are at t = 0, unless ``static_only``)."""
+    shown = [row for row, moving in zip(scenario.obstacles, scenario.moving)
+             if not (static_only and moving)]
+    for i, (x, y, radius) in enumerate(shown):
         axes.plot(x, y, "o", color="red", markersize=6,
                   label="obstacle" if label and i == 0 else None)
         reach = radius + scenario.vehicle.radius
@@ -33,6 +36,55 @@ def draw_obstacles(axes, scenario, *, label: bool = True) -> None:
             angles = np.linspace(0.0, 2.0 * np.pi, 64)
             axes.plot(x + reach * np.cos(angles), y + reach * np.sin(angles), "--",
                       color="red", linewidth=0.8)
+
+
+def moving_obstacle_positions(result, time: float) -> np.ndarray:
+    """(m, 2) the moving obstacles' true positions at ``time``, interpolated in
+    their log (``MissionResult.obstacle_positions``); (0, 2) without them."""
+    if result.obstacle_positions is None:
+        return np.zeros((0, 2))
+    track = result.obstacle_positions
+    return np.array([[np.interp(time, result.obstacle_times, track[:, j, i])
+                      for i in range(2)] for j in range(track.shape[1])])
+
+
+def closest_approach(result) -> list[tuple[float, np.ndarray]]:
+    """Per moving obstacle, ``(time, position)`` of its true position when it came
+    closest to the vehicle (logged instants; the vehicle's log interpolated)."""
+    if result.obstacle_positions is None:
+        return []
+    vehicle = np.stack([np.interp(result.obstacle_times, result.times, result.states[:, i])
+                        for i in range(2)], axis=1)
+    approaches = []
+    for j in range(result.obstacle_positions.shape[1]):
+        track = result.obstacle_positions[:, j]
+        k = int(np.argmin(np.linalg.norm(track - vehicle, axis=1)))
+        approaches.append((float(result.obstacle_times[k]), track[k].copy()))
+    return approaches
+
+
+def draw_moving_obstacles(axes, result, *, label: bool = True) -> None:
+    """Each moving obstacle's true path (dashed), and its disc, radius plus the
+    vehicle's, where it came closest to the vehicle (and the vehicle then)."""
+    if result.obstacle_positions is None:
+        return
+    scenario = result.scenario
+    radii = scenario.obstacles[scenario.moving, 2] + scenario.vehicle.radius
+    angles = np.linspace(0.0, 2.0 * np.pi, 64)
+    for j, (time, position) in enumerate(closest_approach(result)):
+        first = label and j == 0
+        track = result.obstacle_positions[:, j]
+        axes.plot(track[:, 0], track[:, 1], "--", color="red", linewidth=0.9,
+                  label="moving obstacle's true path" if first else None)
+        axes.plot(position[0] + radii[j] * np.cos(angles),
+                  position[1] + radii[j] * np.sin(angles), "-", color="red",
+                  linewidth=1.0, label=f"... at its closest approach (t = {time:.2f} s)"
+                  if first else None)
+        near = [np.interp(time, result.times, result.states[:, i]) for i in range(2)]
+        axes.plot([near[0], position[0]], [near[1], position[1]], ":", color="red",
+                  linewidth=0.8)
+        axes.plot(*near, "o", color="tab:blue", markersize=6, fillstyle="none",
+                  label="the vehicle then" if first else None)
 
 
 def draw_tube_positions(axes, tube, *, every: int = 10, until: float | None = None,
@@ -220,7 +272,9 @@ def draw_mission(axes, result, *, tubes: bool = True, corridor: bool | None = No
               label="desired p_tau (plan in force)")
     axes.plot(result.states[:, 0], result.states[:, 1], ":", color="tab:blue",
               linewidth=1.8, label="actual")
-    draw_obstacles(axes, result.scenario)
+    moving = result.obstacle_positions is not None
+    draw_obstacles(axes, result.scenario, static_only=moving)
+    draw_moving_obstacles(axes, result)
     draw_checks(axes, result)
     goals = result.scenario.mission.goals
     axes.plot(goals[:, 0], goals[:, 1], "s", color="green", markersize=5,
@@ -336,7 +390,17 @@ def animate_mission(result, path, *, frames_per_second: float = 5.0,
                                         gridspec_kw={"height_ratios": [3.2, 1.0]})
     if result.mode in CORRIDOR_MODES:
         draw_corridor(top, result)
-    draw_obstacles(top, result.scenario)
+    moving = result.obstacle_positions is not None
+    draw_obstacles(top, result.scenario, static_only=moving)
+    # Moving obstacles: their discs where they are at each frame's time.
+    scenario = result.scenario
+    radii = (scenario.obstacles[scenario.moving, 2] + scenario.vehicle.radius
+             if moving else np.zeros(0))
+    circle = np.stack([np.cos(np.linspace(0.0, 2.0 * np.pi, 64)),
+                       np.sin(np.linspace(0.0, 2.0 * np.pi, 64))], axis=1)
+    walkers = [top.plot([], [], "-", color="red", linewidth=1.0,
+                        label="moving obstacle" if j == 0 else None)[0]
+               for j in range(len(radii))]
     goals = result.scenario.mission.goals
     top.plot(goals[:, 0], goals[:, 1], "s", color="green", markersize=5, fillstyle="none")
     points = np.vstack([result.states[:, :2], goals])
@@ -386,6 +450,9 @@ def animate_mission(result, path, *, frames_per_second: float = 5.0,
                                 max(plan.end_time, frame.time), 60)
             positions = plan.evaluate(times)[0]
             plan_line.set_data(positions[:, 0], positions[:, 1])
+        for walker, radius, position in zip(walkers, radii,
+                                            moving_obstacle_positions(result, frame.time)):
+            walker.set_data(*(position + radius * circle).T)
         cursor.set_xdata([frame.time, frame.time])
         sample = "" if frame.tube_sample < 0 else f", set k = {frame.tube_sample}"
         title.set_text(f"{result.scenario.name}, {result.mode}: t = {frame.time:5.2f} s, "

@@ -333,6 +333,10 @@ class FaultsConfig:
             share of U (its radius).
         compute_overrun: seconds added to every real compute time t_r: a check
             then misses the deadline it was scheduled with.
+        obstacle_speed_scale: the moving obstacles deviate from their nominal
+            velocity by up to this multiple of their ``velocity_bound``: above 1
+            they leave the bound the forecasts assume (the obstacle-side
+            assumption monitor sees it).
         adversarial: worst-case disturbances instead of random ones (not a fault):
             the wind on the boundary of the bound the tubes assume and the
             actuator noise on the boundary of its share of U, pointed at the
@@ -344,9 +348,11 @@ class FaultsConfig:
     input_noise_scale: float = 1.0
     compute_overrun: float = 0.0
     adversarial: bool = False
+    obstacle_speed_scale: float = 1.0
 
     def __post_init__(self):
-        for key in ("wind_scale", "input_noise_scale", "compute_overrun"):
+        for key in ("wind_scale", "input_noise_scale", "compute_overrun",
+                    "obstacle_speed_scale"):
             object.__setattr__(self, key, _scalar(f"faults.{key}", getattr(self, key),
                                                   allow_zero=True))
         if not isinstance(self.adversarial, (bool, np.bool_)):
@@ -358,7 +364,7 @@ class FaultsConfig:
     def injected(self) -> bool:
         """Whether any fault is injected (the assumptions of Lemma 1 may fail)."""
         return (self.wind_scale > 1.0 or self.input_noise_scale > 1.0
-                or self.compute_overrun > 0.0)
+                or self.compute_overrun > 0.0 or self.obstacle_speed_scale > 1.0)
 
 
 @_keyword_checked("")
@@ -520,7 +526,7 @@ _TABLES = {
     "schedule": (ScheduleConfig, ("horizon", "reach_sets", "deviation"),
                  ("compute_time", "rate", "monitor", "cascade_lag")),
     "faults": (FaultsConfig, (), ("wind_scale", "input_noise_scale", "compute_overrun",
-                                  "adversarial")),
+                                  "adversarial", "obstacle_speed_scale")),
 }
 
 

@@ -273,6 +273,14 @@ class CheckRecord:
         budget: the t_r this check was scheduled with: its plan starts at
             measurement_time + budget.
         aborted: this check ended the mission without the goal.
+        obstacle_violations: the moving obstacles (their indices) whose
+            measurement at this check contradicted the forecast of the check
+            before (``ObstacleForecast.contradicted_by``): each left the sets its
+            velocity bound allows. Empty when none did or there are none.
+        obstacle_inflation: the factors on the moving obstacles' velocity bounds
+            in this check's forecast (all 1 until a violation; the monitor
+            multiplies a violator's by ``violation_inflation``), or None without
+            moving obstacles.
         obstacle_forecast: the moving obstacles' reach sets from this check's
             measurement of them (``ObstacleForecast``), or None without moving
             obstacles.
@@ -298,6 +306,8 @@ class CheckRecord:
     inflation: float = 1.0
     budget: float = 0.0
     aborted: bool = False
+    obstacle_violations: tuple = ()
+    obstacle_inflation: tuple | None = None
     obstacle_forecast: ObstacleForecast | None = None
 
     @property
@@ -382,6 +392,8 @@ class _State:
     recent_compute: tuple = ()
     failures: int = 0
     inflation: float = 1.0
+    # The factors on the moving obstacles' velocity bounds (None: all 1).
+    obstacle_inflation: tuple | None = None
     # (time, goals left, distance to the next goal) when the vehicle last got closer.
     progress: tuple | None = None
     # After an abort: the mission ends at next_measurement_time, without a check.
@@ -633,7 +645,8 @@ class SelfTriggeredScheduler(LeafSystem):
         now = context.get_time()
         y = np.array(self._measurement.Eval(context), dtype=float)
         first = not old.records
-        forecast = self._forecast(context, now)
+        forecast, obstacle_violations, obstacle_inflation = self._forecast(context, now,
+                                                                           old)
         measured_set = Ellipsoid(y, s.sensor_shape)
         # The plan computed now starts when the t_r this check was scheduled with
         # is over (the first check's compute time is spent before take-off).
@@ -653,7 +666,8 @@ class SelfTriggeredScheduler(LeafSystem):
                           next_time=math.inf, forced=False,
                           compute_time=wall_clock.perf_counter() - started,
                           assumption_violation=violation, inflation=inflation,
-                          budget=budget, obstacle_forecast=forecast)
+                          budget=budget, obstacle_violations=obstacle_violations,
+                          obstacle_inflation=obstacle_inflation, obstacle_forecast=forecast)
             values.update(fields)
             return CheckRecord(**values)
 
@@ -667,6 +681,13 @@ class SelfTriggeredScheduler(LeafSystem):
                 "the measurements kept contradicting the reach tubes after the wind "
                 f"and eta_u bounds were enlarged {MAX_INFLATION:g} times: the "
                 "disturbance is beyond what the mission can certify"))
+        if obstacle_inflation is not None and max(obstacle_inflation) > MAX_INFLATION:
+            j = int(np.argmax(obstacle_inflation))
+            return self._abort(old, record(), now, first, budget, (
+                f"the measurements of moving obstacle {j} kept contradicting its "
+                f"forecast after its velocity bound "
+                f"{s.obstacle_velocity_bounds[j]:g} m/s was enlarged {MAX_INFLATION:g} "
+                "times: its motion is beyond what the mission can certify"))
         hit = self._obstacle_at(initial_set.center)
         if hit is not None:
             return self._abort(old, record(), now, first, budget, (
@@ -784,7 +805,8 @@ class SelfTriggeredScheduler(LeafSystem):
                        goals=goals, records=old.records + (new_record,), history=history,
                        compute_time=old.compute_time + elapsed, budget=next_budget,
                        recent_compute=recent, failures=failures, inflation=inflation,
-                       progress=progress, missed_arrivals=missed)
+                       obstacle_inflation=obstacle_inflation, progress=progress,
+                       missed_arrivals=missed)
 
     def _failed(self, old, failed_record, now, first, budget, real, recent) -> _State:
         """A check whose plan is not flown (missed deadline): retry once, then abort."""
@@ -798,7 +820,8 @@ class SelfTriggeredScheduler(LeafSystem):
         return replace(old, next_measurement_time=retry,
                        records=old.records + (failed_record,), budget=self._budget(recent),
                        recent_compute=recent, failures=failures,
-                       inflation=failed_record.inflation)
+                       inflation=failed_record.inflation,
+                       obstacle_inflation=failed_record.obstacle_inflation)
 
     def _abort(self, old, last_record, now, first, budget, reason, real=None) -> _State:
         """Ends the mission: the plan in force is flown to the end of its certified
@@ -814,6 +837,14 @@ class SelfTriggeredScheduler(LeafSystem):
             end = max(ready, certified if certified is not None else ready)
         last_record = replace(last_record, plan=None, tube=None, next_time=math.inf,
                               certified_until=None, aborted=True)
+        broken = [(record.measurement_time, j) for record in old.records + (last_record,)
+                  for j in record.obstacle_violations]
+        if broken and "contradicting its forecast" not in reason:
+            # A broken obstacle assumption is part of why (the sets the tubes were
+            # checked against did not hold the obstacle).
+            time, j = broken[0]
+            reason += (f"; moving obstacle {j} had broken its velocity bound (its "
+                       f"measurement at t = {time:.2f} s contradicted its forecast)")
         new = replace(old, records=old.records + (last_record,), outcome="aborted",
                       outcome_reason=reason)
         # An end within the witness margin is now (a witness must start positive).
@@ -1149,17 +1180,34 @@ class SelfTriggeredScheduler(LeafSystem):
                                  horizon_steps=steps + round(1.0 / s.dt), dt=s.dt,
                                  model=s.model, gains=gains)
 
-    def _forecast(self, context, now: float) -> ObstacleForecast | None:
-        """The moving obstacles' reach sets from their measurement at ``now``."""
+    def _forecast(self, context, now: float, old: _State):
+        """``(forecast, violations, inflation)``: the moving obstacles' reach sets
+        from their measurement at ``now`` (None without moving obstacles); the
+        obstacle-side assumption monitor's verdict, the obstacles whose measurement
+        contradicts the last forecast (``ObstacleForecast.contradicted_by``: each
+        left the sets its velocity bound allows); and the factors on their velocity
+        bounds, each violator's multiplied by ``violation_inflation`` (1 only
+        counts), which the new forecast uses."""
         s = self._settings
         if self._obstacle_measurement is None:
-            return None
-        measured = np.array(self._obstacle_measurement.Eval(context), dtype=float)
-        return ObstacleForecast(
-            measurement_time=now, positions=measured.reshape(-1, 2),
+            return None, (), None
+        measured = np.array(self._obstacle_measurement.Eval(context),
+                            dtype=float).reshape(-1, 2)
+        inflation = (np.ones(len(measured)) if old.obstacle_inflation is None
+                     else np.array(old.obstacle_inflation))
+        violations = ()
+        previous = next((r.obstacle_forecast for r in reversed(old.records)
+                         if r.obstacle_forecast is not None), None)
+        if previous is not None:
+            violated = previous.contradicted_by(now, measured, s.obstacle_position_error)
+            violations = tuple(int(j) for j in np.flatnonzero(violated))
+            inflation = np.where(violated, inflation * s.violation_inflation, inflation)
+        forecast = ObstacleForecast(
+            measurement_time=now, positions=measured,
             radii=s.moving_obstacles[:, 2], velocities=s.obstacle_velocities,
-            velocity_bounds=s.obstacle_velocity_bounds,
+            velocity_bounds=inflation * s.obstacle_velocity_bounds,
             position_error=s.obstacle_position_error)
+        return forecast, violations, tuple(float(f) for f in inflation)
 
     def _moving_obstacle_at(self, position, forecast) -> int | None:
         """The first moving obstacle whose measured disc (grown by the vehicle

@@ -183,6 +183,32 @@ class ObstacleForecast:
         offset = np.asarray(positions, dtype=float) - self.centers(times)
         return np.hypot(offset[..., 0], offset[..., 1]) <= self.set_radii(times) + tol
 
+    def contradicted_by(self, time: float, measured, position_error: float,
+                        tol: float = 1e-9) -> np.ndarray:
+        """(n,) bool: which obstacles a measurement at ``time`` proves to have left
+        their position sets (the obstacle-side assumption monitor).
+
+        Under the forecast's assumptions obstacle j is inside its set at ``time``,
+        and the new measurement is within ``position_error`` of it; so a measured
+        position farther than ``set_radii(time) + position_error`` (+ ``tol``)
+        from the set's centre means its true velocity left ``velocity_bounds[j]``
+        of the nominal one (or the sensor its error bound). No false alarm is
+        possible while both assumptions hold.
+
+        Args:
+            time: the new measurement's time (>= ``measurement_time``).
+            measured: (n, 2) or (2n,) the measured positions then.
+            position_error: the radius bounding the new measurement's error (m).
+        """
+        measured = as_finite_array("measured", measured).reshape(-1, 2)
+        if len(measured) != len(self):
+            raise ValueError(f"measured must hold {len(self)} positions, got "
+                             f"{len(measured)}")
+        offset = measured - self.centers([time])[0]
+        reach = self.set_radii([time])[0] + _as_nonnegative(
+            "position_error", position_error, True)
+        return np.hypot(offset[:, 0], offset[:, 1]) > reach + tol
+
 
 def next_check(tube: ReachTube, plan, obstacles, deviation_bound, vehicle_radius=0.0,
                liveness: bool = True, plan_acceleration_bound=None,

@@ -431,6 +431,14 @@ def test_reliability_script_writes_both_tables(tmp_path):
             assert f"| {label} | {monitor} |" in text
     # A 0.1 s overrun with t_r = 0 misses every deadline: the mission is aborted.
     assert re.search(r"^\| compute overrun 0\.1 s \| respond \|.*\| 1 aborted \|", text, re.M)
+    # The walker steering at the vehicle at 3x its bound: the monitor sees it (the
+    # last two columns: checks with an obstacle bound violation, set escapes).
+    for label, _ in script.OBSTACLE_FAULTS:
+        for monitor in ("respond", "count"):
+            assert f"| {label} | {monitor} |" in text
+    row = re.search(r"^\| walker x3, steering at the vehicle \| respond \|.*\| (\d+) \| "
+                    r"(\d+) \|$", text, re.M)
+    assert int(row.group(1)) >= 1 and int(row.group(2)) > 0
 
 
 def test_ablation_script_writes_every_row_with_its_counters(tmp_path):

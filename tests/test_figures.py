@@ -154,3 +154,33 @@ def test_teaching_figures_script_writes_the_readme_gallery(tmp_path, monkeypatch
     for name in ("docs/replay.png", "docs/figures/square_safety-liveness.gif",
                  "docs/figures/square_safety-liveness.png", "docs/figures/square_schedule.png"):
         assert name in readme and (path.parents[1] / name).is_file()
+
+
+def test_moving_obstacles_are_drawn_where_they_truly_went(tmp_path):
+    # A moving obstacle is drawn on its logged true path and where it came closest
+    # to the vehicle, not as a static dot at its start; the GIF moves it.
+    result = simulate("crossing", "safety-liveness", seed=0)
+    plt = plotting.pyplot()
+    figure, axes = plt.subplots()
+    plotting.draw_mission(axes, result)
+    lines = axes.get_lines()
+    paths = [line for line in lines if line.get_label() == "moving obstacle's true path"]
+    assert len(paths) == 1
+    np.testing.assert_array_equal(paths[0].get_xydata(), result.obstacle_positions[:, 0])
+    assert not [line for line in lines if line.get_marker() == "o"
+                and line.get_color() == "red"]          # no dot at (4, -6.6)
+    (time, position), = plotting.closest_approach(result)
+    vehicle = np.stack([np.interp(result.obstacle_times, result.times, result.states[:, i])
+                        for i in range(2)], axis=1)
+    gaps = np.linalg.norm(result.obstacle_positions[:, 0] - vehicle, axis=1)
+    assert np.linalg.norm(position - np.array(
+        [np.interp(time, result.times, result.states[:, i]) for i in range(2)])) == \
+        pytest.approx(gaps.min())
+    disc = [line for line in lines if line.get_label().startswith("... at its closest")]
+    radius = 0.3 + result.scenario.vehicle.radius
+    np.testing.assert_allclose(np.linalg.norm(disc[0].get_xydata() - position, axis=1),
+                               radius)
+    plt.close(figure)
+    np.testing.assert_allclose(plotting.moving_obstacle_positions(result, 0.0), [[4.0, -6.6]])
+    assert plotting.moving_obstacle_positions(simulate("line", "safety", 0), 1.0).shape == (0, 2)
+    assert plotting.animate_mission(result, tmp_path / "crossing.gif", frames_per_second=1) > 0

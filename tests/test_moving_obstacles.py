@@ -348,3 +348,91 @@ def test_lemma_one_with_a_moving_obstacle_on_sampled_trajectories():
     assert clearance > 0.0
     # Not vacuous: the pursuit comes close to what the decision guards.
     assert clearance < 0.1
+
+
+# ----- the obstacle-side assumption monitor ---------------------------------------
+
+def test_monitor_flags_a_measurement_just_beyond_what_the_bound_allows():
+    # Measured at t = 0 within e = 0.01 m; 2 s later the obstacle may be
+    # 0.01 + 0.2 * 2 m from its nominal centre, and the new measurement 0.01 m
+    # beyond that: 0.42 m from (2, 0) is the edge, a hair beyond it a violation.
+    forecast = ObstacleForecast(measurement_time=0.0, positions=[[0.0, 0.0], [5.0, 5.0]],
+                                radii=[0.3, 0.1], velocities=[[1.0, 0.0], [0.0, 0.0]],
+                                velocity_bounds=[0.2, 0.0], position_error=0.01)
+    edge = 0.01 + 0.2 * 2.0 + 0.01
+    direction = np.array([np.cos(1.0), np.sin(1.0)])
+    inside = np.array([[2.0, 0.0], [5.0, 5.0]]) + [edge * direction, [0.0, 0.02]]
+    np.testing.assert_array_equal(forecast.contradicted_by(2.0, inside, 0.01),
+                                  [False, False])
+    beyond = inside + [1e-6 * direction, [0.0, 1e-6]]
+    np.testing.assert_array_equal(forecast.contradicted_by(2.0, beyond, 0.01),
+                                  [True, True])
+    np.testing.assert_array_equal(forecast.contradicted_by(2.0, beyond.ravel(), 0.02),
+                                  [False, False])
+    with pytest.raises(ValueError, match="measured must hold 2 positions"):
+        forecast.contradicted_by(2.0, [[0.0, 0.0]], 0.01)
+
+
+def test_monitor_never_flags_an_obstacle_that_keeps_its_bound():
+    # No false alarm: the source within its bound (random deviations and the
+    # adversarial one, on the bound and aimed at the vehicle), measured with
+    # noise on the sensor's bound, is never outside the sets the checks forecast.
+    from drake_reach.experiments import apply_overrides
+    from drake_reach.mission import simulate
+
+    for adversarial in (False, True):
+        scenario = apply_overrides(load_scenario("crossing"),
+                                   {"faults.adversarial": adversarial})
+        for seed in range(2):
+            result = simulate(scenario, "safety-liveness", seed)
+            assert result.obstacle_bound_violations == 0
+            assert all(r.obstacle_violations == () for r in result.records)
+            assert all(r.obstacle_inflation == (1.0,) for r in result.records)
+            assert result.obstacle_set_escapes == 0 and result.outcome == "goal"
+
+
+def test_an_obstacle_beyond_its_bound_is_seen_answered_and_reported():
+    # [faults] obstacle_speed_scale = 3: the obstacle steers at the vehicle at
+    # three times its declared bound. The check that sees it enlarges that
+    # obstacle's bound (VIOLATION_INFLATION), later forecasts use it, and the
+    # mission ends with an outcome whose reason names the broken bound; with the
+    # monitor only counting, the bound stays and the count is the same.
+    from drake_reach.experiments import apply_overrides
+    from drake_reach.mission import simulate
+    from drake_reach.scheduler import VIOLATION_INFLATION
+
+    faulty = {"faults.obstacle_speed_scale": 3.0, "faults.adversarial": True}
+    result = simulate(apply_overrides(load_scenario("crossing"), faulty),
+                      "safety-liveness", 0)
+    flagged = [r for r in result.records if r.obstacle_violations]
+    assert result.obstacle_bound_violations == len(flagged) >= 1
+    first = result.records.index(flagged[0])
+    assert flagged[0].obstacle_violations == (0,)
+    assert flagged[0].obstacle_inflation == (VIOLATION_INFLATION,)
+    bound = load_scenario("crossing").obstacle_velocity_bounds[0]
+    for record in result.records[first:]:
+        if record.obstacle_forecast is not None:
+            assert record.obstacle_forecast.velocity_bounds[0] >= VIOLATION_INFLATION * bound
+    assert result.obstacle_set_escapes > 0        # the true track left the sets
+    assert result.outcome in ("goal", "aborted")
+    if result.outcome == "aborted":
+        assert "moving obstacle 0" in result.outcome_reason
+        assert "velocity bound" in result.outcome_reason
+    summary = result.summary()
+    assert summary["obstacle_bound_violations"] == result.obstacle_bound_violations
+    counting = simulate(apply_overrides(load_scenario("crossing"),
+                                        dict(faulty, **{"schedule.monitor": "count"})),
+                        "safety-liveness", 0)
+    assert counting.obstacle_bound_violations >= 1
+    assert all(r.obstacle_inflation == (1.0,) for r in counting.records)
+
+
+def test_obstacle_speed_scale_is_a_checked_fault():
+    from drake_reach.experiments import apply_overrides
+
+    scenario = apply_overrides(load_scenario("crossing"),
+                               {"faults.obstacle_speed_scale": 2.0})
+    assert scenario.faults.obstacle_speed_scale == 2.0 and scenario.faults.injected
+    text = load_scenario("crossing")
+    with pytest.raises(ValueError, match=r"faults\.obstacle_speed_scale.*-1"):
+        apply_overrides(text, {"faults.obstacle_speed_scale": -1.0})
