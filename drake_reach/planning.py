@@ -1015,19 +1015,26 @@ def _knot_layout(points, durations, free):
     ``free = (start_fraction, end_fraction)``: a free knot at that fraction of the
     first route segment (none if ``start_fraction`` is None) and of the last one.
     """
+    # Filled in place: this runs at every iteration of the time scaling.
     start_fraction, end_fraction = free
-    route_times = np.empty(len(points))
+    count = len(points)
+    route_times = np.empty(count)
     route_times[0] = 0.0
-    np.cumsum(durations, out=route_times[1:])
-    end = route_times[-2] + end_fraction * durations[-1]
-    zero = np.zeros((1, 2))
+    np.asarray(durations).cumsum(out=route_times[1:])
     if start_fraction is None:
-        breaks = np.concatenate([route_times[:-1], [end], route_times[-1:]])
-        positions = np.concatenate([points[:-1], zero, points[-1:]])
+        breaks = np.empty(count + 1)
+        breaks[:-2] = route_times[:-1]
+        positions = np.zeros((count + 1, 2))
+        positions[:-2] = points[:-1]
     else:
-        breaks = np.concatenate([[0.0, start_fraction * durations[0]], route_times[1:-1],
-                                 [end], route_times[-1:]])
-        positions = np.concatenate([points[:1], zero, points[1:-1], zero, points[-1:]])
+        breaks = np.empty(count + 2)
+        breaks[0], breaks[1] = 0.0, start_fraction * durations[0]
+        breaks[2:-2] = route_times[1:-1]
+        positions = np.zeros((count + 2, 2))
+        positions[0] = points[0]
+        positions[2:-2] = points[1:-1]
+    breaks[-2], breaks[-1] = route_times[-2] + end_fraction * durations[-1], route_times[-1]
+    positions[-1] = points[-1]
     return breaks, positions, _free_mask(len(breaks), start_fraction is not None)
 
 
@@ -1075,7 +1082,8 @@ def _spline_system(count, start_constrained):
     return result
 
 
-def _spline_knots(breaks, positions, free_knots, start_velocity, start_acceleration):
+def _spline_knots(breaks, positions, free_knots, start_velocity, start_acceleration,
+                  durations=None):
     """Knot velocities and free-knot positions of the C2 cubic spline (eqs. below).
 
     Unknowns: the velocities V_1 .. V_{K-1} and the positions of the free knots; the
@@ -1086,8 +1094,11 @@ def _spline_knots(breaks, positions, free_knots, start_velocity, start_accelerat
     plus p''(end) = 0 and, when given, p''(start) = a_0. One free knot per end
     acceleration condition makes the system square; it is nonsingular (the spline
     is the unique minimizer of a strictly convex problem, see the module docstring).
+    ``durations``: the knot segments' durations ``np.diff(breaks)``, if the caller
+    has them.
     """
-    durations = np.diff(breaks)
+    if durations is None:
+        durations = breaks[1:] - breaks[:-1]
     count = len(durations)
     constrained = start_acceleration is not None
     rows, columns, unknown, known, equations = _spline_system(count, constrained)
@@ -1107,8 +1118,10 @@ def _spline_knots(breaks, positions, free_knots, start_velocity, start_accelerat
     # Relative to the start (the equations are translation invariant), so that a
     # route that does not move gives exact zeros.
     origin = positions[0]
-    given = np.concatenate([start_velocity[None, :], np.zeros((count, 2)),
-                            positions - origin])[known]
+    given = np.zeros((2 * count + 2, 2))
+    given[0] = start_velocity
+    np.subtract(positions, origin, out=given[count + 1:])
+    given = given[known]
     solution = np.linalg.solve(matrix[:, unknown], rhs - matrix[:, known] @ given)
     velocities = np.zeros((count + 1, 2))
     velocities[0] = start_velocity
@@ -1119,12 +1132,15 @@ def _spline_knots(breaks, positions, free_knots, start_velocity, start_accelerat
 
 
 def _hermite_coefficients(points, velocities, durations):
-    chords = np.diff(points, axis=0)
+    chords = points[1:] - points[:-1]
     T = durations[:, None]
     v0, v1 = velocities[:-1], velocities[1:]
-    c2 = (3.0 * chords / T - 2.0 * v0 - v1) / T
-    c3 = (-2.0 * chords / T + v0 + v1) / T**2
-    return np.stack([points[:-1], v0, c2, c3], axis=1)
+    coefficients = np.empty((len(durations), 4, 2))
+    coefficients[:, 0] = points[:-1]
+    coefficients[:, 1] = v0
+    coefficients[:, 2] = (3.0 * chords / T - 2.0 * v0 - v1) / T
+    coefficients[:, 3] = (-2.0 * chords / T + v0 + v1) / T**2
+    return coefficients
 
 
 _UNIT_GRID = np.linspace(0.0, 1.0, _PIECES + 1)
@@ -1132,9 +1148,9 @@ _UNIT_GRID = np.linspace(0.0, 1.0, _PIECES + 1)
 
 def _make_spline(points, durations, free, start_velocity, start_acceleration):
     breaks, positions, free_knots = _knot_layout(points, durations, free)
+    knot_durations = breaks[1:] - breaks[:-1]
     positions, velocities = _spline_knots(breaks, positions, free_knots, start_velocity,
-                                          start_acceleration)
-    knot_durations = np.diff(breaks)
+                                          start_acceleration, knot_durations)
     coefficients = _hermite_coefficients(positions, velocities, knot_durations)
     # Velocity and acceleration (K, S+1, 2) on the certificate grid.
     tau = (knot_durations[:, None] * _UNIT_GRID[None, :])[:, :, None]
@@ -1171,16 +1187,16 @@ def _time_scaled_spline(points, start_velocity, start_acceleration, free, speed_
     best = None
     for iteration in range(iterations):
         spline = _make_spline(points, durations, free, start_velocity, start_acceleration)
-        ratio = np.maximum.reduce([
+        ratio = np.maximum(np.maximum(
             spline.per_route_segment(spline.speed_bounds) / speed_cap,
-            np.sqrt(spline.per_route_segment(spline.acceleration_bounds) / acceleration_cap),
-            np.cbrt(spline.per_route_segment(spline.jerk_bounds) / jerk_cap)])
+            np.sqrt(spline.per_route_segment(spline.acceleration_bounds) / acceleration_cap)),
+            np.cbrt(spline.per_route_segment(spline.jerk_bounds) / jerk_cap))
         over = ratio > 1.0
-        feasible = not np.any(over)
+        feasible = not over.any()
         if feasible:
             best = spline
         adjust = over | ((ratio < _LOW) & shrink & (iteration < iterations // 2))
-        if feasible and not np.any(adjust):
+        if feasible and not adjust.any():
             break
         # Shrinking aims into [_LOW, 1]; stretch-only (a continued plan) stretches
         # just past the limit, so a small excess costs a small delay.
