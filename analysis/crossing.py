@@ -32,7 +32,8 @@ MODES = ("safety", "safety-liveness")
 OBSTACLES = (("random", False), ("adversarial", True))
 FIRST_SEED = 3000
 KEYS = ("collided", "min_clearance_m", "tube_escapes", "tube_samples_checked",
-        "obstacle_set_escapes", "uncertified_time_s", "outcome", "checks",
+        "obstacle_set_escapes", "obstacle_bound_violations", "uncertified_time_s",
+        "outcome", "checks",
         "forced_checks", "mission_time_s", "goal_reached")
 
 
@@ -82,7 +83,8 @@ def _row(labels, rows) -> str:
     return ("| " + " | ".join(labels) + f" | {len(rows)} | {total('collided')} | "
             f"{min(row['min_clearance_m'] for row in rows):.3f} | {total('tube_escapes')} / "
             f"{total('tube_samples_checked')} | {total('obstacle_set_escapes')} / "
-            f"{total('obstacle_samples_checked')} | {total('uncertified_time_s'):.3g} | "
+            f"{total('obstacle_samples_checked')} | {total('obstacle_bound_violations')} | "
+            f"{total('uncertified_time_s'):.3g} | "
             f"{total('forced_checks')} | {sum(bool(r['goal_reached']) for r in rows)} | "
             f"{np.median(checks):g} | {_interval(rows, True)} | {_interval(rows, False)} | "
             f"{_by_reason(rows, True)} | {_by_reason(rows, False)} | "
@@ -192,14 +194,17 @@ def main(argv=None) -> int:
         "Collisions count the vehicle against the true (logged) obstacle. Tube escapes:",
         "logged states outside their tube in certified time; obstacle-set escapes: logged",
         "(instant, obstacle) pairs in certified time with the true obstacle outside the set",
-        "its check predicted.",
+        "its check predicted; obstacle bound violations: checks at which the in-flight",
+        "monitor found a measured obstacle outside the set the check before forecast",
+        "(only possible when it broke its bound: none may appear here).",
         "",
         "| obstacle | mode | flights | collisions | min clearance (m) | tube escapes / checked "
-        "| obstacle-set escapes / checked | uncertified s | forced checks | goal reached "
+        "| obstacle-set escapes / checked | obstacle bound violations | uncertified s "
+        "| forced checks | goal reached "
         f"| median checks | median s to next check, obstacle < {NEAR:g} m (checks) "
         f"| same, obstacle >= {NEAR:g} m | median s to next check set by t_c (checks) "
         "| same, set otherwise | outcomes |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     index = 0
     for label, _ in OBSTACLES:

@@ -270,9 +270,10 @@ def test_crossing_script_writes_report_and_figure(tmp_path):
     text = out.read_text()
     for obstacle in ("random", "adversarial"):
         for mode in ("safety", "safety-liveness"):
-            # One flight: no collision, no escapes of either kind, no uncertified time.
+            # One flight: no collision, no escapes of either kind, no monitor alarm,
+            # no uncertified time.
             assert re.search(rf"^\| {obstacle} \| {mode} \| 1 \| 0 \| [0-9.]+ \| 0 / \d+ \| "
-                             rf"0 / \d+ \| 0 \| 0 \| 1 \|", text, re.M), (obstacle, mode)
+                             rf"0 / \d+ \| 0 \| 0 \| 0 \| 1 \|", text, re.M), (obstacle, mode)
         assert re.search(rf"^\| {obstacle} \| open-loop \| 1 \| 1 \|", text, re.M)
     assert figure.read_bytes().startswith(b"\x89PNG")
 
