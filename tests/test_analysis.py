@@ -420,7 +420,7 @@ def test_cli_table1_bad_input_is_one_line_and_exit_2(arguments, message, tmp_pat
 def test_reliability_script_writes_both_tables(tmp_path):
     script = load_script("reliability")
     out = tmp_path / "reliability.md"
-    assert script.main(["--runs", "1", "--fault-seeds", "1", "--workers", "1",
+    assert script.main(["--runs", "1", "--fault-seeds", "1", "--workers", "2",
                         "--out", str(out)]) == 0
     text = out.read_text()
     # The adversary stays inside the bounds: Lemma 1 keeps (a collision fails here).

@@ -82,10 +82,19 @@ def test_compute_time_longer_than_the_first_interval_ends_in_an_outcome(mode, se
 
 
 def test_every_check_is_scheduled_in_the_future():
-    # With t_r = 1.5 s every later measurement comes before the plan it replaces
-    # has started (pipelined), never before the check that scheduled it.
+    # With t_r = 0.5 s every later measurement comes before the plan it replaces
+    # has started (pipelined), never before the check that scheduled it. A schedule
+    # test: the tubes use the closed-form Minkowski bound, whose tubes the default
+    # SDP table matches (docs/reachability.md), because each of this flight's many
+    # propagated initial sets would otherwise cost a cold SDP table (26 s of 28).
+    from dataclasses import replace
+
+    from drake_reach.mission import scheduler_settings
+
     scenario = builtin_with("square", schedule={"compute_time": 0.5})
-    result = simulate(scenario, "safety-liveness", 0)
+    settings = replace(scheduler_settings(scenario, "safety-liveness"),
+                       tube_method="position_trace")
+    result = simulate(scenario, "safety-liveness", 0, settings=settings)
     times = np.array([r.measurement_time for r in result.records])
     assert np.all(np.diff(times) > 0)
     assert result.outcome == "goal"
