@@ -22,6 +22,7 @@ Writes analysis/results/bench_mission.md.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import pathlib
 import platform
@@ -30,10 +31,14 @@ import time
 
 import numpy as np
 
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (LeafSystem, UnrestrictedUpdateEvent,
+                                       WitnessFunctionDirection)
+
 from drake_reach.mission import simulate
 from drake_reach.reach_tube import clear_cache
 from drake_reach.scenario import load_scenario
-from drake_reach.scheduler import MODES
+from drake_reach.scheduler import MODES, WITNESS_LEAD
 
 # `python analysis/bench_mission.py` puts analysis/ on sys.path.
 from cascade_flight import fly_commands
@@ -146,44 +151,29 @@ LADDER = (
 )
 
 
-class _IdleTrigger:
-    """Made on first use: a LeafSystem whose witness is the scheduler's
-    (``t_m - WITNESS_LEAD - t`` read from abstract state), with t_m never reached."""
+class IdleTrigger(LeafSystem):
+    """The scheduler's check trigger without its checks: a witness function
+    ``t_m - WITNESS_LEAD - t`` read from abstract state, as
+    ``SelfTriggeredScheduler``'s, with t_m never reached (Drake still evaluates it
+    at both ends of every integrator step)."""
 
-    system = None
+    def __init__(self):
+        super().__init__()
+        self._next = self.DeclareAbstractState(AbstractValue.Make(math.inf))
+        self._witness = self.MakeWitnessFunction(
+            "next check", WitnessFunctionDirection.kPositiveThenNonPositive,
+            self._time_to_check, UnrestrictedUpdateEvent(self._on_check))
 
-    @classmethod
-    def make(cls):
-        if cls.system is None:
-            import math
+    def DoGetWitnessFunctions(self, context):
+        return [self._witness]
 
-            from pydrake.common.value import AbstractValue
-            from pydrake.systems.framework import (LeafSystem, UnrestrictedUpdateEvent,
-                                                   WitnessFunctionDirection)
+    def _time_to_check(self, context):
+        next_time = context.get_abstract_state(self._next).get_value()
+        return ((next_time if math.isfinite(next_time) else 1e9) - WITNESS_LEAD
+                - context.get_time())
 
-            from drake_reach.scheduler import WITNESS_LEAD
-
-            class IdleTrigger(LeafSystem):
-                def __init__(self):
-                    super().__init__()
-                    self._next = self.DeclareAbstractState(AbstractValue.Make(math.inf))
-                    self._witness = self.MakeWitnessFunction(
-                        "next check", WitnessFunctionDirection.kPositiveThenNonPositive,
-                        self._time_to_check, UnrestrictedUpdateEvent(self._on_check))
-
-                def DoGetWitnessFunctions(self, context):
-                    return [self._witness]
-
-                def _time_to_check(self, context):
-                    next_time = context.get_abstract_state(self._next).get_value()
-                    return ((next_time if math.isfinite(next_time) else 1e9)
-                            - WITNESS_LEAD - context.get_time())
-
-                def _on_check(self, context, event, state):
-                    raise AssertionError("the idle trigger never fires")
-
-            cls.system = IdleTrigger
-        return cls.system()
+    def _on_check(self, context, event, state):
+        raise AssertionError("the idle trigger never fires")
 
 
 def ladder_simulator(scenario, commands, seed: int, level: int, cpp_sources: bool = False):
@@ -255,7 +245,7 @@ def ladder_simulator(scenario, commands, seed: int, level: int, cpp_sources: boo
     for port in (plant.GetOutputPort("state"), cascade.GetOutputPort("rotor_speeds_squared")):
         LogVectorOutput(port, builder, dt)
     if level >= 3:
-        builder.AddSystem(_IdleTrigger.make())
+        builder.AddSystem(IdleTrigger())
         sensor = builder.AddSystem(EllipsoidalSensor(scenario.uncertainty.sensor, seed=1))
         builder.Connect(plant.GetOutputPort("state"), sensor.GetInputPort("state"))
     if level >= 4:
