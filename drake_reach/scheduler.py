@@ -687,7 +687,8 @@ class SelfTriggeredScheduler(LeafSystem):
                 f"the measurements of moving obstacle {j} kept contradicting its "
                 f"forecast after its velocity bound "
                 f"{s.obstacle_velocity_bounds[j]:g} m/s was enlarged {MAX_INFLATION:g} "
-                "times: its motion is beyond what the mission can certify"))
+                "times: its motion is beyond what the mission can certify"),
+                names_broken_bound=True)
         hit = self._obstacle_at(initial_set.center)
         if hit is not None:
             return self._abort(old, record(), now, first, budget, (
@@ -823,10 +824,12 @@ class SelfTriggeredScheduler(LeafSystem):
                        inflation=failed_record.inflation,
                        obstacle_inflation=failed_record.obstacle_inflation)
 
-    def _abort(self, old, last_record, now, first, budget, reason, real=None) -> _State:
+    def _abort(self, old, last_record, now, first, budget, reason, real=None,
+               names_broken_bound: bool = False) -> _State:
         """Ends the mission: the plan in force is flown to the end of its certified
         interval (or until this check's computation is over, if later), then the
-        simulation stops with outcome "aborted"."""
+        simulation stops with outcome "aborted". Unless ``reason`` already
+        ``names_broken_bound``, it is told when a moving obstacle broke its bound."""
         s = self._settings
         flown = self._last_flown(old)
         certified = flown.certified_until if flown is not None else None
@@ -839,7 +842,7 @@ class SelfTriggeredScheduler(LeafSystem):
                               certified_until=None, aborted=True)
         broken = [(record.measurement_time, j) for record in old.records + (last_record,)
                   for j in record.obstacle_violations]
-        if broken and "contradicting its forecast" not in reason:
+        if broken and not names_broken_bound:
             # A broken obstacle assumption is part of why (the sets the tubes were
             # checked against did not hold the obstacle).
             time, j = broken[0]

@@ -190,10 +190,10 @@ class ObstacleForecast:
 
         Under the forecast's assumptions obstacle j is inside its set at ``time``,
         and the new measurement is within ``position_error`` of it; so a measured
-        position farther than ``set_radii(time) + position_error`` (+ ``tol``)
-        from the set's centre means its true velocity left ``velocity_bounds[j]``
-        of the nominal one (or the sensor its error bound). No false alarm is
-        possible while both assumptions hold.
+        position outside the set grown by ``position_error`` (``contains`` with
+        that much more tolerance) means its true velocity left
+        ``velocity_bounds[j]`` of the nominal one (or the sensor its error bound).
+        No false alarm is possible while both assumptions hold.
 
         Args:
             time: the new measurement's time (>= ``measurement_time``).
@@ -204,10 +204,8 @@ class ObstacleForecast:
         if len(measured) != len(self):
             raise ValueError(f"measured must hold {len(self)} positions, got "
                              f"{len(measured)}")
-        offset = measured - self.centers([time])[0]
-        reach = self.set_radii([time])[0] + _as_nonnegative(
-            "position_error", position_error, True)
-        return np.hypot(offset[:, 0], offset[:, 1]) > reach + tol
+        grown = _as_nonnegative("position_error", position_error, True) + tol
+        return ~self.contains([time], measured[None], tol=grown)[0]
 
 
 def next_check(tube: ReachTube, plan, obstacles, deviation_bound, vehicle_radius=0.0,
