@@ -85,6 +85,13 @@ def baseline_work(commands, dt, drag) -> tuple[int, int]:
     return integrator.get_num_steps_taken(), integrator.get_num_derivative_evaluations()
 
 
+def flown_commands(result, until: float) -> np.ndarray:
+    """(N, 2) the commands ``result``'s player held at its ticks k dt < ``until``."""
+    dt = result.scenario.dt
+    return np.array([result.player_commands[np.searchsorted(
+        result.player_times, t, side="right") - 1] for t in np.arange(0.0, until, dt)])
+
+
 def measure(seeds: int) -> list[dict]:
     square = load_scenario("square")
     rows = []
@@ -96,9 +103,7 @@ def measure(seeds: int) -> list[dict]:
             flights.append(result)
         first, warm = flights[0], flights[1:]
         # Baseline: plant + cascade only, flying the commands this mode really sent.
-        commands = np.array([first.player_commands[np.searchsorted(
-            first.player_times, t, side="right") - 1] for t in
-            np.arange(0.0, first.mission_time - square.dt, square.dt)])
+        commands = flown_commands(first, first.mission_time - square.dt)
         # The median of five runs: one run of 0.1-0.2 s is at the mercy of the
         # machine's load (single runs of the same Diagram varied by 1.5x).
         baseline_walls = []
@@ -182,7 +187,6 @@ def ladder_simulator(scenario, commands, seed: int, level: int, cpp_sources: boo
     the mission's. ``cpp_sources``: the sources' held values computed beforehand
     (``BoundedRandomSource.values``) and played by C++ TrajectorySource +
     ZeroOrderHold pairs instead, the same signal without the Python ticks."""
-    from pydrake.common.value import AbstractValue
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import (Adder, ConstantValueSource,
@@ -273,9 +277,7 @@ def decomposition(seed: int = 1, repeats: int = 7) -> dict:
     Each wall is ``Initialize`` + ``AdvanceTo``, as the mission's."""
     square = load_scenario("square")
     flight = simulate(square, "safety-liveness", seed)
-    commands = np.array([flight.player_commands[np.searchsorted(
-        flight.player_times, t, side="right") - 1] for t in
-        np.arange(0.0, flight.mission_time - 0.5 * square.dt, square.dt)])
+    commands = flown_commands(flight, flight.mission_time - 0.5 * square.dt)
     duration = len(commands) * square.dt
     last = len(LADDER) - 1
     # The keys: the ladder's levels, and "cpp" for the last one with C++ sources.

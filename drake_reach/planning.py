@@ -1082,8 +1082,8 @@ def _spline_system(count, start_constrained):
     return result
 
 
-def _spline_knots(breaks, positions, free_knots, start_velocity, start_acceleration,
-                  durations=None):
+def _spline_knots(breaks, durations, positions, free_knots, start_velocity,
+                  start_acceleration):
     """Knot velocities and free-knot positions of the C2 cubic spline (eqs. below).
 
     Unknowns: the velocities V_1 .. V_{K-1} and the positions of the free knots; the
@@ -1094,11 +1094,8 @@ def _spline_knots(breaks, positions, free_knots, start_velocity, start_accelerat
     plus p''(end) = 0 and, when given, p''(start) = a_0. One free knot per end
     acceleration condition makes the system square; it is nonsingular (the spline
     is the unique minimizer of a strictly convex problem, see the module docstring).
-    ``durations``: the knot segments' durations ``np.diff(breaks)``, if the caller
-    has them.
+    ``durations`` are the knot segments' durations, ``np.diff(breaks)``.
     """
-    if durations is None:
-        durations = breaks[1:] - breaks[:-1]
     count = len(durations)
     constrained = start_acceleration is not None
     rows, columns, unknown, known, equations = _spline_system(count, constrained)
@@ -1149,8 +1146,8 @@ _UNIT_GRID = np.linspace(0.0, 1.0, _PIECES + 1)
 def _make_spline(points, durations, free, start_velocity, start_acceleration):
     breaks, positions, free_knots = _knot_layout(points, durations, free)
     knot_durations = breaks[1:] - breaks[:-1]
-    positions, velocities = _spline_knots(breaks, positions, free_knots, start_velocity,
-                                          start_acceleration, knot_durations)
+    positions, velocities = _spline_knots(breaks, knot_durations, positions, free_knots,
+                                          start_velocity, start_acceleration)
     coefficients = _hermite_coefficients(positions, velocities, knot_durations)
     # Velocity and acceleration (K, S+1, 2) on the certificate grid.
     tau = (knot_durations[:, None] * _UNIT_GRID[None, :])[:, :, None]

@@ -48,9 +48,10 @@ def moving_obstacle_positions(result, time: float) -> np.ndarray:
                       for i in range(2)] for j in range(track.shape[1])])
 
 
-def closest_approach(result) -> list[tuple[float, np.ndarray]]:
-    """Per moving obstacle, ``(time, position)`` of its true position when it came
-    closest to the vehicle (logged instants; the vehicle's log interpolated)."""
+def closest_approach(result) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """Per moving obstacle, ``(time, position, vehicle)``: its true position when it
+    came closest to the vehicle, and the vehicle's then (logged instants of the
+    obstacles; the vehicle's log interpolated)."""
     if result.obstacle_positions is None:
         return []
     vehicle = np.stack([np.interp(result.obstacle_times, result.times, result.states[:, i])
@@ -59,7 +60,7 @@ def closest_approach(result) -> list[tuple[float, np.ndarray]]:
     for j in range(result.obstacle_positions.shape[1]):
         track = result.obstacle_positions[:, j]
         k = int(np.argmin(np.linalg.norm(track - vehicle, axis=1)))
-        approaches.append((float(result.obstacle_times[k]), track[k].copy()))
+        approaches.append((float(result.obstacle_times[k]), track[k].copy(), vehicle[k]))
     return approaches
 
 
@@ -70,17 +71,14 @@ def draw_moving_obstacles(axes, result, *, label: bool = True) -> None:
         return
     scenario = result.scenario
     radii = scenario.obstacles[scenario.moving, 2] + scenario.vehicle.radius
-    angles = np.linspace(0.0, 2.0 * np.pi, 64)
-    for j, (time, position) in enumerate(closest_approach(result)):
+    for j, (time, position, near) in enumerate(closest_approach(result)):
         first = label and j == 0
         track = result.obstacle_positions[:, j]
         axes.plot(track[:, 0], track[:, 1], "--", color="red", linewidth=0.9,
                   label="moving obstacle's true path" if first else None)
-        axes.plot(position[0] + radii[j] * np.cos(angles),
-                  position[1] + radii[j] * np.sin(angles), "-", color="red",
+        axes.plot(*ellipse_points(position, radii[j]**2 * np.eye(2)).T, "-", color="red",
                   linewidth=1.0, label=f"... at its closest approach (t = {time:.2f} s)"
                   if first else None)
-        near = [np.interp(time, result.times, result.states[:, i]) for i in range(2)]
         axes.plot([near[0], position[0]], [near[1], position[1]], ":", color="red",
                   linewidth=0.8)
         axes.plot(*near, "o", color="tab:blue", markersize=6, fillstyle="none",
@@ -396,8 +394,6 @@ def animate_mission(result, path, *, frames_per_second: float = 5.0,
     scenario = result.scenario
     radii = (scenario.obstacles[scenario.moving, 2] + scenario.vehicle.radius
              if moving else np.zeros(0))
-    circle = np.stack([np.cos(np.linspace(0.0, 2.0 * np.pi, 64)),
-                       np.sin(np.linspace(0.0, 2.0 * np.pi, 64))], axis=1)
     walkers = [top.plot([], [], "-", color="red", linewidth=1.0,
                         label="moving obstacle" if j == 0 else None)[0]
                for j in range(len(radii))]
@@ -452,7 +448,7 @@ def animate_mission(result, path, *, frames_per_second: float = 5.0,
             plan_line.set_data(positions[:, 0], positions[:, 1])
         for walker, radius, position in zip(walkers, radii,
                                             moving_obstacle_positions(result, frame.time)):
-            walker.set_data(*(position + radius * circle).T)
+            walker.set_data(*ellipse_points(position, radius**2 * np.eye(2)).T)
         cursor.set_xdata([frame.time, frame.time])
         sample = "" if frame.tube_sample < 0 else f", set k = {frame.tube_sample}"
         title.set_text(f"{result.scenario.name}, {result.mode}: t = {frame.time:5.2f} s, "

@@ -169,13 +169,13 @@ def test_moving_obstacles_are_drawn_where_they_truly_went(tmp_path):
     np.testing.assert_array_equal(paths[0].get_xydata(), result.obstacle_positions[:, 0])
     assert not [line for line in lines if line.get_marker() == "o"
                 and line.get_color() == "red"]          # no dot at (4, -6.6)
-    (time, position), = plotting.closest_approach(result)
+    (time, position, then), = plotting.closest_approach(result)
     vehicle = np.stack([np.interp(result.obstacle_times, result.times, result.states[:, i])
                         for i in range(2)], axis=1)
     gaps = np.linalg.norm(result.obstacle_positions[:, 0] - vehicle, axis=1)
-    assert np.linalg.norm(position - np.array(
-        [np.interp(time, result.times, result.states[:, i]) for i in range(2)])) == \
-        pytest.approx(gaps.min())
+    np.testing.assert_allclose(then, [np.interp(time, result.times, result.states[:, i])
+                                      for i in range(2)])
+    assert np.linalg.norm(position - then) == pytest.approx(gaps.min())
     disc = [line for line in lines if line.get_label().startswith("... at its closest")]
     radius = 0.3 + result.scenario.vehicle.radius
     np.testing.assert_allclose(np.linalg.norm(disc[0].get_xydata() - position, axis=1),
