@@ -498,6 +498,9 @@ class SelfTriggeredScheduler(LeafSystem):
             self.DeclarePeriodicUnrestrictedUpdateEvent(
                 1.0 / settings.rate, 0.0, self._on_periodic_check)
         else:
+            # Checks on the controller grid fire from this tick exactly at k * dt;
+            # the witness is asked for only while an off-grid time is pending.
+            self.DeclarePeriodicUnrestrictedUpdateEvent(settings.dt, 0.0, self._on_tick)
             self._witness = self.MakeWitnessFunction(
                 "next check", WitnessFunctionDirection.kPositiveThenNonPositive,
                 self._time_to_check, UnrestrictedUpdateEvent(self._on_check))
@@ -548,7 +551,14 @@ class SelfTriggeredScheduler(LeafSystem):
     def DoGetWitnessFunctions(self, context):
         if self._settings.mode == "periodic":
             return []
+        next_time = self._state(context).next_measurement_time
+        if not math.isfinite(next_time) or self._on_grid(next_time):
+            return []
         return [self._witness]
+
+    def _on_grid(self, time: float) -> bool:
+        # Exactly a tick of the periodic event: Drake times it at 0 + k * dt.
+        return round(time / self._settings.dt) * self._settings.dt == time
 
     def _state(self, context) -> _State:
         return context.get_abstract_state(self._state_index).get_value()
@@ -627,6 +637,12 @@ class SelfTriggeredScheduler(LeafSystem):
     def _on_check(self, context, event, state):
         # Lines 9-17, at t = t_{s+1} - t_r.
         return self._write(state, self._check(context, self._state(context)))
+
+    def _on_tick(self, context, state):
+        old = self._state(context)
+        if old.next_measurement_time != context.get_time():
+            return EventStatus.DidNothing()
+        return self._write(state, self._check(context, old))
 
     def _on_periodic_check(self, context, state):
         old = self._state(context)
