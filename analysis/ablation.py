@@ -62,7 +62,7 @@ def configurations(scenario_name: str) -> dict:
     """Row label -> (scenario overrides, scheduler-settings overrides)."""
     from drake_reach.cascade import CascadeGains
     from drake_reach.ellipsoid import Ellipsoid
-    from drake_reach.mission import jerk_limit
+    from drake_reach.settings import jerk_limit
 
     scenario = load_scenario(scenario_name)
     derived = jerk_limit(scenario, CascadeGains().attitude_frequency)
@@ -72,10 +72,10 @@ def configurations(scenario_name: str) -> dict:
         "bounded lag": ({"schedule.cascade_lag": "bounded"}, {}),
         BASE: ({}, {}),
         "jerk limit x2": ({"mission.jerk_limit": 2.0 * derived}, {}),
-        "no goal lead": ({}, {"goal_lead_time": 0.0}),
-        "closed-form bound": ({}, {"tube_method": "position_trace"}),
-        "known mean wind (oracle)": ({}, {"wind_bound": known_wind}),
-        "no lag margin (oracle)": ({}, {"lag_margin": 1.0}),
+        "no goal lead": ({}, {"timing.goal_lead_time": 0.0}),
+        "closed-form bound": ({}, {"tube.method": "position_trace"}),
+        "known mean wind (oracle)": ({}, {"tube.wind_bound": known_wind}),
+        "no lag margin (oracle)": ({}, {"lag.margin": 1.0}),
     }
 
 
@@ -124,7 +124,8 @@ def tightness(seed: int = 0) -> list[tuple[str, str, str]]:
     from drake_reach.cascade import CascadeGains, lag_error_bound
     from drake_reach.ellipsoid import Ellipsoid
     from drake_reach.linear_model import LinearModel
-    from drake_reach.mission import LAG_MARGIN, simulate
+    from drake_reach.mission import simulate
+    from drake_reach.settings import LAG_MARGIN
     from drake_reach.reach_tube import reach_tube, step_noise_shapes
 
     scenario = load_scenario("square")

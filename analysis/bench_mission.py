@@ -32,13 +32,12 @@ import time
 import numpy as np
 
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import (LeafSystem, UnrestrictedUpdateEvent,
-                                       WitnessFunctionDirection)
+from pydrake.systems.framework import EventStatus, LeafSystem
 
 from drake_reach.mission import simulate
 from drake_reach.reach_tube import clear_cache
 from drake_reach.scenario import load_scenario
-from drake_reach.scheduler import MODES, WITNESS_LEAD
+from drake_reach.settings import MODES
 
 # `python analysis/bench_mission.py` puts analysis/ on sys.path.
 from cascade_flight import fly_commands
@@ -149,35 +148,26 @@ LADDER = (
      "LeafSystems (Python ticks at dt) and the Adder"),
     ("+ the player instead of the C++ ZOH", "OpenLoopInputPlayer (a Python tick at dt) "
      "playing the same commands as one InputSegment"),
-    ("+ the check trigger and the sensor", "a LeafSystem with the scheduler's witness "
-     "(evaluated at both ends of every step) that never fires, and EllipsoidalSensor"),
+    ("+ the check trigger and the sensor", "a LeafSystem with the scheduler's periodic "
+     "tick at dt that never finds a check due, and EllipsoidalSensor"),
     ("+ the five loggers", "the mission's per-step VectorLogSinks: the mission Diagram "
      "with checks that cost nothing"),
 )
 
 
 class IdleTrigger(LeafSystem):
-    """The scheduler's check trigger without its checks: a witness function
-    ``t_m - WITNESS_LEAD - t`` read from abstract state, as
-    ``SelfTriggeredScheduler``'s, with t_m never reached (Drake still evaluates it
-    at both ends of every integrator step)."""
+    """The scheduler's check trigger without its checks: a periodic unrestricted
+    update at dt, as ``SelfTriggeredScheduler``'s, that never finds the tick equal
+    to the next check time and does nothing."""
 
-    def __init__(self):
+    def __init__(self, dt: float):
         super().__init__()
         self._next = self.DeclareAbstractState(AbstractValue.Make(math.inf))
-        self._witness = self.MakeWitnessFunction(
-            "next check", WitnessFunctionDirection.kPositiveThenNonPositive,
-            self._time_to_check, UnrestrictedUpdateEvent(self._on_check))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(dt, 0.0, self._on_tick)
 
-    def DoGetWitnessFunctions(self, context):
-        return [self._witness]
-
-    def _time_to_check(self, context):
-        next_time = context.get_abstract_state(self._next).get_value()
-        return ((next_time if math.isfinite(next_time) else 1e9) - WITNESS_LEAD
-                - context.get_time())
-
-    def _on_check(self, context, event, state):
+    def _on_tick(self, context, state):
+        if context.get_abstract_state(self._next).get_value() != context.get_time():
+            return EventStatus.DidNothing()
         raise AssertionError("the idle trigger never fires")
 
 
@@ -249,7 +239,7 @@ def ladder_simulator(scenario, commands, seed: int, level: int, cpp_sources: boo
     for port in (plant.GetOutputPort("state"), cascade.GetOutputPort("rotor_speeds_squared")):
         LogVectorOutput(port, builder, dt)
     if level >= 3:
-        builder.AddSystem(IdleTrigger())
+        builder.AddSystem(IdleTrigger(dt))
         sensor = builder.AddSystem(EllipsoidalSensor(scenario.uncertainty.sensor, seed=1))
         builder.Connect(plant.GetOutputPort("state"), sensor.GetInputPort("state"))
     if level >= 4:
@@ -312,7 +302,7 @@ def replan_at_mission_settings(runs: int = 60) -> dict:
     jerk limit, from hover and from a perturbed state continuing that plan, next
     to the planner's default jerk limit (the case of analysis/bench_replan.py)."""
     from drake_reach.cascade import CascadeGains
-    from drake_reach.mission import jerk_limit
+    from drake_reach.settings import jerk_limit
     from drake_reach.online_simulation import replan
 
     square = load_scenario("square")

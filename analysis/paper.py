@@ -368,7 +368,7 @@ def table1_shape(table: Table1) -> list[ShapeClaim]:
 
 def _scenario_values(scenario: Scenario) -> str:
     from drake_reach.cascade import CascadeGains
-    from drake_reach.mission import LAG_MARGIN, input_budget, jerk_limit
+    from drake_reach.settings import LAG_MARGIN, input_budget, jerk_limit
     from drake_reach.online_simulation import DEFAULT_GAINS
 
     u, s, m = scenario.uncertainty, scenario.schedule, scenario.mission
@@ -751,7 +751,7 @@ def _distribution(values, scale: float = 1.0, digits: int = 1) -> str:
 def _input_noise_reading(rows, scenario) -> list[str]:
     """Measured paragraphs on eta_u against U, the tube margins and the replans."""
     bound = float(np.sqrt(np.linalg.eigvalsh(scenario.uncertainty.input)[-1]))
-    from drake_reach.mission import input_budget
+    from drake_reach.settings import input_budget
 
     lag_allowance, injected = input_budget(scenario)
     flown = {mode: row for mode, row in rows.items() if row.flights}

@@ -257,7 +257,7 @@ save(figure, "03_uncertainty.png")
 # the commands held before the plan, none at the start) moves the tube's centers
 # (`reach_tube(..., lag=predicted)`), and U is a ball of radius: injected noise +
 # (LAG_MARGIN - 1) L + `attitude_lag.RESIDUAL_FLOOR`, rounded up to 5 mm/s^2
-# (`scheduler.INPUT_RADIUS_STEP`, so that tubes share cached shapes). Beside it,
+# (`settings.TubeSettings.input_radius_step`, so that tubes share cached shapes). Beside it,
 # the first reading: the plan flown on the plain double integrator and a tube with
 # the scenario's whole U = 0.15 m/s^2 (`cascade_lag = "bounded"`).
 
@@ -267,7 +267,8 @@ import math  # noqa: E402
 from drake_reach import attitude_lag  # noqa: E402
 from drake_reach.attitude_lag import filter_state  # noqa: E402
 from drake_reach.online_simulation import replan  # noqa: E402
-from drake_reach.scheduler import INPUT_RADIUS_STEP  # noqa: E402
+from drake_reach.settings import TubeSettings  # noqa: E402
+INPUT_RADIUS_STEP = TubeSettings.input_radius_step
 
 mission = square.mission
 start = np.array([*mission.start, 0.0, 0.0])        # hovering at the start

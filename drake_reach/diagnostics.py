@@ -86,7 +86,7 @@ def tube_margins(result) -> dict:
     worst_state = worst_position = worst_late = 0.0
     position_escapes = 0
     worst_after = worst_check = None
-    from drake_reach.mission import _certified_windows
+    from drake_reach.evaluation import certified_windows as _certified_windows
 
     for record, start, end in _certified_windows(result.records):
         tube = record.tube
@@ -185,7 +185,7 @@ def realized_input_noise(result) -> dict:
                 **plan_diagnostics}
     drag_acceleration = np.asarray(scenario.uncertainty.drag) * np.asarray(
         scenario.uncertainty.wind)
-    from drake_reach.mission import predicted_lag_means, step_input_noise
+    from drake_reach.evaluation import predicted_lag_means, step_input_noise
 
     raw_noise, command = step_input_noise(grid, dt, times, result.states,
                                           result.player_times, result.player_commands,

@@ -72,10 +72,11 @@ class Job:
         seed: integer >= 0; seeds the wind gusts, actuator and sensor noise.
         overrides: dotted key -> value, as in the TOML (``"schedule.horizon"``,
             ``"uncertainty.wind"``); see ``apply_overrides``.
-        settings: ``SchedulerSettings`` field -> value, replaced in the settings
-            the scenario gives (``mission.scheduler_settings``): a scheduler
-            variant that is not a scenario key (``analysis/ablation.py``). Their
-            names appear in the record as ``settings.<field>``.
+        settings: dotted setting -> value (``"timing.goal_lead_time"``,
+            ``"tube.method"``), replaced in the settings the scenario gives
+            (``settings.policy_settings``, ``settings.replace_setting``): a
+            scheduler variant that is not a scenario key (``analysis/ablation.py``).
+            Their names appear in the record as ``settings.<path>``.
     """
 
     scenario: object
@@ -139,7 +140,7 @@ def apply_overrides(scenario, overrides) -> Scenario:
 
 def _check_job(job) -> tuple:
     """(scenario with overrides, mode, seed) of ``job``, or ValueError."""
-    from drake_reach.scheduler import MODES
+    from drake_reach.settings import MODES
 
     if not isinstance(job, Job):
         raise ValueError(f"jobs must be Job objects, got {job!r}")
@@ -151,14 +152,21 @@ def _check_job(job) -> tuple:
     return apply_overrides(job.scenario, job.overrides), job.mode, int(seed)
 
 
-def _check_settings(settings: dict) -> None:
-    from drake_reach.scheduler import SchedulerSettings
+def _changed_settings(scenario: Scenario, mode: str, changes: dict):
+    """The scenario's policy settings with ``changes`` (dotted path -> value)."""
+    from drake_reach.settings import policy_settings, replace_setting
 
-    names = {f.name for f in dataclasses.fields(SchedulerSettings)}
+    settings = policy_settings(scenario, mode)
+    for path, value in changes.items():
+        settings = replace_setting(settings, path, value)
+    return settings
+
+
+def _check_settings(settings: dict) -> None:
+    from drake_reach.settings import check_setting_path
+
     for key in settings:
-        if key not in names or key == "mode":
-            raise ValueError(f"settings: {key!r} is not a SchedulerSettings field one "
-                             f"may change (fields: {', '.join(sorted(names - {'mode'}))})")
+        check_setting_path(key)
 
 
 def _record_header(job: Job, scenario: Scenario) -> dict:
@@ -235,13 +243,12 @@ def fly_one(scenario: Scenario, mode: str, seed: int, header: dict | None = None
     numbers do not depend on the executor.
     """
     from drake_reach.diagnostics import flight_diagnostics
-    from drake_reach.mission import scheduler_settings, simulate
+    from drake_reach.mission import simulate
 
     record = dict(header or {"scenario": scenario.name, "mode": mode, "seed": seed})
     try:
         with _OneBlasThread():
-            changed = (dataclasses.replace(scheduler_settings(scenario, mode), **settings)
-                       if settings else None)
+            changed = _changed_settings(scenario, mode, settings) if settings else None
             result = simulate(scenario, mode, seed, settings=changed)
             flight = dict(result.summary())
             flight.update(flight_diagnostics(result))

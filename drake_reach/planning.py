@@ -153,6 +153,12 @@ class NoFeasibleTrajectoryError(RuntimeError):
     spline could not be made to keep the clearance)."""
 
 
+class PlanningError(ValueError):
+    """The planner cannot plan from where it was asked to: the start or a goal lies
+    inside an obstacle. Before flight this is bad input; in flight (a propagated
+    start) it is an outcome the scheduler reports."""
+
+
 @dataclass(frozen=True)
 class PlanAttempt:
     """One rung of the planner's fallback ladder (``FALLBACK_LADDER``).
@@ -865,7 +871,7 @@ def _check_outside(name, points, discs, required, meaning):
         i, j = inside[0]
         where = f"{name}[{i}] = {points[i].tolist()}" if name == "goals" else (
             f"{name} {points[i].tolist()}")
-        raise ValueError(
+        raise PlanningError(
             f"{where} is inside obstacle {j} {discs[j].tolist()}: distance "
             f"{distance[i, j]:.4g} m < required {required[j]:.4g} m ({meaning})")
 

@@ -11,12 +11,12 @@ SCHEDULE_CASES = [("square", "safety-liveness", 0), ("line", "periodic", 1)]
 
 def test_public_names_are_exported():
     import drake_reach
-    from drake_reach import (MissionConfig, MissionParts, ScheduleConfig, SchedulerSettings,  # noqa: F401
+    from drake_reach import (MissionConfig, MissionParts, PolicySettings, ScheduleConfig,  # noqa: F401
                              UncertaintyConfig, VehicleConfig, add_mission,
                              configure_simulator, evaluate_mission)
 
     for name in ("MissionConfig", "ScheduleConfig", "UncertaintyConfig", "VehicleConfig",
-                 "MissionParts", "SchedulerSettings", "add_mission", "configure_simulator",
+                 "MissionParts", "PolicySettings", "add_mission", "configure_simulator",
                  "evaluate_mission", "mission_wind"):
         assert name in drake_reach.__all__
     assert MissionConfig.__module__ == "drake_reach.scenario"
@@ -172,7 +172,7 @@ def test_add_mission_rejects_a_bad_wind_and_evaluate_needs_loggers():
 
 def test_liveness_violations_count_excursions():
     from drake_reach import load_scenario, simulate
-    from drake_reach.mission import _excursions
+    from drake_reach.evaluation import excursions as _excursions
 
     assert _excursions(np.array([False, True, True, False, True, False])) == 2
     assert _excursions(np.array([True, False, True])) == 2

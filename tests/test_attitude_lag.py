@@ -9,7 +9,7 @@ from drake_reach.attitude_lag import RESIDUAL_FLOOR, predict_lag
 from drake_reach.cascade import CascadeGains, lag_error_bound
 from drake_reach.ellipsoid import Ellipsoid
 from drake_reach.linear_model import LinearModel, expm
-from drake_reach.mission import LAG_MARGIN
+from drake_reach.settings import LAG_MARGIN
 from drake_reach.reach_tube import reach_tube
 
 DT = 1.0 / 40.0

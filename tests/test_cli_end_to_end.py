@@ -46,7 +46,7 @@ def test_graph_renders_the_mission_diagram(tmp_path, suffix, magic):
 def test_cli_offers_exactly_the_scheduler_modes():
     # The CLI keeps its own list (with descriptions) so that --help loads no Drake.
     from drake_reach.cli import MODES as CLI_MODES
-    from drake_reach.scheduler import MODES
+    from drake_reach.settings import MODES
 
     assert tuple(CLI_MODES) == MODES
 

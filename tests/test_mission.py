@@ -9,7 +9,7 @@ import pytest
 from drake_reach.mission import build_mission_diagram, simulate
 from drake_reach.planning import FALLBACK_LADDER, PlanAttempt
 from drake_reach.scenario import load_scenario
-from drake_reach.scheduler import MODES
+from drake_reach.settings import MODES
 
 SAFETY_SEEDS = range(20)
 

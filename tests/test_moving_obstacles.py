@@ -226,13 +226,14 @@ def test_schema_checks_motion_set_in_python():
 # ----- the mission --------------------------------------------------------------
 
 def test_static_mission_diagram_has_no_obstacle_systems():
-    from drake_reach.mission import build_mission_diagram, scheduler_settings
+    from drake_reach.mission import build_mission_diagram
+    from drake_reach.settings import policy_settings
 
     diagram, parts = build_mission_diagram("experiment", "safety", 0)
     names = {system.get_name() for system in diagram.GetSystems()}
     assert not names & {"obstacle_source", "obstacle_sensor", "obstacle_log"}
     assert parts.obstacle_source is None
-    assert scheduler_settings(load_scenario("experiment"), "safety").moving_obstacles is None
+    assert policy_settings(load_scenario("experiment"), "safety").moving is None
     _, moving = build_mission_diagram("crossing", "safety", 0)
     assert moving.obstacle_source is not None and moving.obstacle_log is not None
 
@@ -400,7 +401,8 @@ def test_an_obstacle_beyond_its_bound_is_seen_answered_and_reported():
     # monitor only counting, the bound stays and the count is the same.
     from drake_reach.experiments import apply_overrides
     from drake_reach.mission import simulate
-    from drake_reach.scheduler import VIOLATION_INFLATION
+    from drake_reach.settings import MonitorSettings
+    VIOLATION_INFLATION = MonitorSettings.violation_inflation
 
     faulty = {"faults.obstacle_speed_scale": 3.0, "faults.adversarial": True}
     result = simulate(apply_overrides(load_scenario("crossing"), faulty),

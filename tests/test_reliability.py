@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from drake_reach import Ellipsoid, LinearModel, load_scenario, reach_tube
-from drake_reach.mission import simulate, uncertified_time
+from drake_reach.evaluation import uncertified_time
+from drake_reach.mission import simulate
 from drake_reach.reach_tube import propagate_set
 from drake_reach.scenario import parse_scenario
 
@@ -87,13 +88,11 @@ def test_every_check_is_scheduled_in_the_future():
     # test: the tubes use the closed-form Minkowski bound, whose tubes the default
     # SDP table matches (docs/reachability.md), because each of this flight's many
     # propagated initial sets would otherwise cost a cold SDP table (26 s of 28).
-    from dataclasses import replace
-
-    from drake_reach.mission import scheduler_settings
+    from drake_reach.settings import policy_settings, replace_setting
 
     scenario = builtin_with("square", schedule={"compute_time": 0.5})
-    settings = replace(scheduler_settings(scenario, "safety-liveness"),
-                       tube_method="position_trace")
+    settings = replace_setting(policy_settings(scenario, "safety-liveness"), "tube.method",
+                               "position_trace")
     result = simulate(scenario, "safety-liveness", 0, settings=settings)
     times = np.array([r.measurement_time for r in result.records])
     assert np.all(np.diff(times) > 0)
@@ -322,7 +321,7 @@ def test_faults_are_validated_like_every_other_key():
 def test_escapes_between_controller_ticks_are_caught():
     # A point just outside the between-sample bound (reach_tube module doc) half a
     # step after a sample counts as an escape; just inside, it does not.
-    from drake_reach.mission import _between_sample_escapes
+    from drake_reach.evaluation import between_sample_escapes as _between_sample_escapes
 
     model = LinearModel.double_integrator(drag=(0.1, 0.1))
     tube = reach_tube(model, Ellipsoid([0.0, 0.0, 0.5, 0.0], 1e-4), np.zeros((10, 2)),
@@ -342,7 +341,7 @@ def test_between_sample_escapes_prefilter_changes_no_count():
     # _between_sample_escapes skips the 512-direction test for points inside both
     # neighbouring position sets; the count must be the one the direction test
     # of every point gives, for points well inside, near the edge and outside.
-    from drake_reach.mission import _DIRECTIONS, _between_sample_escapes
+    from drake_reach.evaluation import SUPPORT_DIRECTIONS as _DIRECTIONS, between_sample_escapes as _between_sample_escapes
 
     model = LinearModel.double_integrator(drag=(0.1, 0.1))
     tube = reach_tube(model, Ellipsoid([0.0, 0.0, 0.5, 0.0], np.diag([1e-4, 4e-4, 1e-4, 1e-4])),
@@ -391,11 +390,13 @@ def test_a_goal_inside_the_clearance_margin_is_named():
 
 def test_a_long_closed_loop_flight_stays_linear_in_its_checks():
     # 5 s / 3 sets: a 1.67 s controller step makes slow plans and thousands of
-    # 40 Hz checks; the schedule rows must not be copied at every event.
-    from drake_reach.scheduler import _Rows
+    # 40 Hz checks; the scheduler's state (records, schedule rows) must not be
+    # copied at every event.
     import copy
-    rows = _Rows(((0.0,) * 7,) * 1000)
-    assert copy.deepcopy(rows) is rows
+
+    from drake_reach.policy_state import PolicyState
+    state = PolicyState(rows=((0.0,) * 7,) * 1000)
+    assert copy.deepcopy(state) is state
 
 
 def test_a_start_touching_an_obstacle_aborts_with_a_reason():

@@ -1,0 +1,93 @@
+"""Per-plan certificates for the cascade's lag behind the commands (eta_u's budget).
+
+eta_u of eq. 3 covers everything that makes the delivered acceleration differ from
+the commanded one. Its largest part is the cascade's lag, which depends on the
+commands themselves, so it is certified plan by plan from the commands
+(``attitude_lag``, ``cascade.lag_error_bound``) instead of being trusted from the
+scenario: ``certify_lag`` gives each plan's tube the U its lag needs. The lag at a
+seam depends on the commands held before it, so the policy keeps the last second
+of them (``command_history``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from drake_reach.attitude_lag import RESIDUAL_FLOOR, predict_lag
+from drake_reach.cascade import lag_error_bound
+from drake_reach.player import active_segment
+
+
+def certify_lag(lag, tube, history: np.ndarray, inputs: np.ndarray, predict: bool = True):
+    """(certified lag, U for the tube, predicted lag or None) for a plan flown
+    after ``history``.
+
+    eta_u's radius splits into the cascade's lag and the injected actuator
+    noise. The certified lag is ``lag.margin`` times the linear bound
+    (``cascade.lag_error_bound``). "bounded": if it fits its allowance, the
+    scenario's U is sound; otherwise the tube uses a ball whose radius covers it
+    plus the noise. "predicted": the tube's centers follow the linear prediction
+    (``attitude_lag.predict_lag``), and U is a ball covering the noise,
+    ``(margin - 1)`` times the linear bound and ``attitude_lag.RESIDUAL_FLOOR``.
+    ``predict=False`` gives the "bounded" answer whatever the lag model (for
+    plans whose online simulation did not fly the lag).
+
+    Args:
+        lag: the ``settings.LagSettings``.
+        tube: the ``settings.TubeSettings`` (model, dt, U, the radius rounding).
+    """
+    if lag.attitude_frequency is None:
+        return None, tube.input_shape, None
+    if lag.predicted and predict:
+        predicted = predict_lag(tube.model, tube.dt, history, inputs, lag.attitude_frequency)
+        linear = float(predicted.step_bounds.max())
+        residual = (lag.margin - 1.0) * linear + RESIDUAL_FLOOR
+        return (lag.margin * linear,
+                tube.input_ball(residual + lag.injected_noise_radius), predicted)
+    commands = np.vstack([history, inputs])
+    bound = lag.margin * float(lag_error_bound(commands, tube.dt, lag.attitude_frequency)
+                               [len(history):].max())
+    if bound <= lag.allowance:
+        return bound, tube.input_shape, None
+    return bound, tube.input_ball(bound + lag.injected_noise_radius), None
+
+
+def unpredicted_shape(record) -> np.ndarray:
+    """The U that bounds eta_u under ``record``'s plan without the lag prediction
+    (for propagations that do not follow it): the tube's ball grown by the whole
+    certified lag."""
+    if record.predicted_lag is None:
+        return record.input_shape
+    radius = math.sqrt(float(np.linalg.eigvalsh(record.input_shape)[-1]))
+    return (radius + record.lag_bound)**2 * np.eye(len(record.input_shape))
+
+
+def command_history(segments, history: np.ndarray, last_start: float | None,
+                    plan_start: float, dt: float) -> np.ndarray:
+    """The last second of commands held before ``plan_start`` (40 steps at 40 Hz):
+    ``history`` (held before the last flown plan's start ``last_start``) and what
+    ``segments`` hold from ``last_start`` up to ``plan_start``.
+
+    g(1 s) < 1e-7, so older steps do not matter (and counting the first kept
+    step from zero over-estimates, which is safe).
+    """
+    count = math.ceil(1.0 / dt)
+    if not segments or last_start is None:
+        return np.zeros((0, 2))
+    steps = round((plan_start - last_start) / dt)
+    played = np.array([active_segment(segments, last_start + k * dt).input_at(
+        last_start + k * dt) for k in range(steps)]).reshape(-1, 2)
+    return np.vstack([history, played])[-count:]
+
+
+def commanded(segments, plan_start: float, dt: float) -> np.ndarray:
+    """The acceleration commanded just before ``plan_start`` (zero at hover).
+
+    The new plan starts from it, so the command has no step at the seam: the
+    cascade's lag turns any step into tracking error that eta_u must cover.
+    """
+    if not segments:
+        return np.zeros(2)
+    return segments[-1].input_at(plan_start - dt)

@@ -1,0 +1,615 @@
+"""Algorithm 1 of the paper as a plant-agnostic core: self-triggered scheduling and
+replanning that knows nothing of Drake's systems framework.
+
+A vehicle, simulated or real, is driven by a loop of a few lines::
+
+    policy = SelfTriggeredPolicy(scenario, "safety-liveness")
+    step = policy.start(y0)                    # y0: measured [x, y, v_x, v_y] at t = 0
+    while not step.done:
+        ...                                    # fly step.command(t) for t < step.measure_at
+        step = policy.check(step.measure_at, y)   # y measured at step.measure_at
+    print(step.outcome, step.outcome_reason, policy.records)
+
+At every check (lines 9-17) the policy reads y, stops if ``||y_p - p_g|| <=
+lambda_g`` with only the final goal left, otherwise replans a minimum-acceleration
+trajectory and its open-loop inputs u(t_s : t_s + T) (``replanning``), computes its
+reach tube R (``reach_tube``) and decides t_{s+1} by eq. 6 (``scheduling.next_check``).
+Around that sit named pieces, each testable on its own: the compute budget t_r and
+its deadline (``timing``), the assumption monitor (``monitor``), the checks moved
+earlier near a goal and the stall rule (``goal_caps``), the cascade's lag
+certificate (``lag_certificate``) and the moving obstacles' forecasts.
+
+Compute time t_r is handled soundly: the measurement is taken at t_{s+1} - t_r while
+the old plan is still flown (its tube is certified up to t_{s+1}), the measured set
+eps(y, N_x) is propagated through the old inputs over t_r, and the new plan and
+tube start from that set at t_{s+1}.
+
+The state between checks is an immutable ``PolicyState``: ``advance(state, time,
+y)`` returns the next one and changes nothing else, which is what the Drake block
+(``drake_reach.scheduler``) keeps in its Context. ``start`` and ``check`` are the
+same calls on a state the policy object keeps for a plain loop.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from drake_reach.attitude_lag import filter_state
+from drake_reach.ellipsoid import Ellipsoid
+from drake_reach import goal_caps, monitor
+from drake_reach.lag_certificate import (certify_lag, command_history, commanded,
+                                         unpredicted_shape)
+from drake_reach.planning import NoFeasibleTrajectoryError, PlanningError, remaining_goals
+from drake_reach.player import InputSegment, active_segment
+from drake_reach.policy_state import PolicyState, Step
+from drake_reach.reach_tube import propagate_set, reach_tube
+from drake_reach.records import CheckRecord, schedule_row
+from drake_reach.replanning import Replanner
+from drake_reach.scheduling import next_check
+from drake_reach.timing import ComputeClock, ControllerGrid, measured_budget
+from drake_reach.validation import as_finite_array
+
+# Plan start times live on the controller grid; comparisons of times computed two
+# ways (a tick, a tube sample) allow for their round-off.
+_GRID_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class _Reading:
+    # One check's measurement and what follows from it before any planning.
+    time: float
+    y: np.ndarray
+    first: bool
+    budget: float
+    plan_tick: int
+    plan_start: float
+    violation: bool
+    inflation: float
+    initial_set: Ellipsoid
+    cover: np.ndarray
+    goals: np.ndarray
+    previous: CheckRecord | None
+    forecast: object | None
+    obstacle_violations: tuple
+    obstacle_inflation: tuple | None
+    clock: object
+
+    def record(self, **fields) -> CheckRecord:
+        values = dict(measurement_time=self.time, measurement=self.y,
+                      plan_start_time=self.plan_start, initial_set=self.initial_set,
+                      plan=None, tube=None, decision=None, next_time=math.inf,
+                      forced=False, compute_time=self.clock.wall(),
+                      assumption_violation=self.violation, inflation=self.inflation,
+                      budget=self.budget, obstacle_violations=self.obstacle_violations,
+                      obstacle_inflation=self.obstacle_inflation,
+                      obstacle_forecast=self.forecast)
+        values.update(fields)
+        return CheckRecord(**values)
+
+
+class Policy:
+    """What the policies have in common: settings, the compute clock, the state a
+    plain loop keeps, the validation of a check's arguments, the reading of a
+    measurement and the ends of a mission (the goal confirmed, an abort).
+
+    Subclasses set ``MODES`` and implement ``advance``.
+    """
+
+    #: The modes the policy flies.
+    MODES = ()
+
+    def __init__(self, scenario=None, mode: str | None = None, *, settings=None,
+                 clock: ComputeClock | None = None):
+        settings = _settings_for(scenario, mode, settings)
+        if settings.mode not in self.MODES:
+            raise ValueError(f"mode must be one of {', '.join(self.MODES)} for a "
+                             f"{type(self).__name__}, got {settings.mode!r} "
+                             "(drake_reach.make_policy picks the policy of a mode)")
+        self._settings = settings
+        self._grid = ControllerGrid(settings.tube.dt)
+        self._replanner = Replanner(settings)
+        self._clock = ComputeClock() if clock is None else clock
+        self._state = None
+
+    @property
+    def settings(self):
+        return self._settings
+
+    @property
+    def grid(self) -> ControllerGrid:
+        return self._grid
+
+    @property
+    def moving_obstacle_count(self) -> int:
+        """m, the moving obstacles whose positions every check takes."""
+        return 0 if self._settings.moving is None else len(self._settings.moving)
+
+    @property
+    def state(self) -> PolicyState | None:
+        """The state ``start``/``check`` keep (None before ``start``)."""
+        return self._state
+
+    @property
+    def records(self) -> tuple:
+        """The ``CheckRecord``s of the checks made by ``start``/``check``."""
+        return () if self._state is None else self._state.records
+
+    def initial_state(self) -> PolicyState:
+        """The state before the first check (due at t = 0)."""
+        return PolicyState(goals=np.asarray(self._settings.task.goals))
+
+    def start(self, measurement, obstacles=None) -> Step:
+        """The first check (Algorithm 1, lines 1-5), at t = 0."""
+        self._state = self.advance(self.initial_state(), 0.0, measurement, obstacles)
+        return self._state.step
+
+    def check(self, time: float, measurement, obstacles=None) -> Step:
+        """A check at ``time`` (normally ``step.measure_at``) with ``measurement``
+        y = [x, y, v_x, v_y] measured then (lines 9-17)."""
+        if self._state is None:
+            raise ValueError("check before start: call policy.start(y0) first")
+        self._state = self.advance(self._state, time, measurement, obstacles)
+        return self._state.step
+
+    def advance(self, state: PolicyState, time: float, measurement,
+                obstacles=None) -> PolicyState:
+        """The state after a check at ``time`` with ``measurement`` (a pure
+        function of its arguments and the compute clock)."""
+        raise NotImplementedError
+
+    def event_grids(self) -> list[tuple[float, float]]:
+        """(period, offset) of the periodic grids every measurement time lies on
+        (``offset + k period``, exactly as Drake times a periodic event)."""
+        raise NotImplementedError
+
+    # --- one check -------------------------------------------------------------------
+
+    def _validated(self, state, time, measurement, obstacles):
+        if state.done:
+            raise ValueError(f"the mission is over ({state.outcome}: "
+                             f"{state.outcome_reason}); it takes no more checks")
+        time = float(as_finite_array("time", time, shape=()))
+        if not state.records and time != 0.0:
+            raise ValueError(f"time of the first check must be 0, got {time!r}")
+        if state.records and time <= state.records[-1].measurement_time:
+            raise ValueError(f"time must be after the last check at "
+                             f"{state.records[-1].measurement_time!r} s, got {time!r}")
+        y = as_finite_array("measurement", measurement, shape=(4,)).copy()
+        count = self.moving_obstacle_count
+        if count:
+            if obstacles is None:
+                raise ValueError(f"obstacles must give the {count} moving obstacles' "
+                                 "measured positions, got None")
+            obstacles = as_finite_array("obstacles", obstacles).reshape(-1, 2) \
+                if np.size(obstacles) == 2 * count else as_finite_array(
+                    "obstacles", obstacles, shape=(count, 2))
+        elif obstacles is not None and np.size(obstacles):
+            raise ValueError(f"obstacles must be None: the scenario has no moving "
+                             f"obstacles, got {np.shape(obstacles)}")
+        return time, y, obstacles
+
+    def _read(self, state, time, y, obstacles) -> _Reading:
+        # The measurement, the monitor's verdict and the tube's initial set.
+        s = self._settings
+        clock = self._clock.start(s.timing.compute_time)
+        first = not state.records
+        forecast, obstacle_violations, obstacle_inflation = self._forecast(state, time,
+                                                                           obstacles)
+        measured = Ellipsoid(y, s.tube.sensor_shape)
+        # The plan computed now starts when the t_r this check was scheduled with
+        # is over (the first check's compute time is spent before take-off).
+        budget = 0.0 if first else state.budget
+        plan_tick = 0 if first else (
+            state.next_plan_tick if time == state.next_measurement_time
+            else self._grid.first_tick_at_or_after(time + budget))
+        plan_start = self._grid.time(plan_tick)
+        violation = not first and monitor.contradicts_tube(state.record_in_force(time),
+                                                           time, measured)
+        inflation = state.inflation * (s.monitor.violation_inflation if violation else 1.0)
+        cover, initial_set = _covering_shape(
+            state.initial_cover, self._propagate(measured, state, time, plan_start,
+                                                 inflation))
+        previous = state.last_flown()
+        goals = state.goals if first else remaining_goals(
+            state.goals, previous.plan, plan_start, y[:2], s.task.goal_tolerance)
+        return _Reading(time=time, y=y, first=first, budget=budget, plan_tick=plan_tick,
+                        plan_start=plan_start, violation=violation, inflation=inflation,
+                        initial_set=initial_set, cover=cover, goals=goals,
+                        previous=previous, forecast=forecast,
+                        obstacle_violations=obstacle_violations,
+                        obstacle_inflation=obstacle_inflation, clock=clock)
+
+    def _end_before_planning(self, state, reading):
+        """(the state if the mission ends at this check before any planning, else
+        None; the stall rule's progress mark)."""
+        s, r = self._settings, reading
+        y, goals = r.y, r.goals
+        if len(goals) == 0:
+            # remaining_goals retires the final goal only when the measurement is
+            # within lambda_g of it: Algorithm 1's loop condition (line 6) fails.
+            return replace(state, next_measurement_time=math.inf, goals=goals,
+                           records=state.records + (r.record(goal_reached=True),),
+                           done=True, outcome="goal", outcome_reason=(
+                               "the final goal was confirmed within lambda_g = "
+                               f"{s.task.goal_tolerance:g} m")), None
+        limit = s.monitor.max_inflation
+        if r.inflation > limit:
+            return self._abort(state, r.record(), r, (
+                "the measurements kept contradicting the reach tubes after the wind "
+                f"and eta_u bounds were enlarged {limit:g} times: the disturbance is "
+                "beyond what the mission can certify")), None
+        if r.obstacle_inflation is not None and max(r.obstacle_inflation) > limit:
+            j = int(np.argmax(r.obstacle_inflation))
+            return self._abort(state, r.record(), r, (
+                f"the measurements of moving obstacle {j} kept contradicting its "
+                f"forecast after its velocity bound {s.moving.velocity_bounds[j]:g} m/s "
+                f"was enlarged {limit:g} times: its motion is beyond what the mission "
+                "can certify"), names_broken_bound=True), None
+        hit = monitor.obstacle_at(r.initial_set.center, s.task.obstacles,
+                                  s.task.vehicle_radius)
+        where = f"({y[0]:.3f}, {y[1]:.3f}) m"
+        if hit is not None:
+            return self._abort(state, r.record(), r, (
+                f"the vehicle was measured at {where}, inside obstacle {hit} "
+                "(a collision)")), None
+        if r.forecast is not None:
+            hit = monitor.obstacle_at(r.initial_set.center, np.column_stack(
+                [r.forecast.positions, r.forecast.radii]), s.task.vehicle_radius)
+            if hit is not None:
+                return self._abort(state, r.record(), r, (
+                    f"the vehicle was measured at {where}, inside moving obstacle "
+                    f"{hit} (a collision)")), None
+        progress, stalled = goal_caps.progress(state.progress, r.time, goals, y,
+                                               s.timing.stall_time,
+                                               s.timing.progress_distance)
+        if stalled:
+            return self._abort(state, r.record(), r, (
+                f"no progress toward the goal ({goals[0][0]:g}, {goals[0][1]:g}) m for "
+                f"{s.timing.stall_time:g} s (still "
+                f"{np.linalg.norm(y[:2] - goals[0]):.2f} m away)")), progress
+        return None, progress
+
+    def _abort(self, state, last_record, reading, reason, real=None,
+               names_broken_bound: bool = False) -> PolicyState:
+        """Ends the mission: the plan in force is flown to the end of its certified
+        interval (or until this check's computation is over, if later), then the
+        mission ends with outcome "aborted". Unless ``reason`` already
+        ``names_broken_bound``, it is told when a moving obstacle broke its bound."""
+        r, grid = reading, self._grid
+        flown = state.last_flown()
+        certified = None if flown is None else flown.certified_until
+        last_record = replace(last_record, plan=None, tube=None, next_time=math.inf,
+                              certified_until=None, aborted=True)
+        broken = [(record.measurement_time, j)
+                  for record in state.records + (last_record,)
+                  for j in record.obstacle_violations]
+        if broken and not names_broken_bound:
+            # A broken obstacle assumption is part of why (the sets the tubes were
+            # checked against did not hold the obstacle).
+            time, j = broken[0]
+            reason += (f"; moving obstacle {j} had broken its velocity bound (its "
+                       f"measurement at t = {time:.2f} s contradicted its forecast)")
+        new = replace(state, records=state.records + (last_record,), outcome="aborted",
+                      outcome_reason=reason)
+        end = None if r.first else self._abort_end(r, certified, real)
+        if end is None or grid.time(end) <= r.time:
+            return replace(new, next_measurement_time=math.inf, done=True)
+        return replace(new, next_measurement_time=grid.time(end), ending=True)
+
+    def _abort_end(self, reading, certified, real) -> int:
+        """The tick at which an aborted mission ends: when this check's computation
+        is over, or the end of the certified interval in force if later."""
+        r, grid = reading, self._grid
+        tick, steps = grid.tick_of(r.time), grid.whole_steps(r.budget)
+        if (real is None or real <= r.budget) and tick is not None and steps is not None:
+            ready = tick + steps
+        else:
+            ready = grid.first_tick_at_or_after(
+                r.time + (r.budget if real is None else max(real, r.budget)))
+        # certified_until is a tube sample (or a plan start): on the grid.
+        return ready if certified is None else max(ready, round(certified / grid.dt))
+
+    # --- helpers ---------------------------------------------------------------------
+
+    def _plan_tick_after(self, measurement_tick: int, budget: float) -> int:
+        """The tick at which a plan computed from a measurement at the tick
+        ``measurement_tick`` with a compute budget ``budget`` starts."""
+        steps = self._grid.whole_steps(budget)
+        if steps is not None:
+            return measurement_tick + steps
+        return self._grid.first_tick_at_or_after(self._grid.time(measurement_tick) + budget)
+
+    def _budget(self, recent) -> float:
+        """t_r for the next check: the scenario's, or (measured) the largest of
+        the last real compute times times ``budget_factor``, rounded up to steps."""
+        timing = self._settings.timing
+        if timing.compute_time is not None:
+            return timing.compute_time
+        return measured_budget(recent, self._settings.tube.dt, timing.budget_factor)
+
+    def _forecast(self, state, time, obstacles):
+        s = self._settings
+        if s.moving is None:
+            return None, (), None
+        previous = next((r.obstacle_forecast for r in reversed(state.records)
+                         if r.obstacle_forecast is not None), None)
+        return monitor.forecast_obstacles(s.moving, time, obstacles, previous,
+                                          state.obstacle_inflation,
+                                          s.monitor.violation_inflation)
+
+    def _propagate(self, measured: Ellipsoid, state, time: float, plan_start: float,
+                   inflation: float = 1.0) -> Ellipsoid:
+        """eps(y, N_x) carried from the measurement to t_{s+1} through the inputs
+        the player will hold meanwhile (those of every plan in force over
+        [time, t_{s+1}]: with a long t_r the measurement may come before the last
+        plan has even started), each with the noise bound of its own tube."""
+        s = self._settings
+        if plan_start <= time + _GRID_TOLERANCE:
+            return measured
+        sets = measured
+        wind = monitor.inflated(s.tube.wind_bound, inflation)
+        while time < plan_start - _GRID_TOLERANCE:
+            end = min(self._grid.time(self._grid.first_tick_after(time)), plan_start)
+            segment = active_segment(state.segments, time)
+            held = np.zeros(2) if segment is None else segment.input_at(time)
+            record = state.record_in_force(time)
+            if record is not None and record.input_shape is not None:
+                # A violation found at this check widens the bound at once.
+                input_shape = (inflation / record.inflation) * unpredicted_shape(record)
+            else:
+                input_shape = inflation * np.asarray(s.tube.input_shape, dtype=float)
+            sets = propagate_set(s.tube.model, sets, held, end - time, input_shape,
+                                 disturbance=wind)
+            time = end
+        return sets
+
+    def _with_rows(self, old: PolicyState, new: PolicyState) -> PolicyState:
+        """``new`` with the schedule rows of the records it added to ``old``."""
+        added = new.records[len(old.records):]
+        if not added:
+            return new
+        rows = old.rows
+        forced = int(rows[-1][-1]) if rows else 0
+        for count, record in enumerate(added, start=len(old.records) + 1):
+            forced += bool(record.forced)
+            next_check = (math.inf if record.goal_reached or new.done
+                          else new.next_measurement_time)
+            rows = rows + (schedule_row(record, self._settings.mode, next_check, count,
+                                        forced),)
+        return replace(new, rows=rows)
+
+
+class SelfTriggeredPolicy(Policy):
+    """Algorithm 1: self-triggered scheduling and replanning, for any vehicle.
+
+    Construct it from a scenario and a mode ("safety": t_{s+1} = t_c or T;
+    "safety-liveness": eq. 6), or from ``settings`` (``settings.PolicySettings``,
+    e.g. a changed copy of ``settings.policy_settings(scenario, mode)``). Drive it
+    with ``start`` and ``check`` (see the module docstring), or functionally with
+    ``initial_state`` and ``advance``. With moving obstacles every check also takes
+    their measured positions (``obstacles``, (m, 2)).
+
+    When only the final goal remains, the next check is also capped at the plan's
+    arrival time there, so that the loop condition of Algorithm 1 (line 6) is
+    tested when the goal can be confirmed; a check that would come in the last
+    ``timing.goal_lead_time`` before the plan passes an intermediate goal comes that
+    long before it (``goal_caps``). Both only move checks earlier, which Lemma 1
+    allows.
+
+    Args:
+        scenario: a ``Scenario`` or the name/path of one (with ``mode``).
+        mode: "safety" or "safety-liveness".
+        settings: the settings instead of ``scenario`` and ``mode``.
+        clock: the ``timing.ComputeClock`` that measures each check's compute
+            time (a compute overrun is injected there).
+    """
+
+    MODES = ("safety", "safety-liveness")
+
+    def event_grids(self) -> list[tuple[float, float]]:
+        """The controller grid, and (a fixed t_r that is not whole steps) the grid
+        of the measurements t_{s+1} - t_r."""
+        dt, compute_time = self._settings.tube.dt, self._settings.timing.compute_time
+        phase = 0.0 if compute_time is None else self._grid.phase(compute_time)
+        return [(dt, 0.0)] + ([(dt, phase)] if phase else [])
+
+    def advance(self, state: PolicyState, time: float, measurement,
+                obstacles=None) -> PolicyState:
+        """The state after a check at ``time`` with ``measurement`` (a pure
+        function of its arguments and the compute clock)."""
+        time, y, obstacles = self._validated(state, time, measurement, obstacles)
+        if state.ending:
+            # The end of the last certified interval after an abort: no check.
+            return replace(state, next_measurement_time=math.inf, done=True)
+        reading = self._read(state, time, y, obstacles)
+        ended, progress = self._end_before_planning(state, reading)
+        if ended is None:
+            ended = self._plan_and_schedule(state, reading, progress)
+        return self._with_rows(state, ended)
+
+    def _plan_and_schedule(self, state, reading, progress) -> PolicyState:
+        # Lines 13-17: replan, the plan's tube and lag certificate, then t_{s+1}.
+        s, r = self._settings, reading
+        dt = s.tube.dt
+        y, goals, previous = r.y, r.goals, r.previous
+        # Checks at the plan's arrival that could not confirm the final goal: the
+        # drift over the approach exceeded lambda_g. After the second such miss,
+        # approach with checks close enough to confirm it (``cap_for_confirmation``).
+        near = float(np.linalg.norm(y[:2] - goals[0])) < 3.0 * s.task.goal_tolerance
+        missed = state.missed_arrivals + int(
+            previous is not None and len(goals) == 1 and (previous.reason == "goal" or near))
+        history = command_history(state.segments, state.history,
+                                  None if previous is None else previous.plan_start_time,
+                                  r.plan_start, dt)
+        # With the predicted lag, the online simulation flies the lagged model from
+        # the filter state the commands so far leave (the vehicle's acceleration now).
+        lag_state = (filter_state(dt, history, s.lag.attitude_frequency)
+                     if s.lag.predicted else None)
+        try:
+            plan = self._replanner.plan(r.initial_set.center, goals, r.plan_start,
+                                        None if previous is None else previous.plan,
+                                        commanded(state.segments, r.plan_start, dt),
+                                        forecast=r.forecast, lag_state=lag_state)
+        except NoFeasibleTrajectoryError as error:
+            return self._abort(state, r.record(), r,
+                               "no feasible trajectory: " + " ".join(str(error).split()))
+        except PlanningError as error:
+            # The planner's own checks (a start it finds inside an obstacle after
+            # the t_r propagation): in flight an outcome, not bad input.
+            return self._abort(state, r.record(), r,
+                               "replanning failed: " + " ".join(str(error).split()))
+        certificate = self._certify(r, plan, history, goals, reapproach=missed >= 2)
+        return self._schedule(state, r, plan, certificate, history, progress, missed)
+
+    def _certify(self, reading, plan, history, goals, reapproach: bool) -> dict:
+        """The plan's tube, decision and the steps to t_{s+1} (capped near goals)."""
+        s, r = self._settings, reading
+        dt = s.tube.dt
+        lag_bound, input_shape, predicted = certify_lag(s.lag, s.tube, history, plan.inputs)
+        input_shape = r.inflation * np.asarray(input_shape, dtype=float)
+        tube = reach_tube(s.tube.model, r.initial_set, plan.inputs, dt, input_shape,
+                          disturbance=monitor.inflated(s.tube.wind_bound, r.inflation),
+                          method=s.tube.method, start_time=r.plan_start, lag=predicted)
+        decision = next_check(tube, plan.planned_positions, s.task.obstacles,
+                              s.task.deviation_bound, vehicle_radius=s.task.vehicle_radius,
+                              liveness=s.mode == "safety-liveness",
+                              plan_acceleration_bound=plan.plan_acceleration_bound,
+                              moving_obstacles=r.forecast)
+        # Lemma 1 holds on [t_{s+1}, decision.next_time], a tube sample.
+        steps = round((decision.next_time - r.plan_start) / dt)
+        forced, failure = False, None
+        if steps <= 0:
+            # Not even [t_{s+1}, t_{s+1} + dt] is certified.
+            forced, steps = True, 1
+            failure = ("not one step of the new reach tube could be certified "
+                       f"({decision.reason} at once)")
+        steps = goal_caps.cap_at_goal_arrival(steps, plan, len(goals), r.plan_start, dt,
+                                              s.timing.goal_lead_time)
+        if reapproach:
+            steps = goal_caps.cap_for_confirmation(steps, tube, s.tube.sensor_shape,
+                                                   s.task.goal_tolerance)
+        return dict(tube=tube, decision=decision, steps=steps, forced=forced,
+                    failure=failure, lag_bound=lag_bound, input_shape=input_shape,
+                    predicted_lag=predicted,
+                    certified_until=max(decision.next_time, r.plan_start))
+
+    def _schedule(self, state, reading, plan, certificate, history, progress,
+                  missed) -> PolicyState:
+        """t_r and the deadline: when the next check reads the sensor."""
+        s, r, grid = self._settings, reading, self._grid
+        elapsed = r.clock.wall()
+        real = r.clock.real()
+        recent = (state.recent_compute + (real,))[-s.timing.budget_history:]
+        if not r.first and real > r.budget + _GRID_TOLERANCE:
+            # The plan is not ready when it should start: the one in force goes on
+            # past its certified end, and this plan (from a state that will not be)
+            # is dropped. Measure again as soon as the computation is over.
+            failure = (f"the check took {real:.3f} s, more than the {r.budget:.3f} s "
+                       "it was scheduled with (missed deadline)")
+            return self._failed(state, r, failure, real, recent)
+        budget = self._budget(recent)
+        next_tick = r.plan_tick + certificate["steps"]
+        next_measurement = grid.measurement_time(next_tick, budget)
+        earliest = grid.first_tick_after(r.time)
+        forced, failure = certificate["forced"], certificate["failure"]
+        record_next = grid.time(next_tick)
+        if next_measurement < grid.time(earliest) - _GRID_TOLERANCE:
+            failure = failure or (
+                f"t_r = {budget:.3f} s does not fit in the certified interval "
+                f"[{r.plan_start:.3f}, {record_next:.3f}] s")
+            forced, next_measurement = True, grid.time(earliest)
+            next_tick = self._plan_tick_after(earliest, budget)
+        record = r.record(plan=plan, tube=certificate["tube"],
+                          decision=certificate["decision"], next_time=record_next,
+                          forced=forced, compute_time=elapsed,
+                          lag_bound=certificate["lag_bound"],
+                          input_shape=certificate["input_shape"],
+                          predicted_lag=certificate["predicted_lag"],
+                          certified_until=certificate["certified_until"], failure=failure)
+        failures = state.failures + 1 if failure else 0
+        if failures >= s.timing.max_failed_checks:
+            return self._abort(state, record, r, (
+                f"{failures} checks in a row could not be certified (last: {failure})"),
+                real=real)
+        segment = InputSegment(r.plan_start, s.tube.dt, plan.inputs, hold_last=False)
+        segments = tuple(seg for seg in state.segments
+                         if seg.end_time > r.time + _GRID_TOLERANCE) + (segment,)
+        return replace(state, next_measurement_time=next_measurement,
+                       next_plan_tick=next_tick, next_plan_start=grid.time(next_tick),
+                       segments=segments, goals=r.goals, records=state.records + (record,),
+                       history=history, compute_time=state.compute_time + elapsed,
+                       budget=budget, recent_compute=recent, failures=failures,
+                       inflation=r.inflation, obstacle_inflation=r.obstacle_inflation,
+                       progress=progress, missed_arrivals=missed, initial_cover=r.cover)
+
+    def _failed(self, state, reading, failure, real, recent) -> PolicyState:
+        """A check whose plan is not flown (missed deadline): retry once, then abort."""
+        r, grid = reading, self._grid
+        retry = grid.first_tick_after(r.time + real)
+        record = r.record(failure=failure, next_time=grid.time(retry))
+        failures = state.failures + 1
+        if failures >= self._settings.timing.max_failed_checks:
+            return self._abort(state, record, r, (
+                f"{failures} checks in a row could not be certified (last: {failure})"),
+                real=real)
+        # The goals stay those of the plan in force (this check's plan is dropped).
+        budget = self._budget(recent)
+        tick = self._plan_tick_after(retry, budget)
+        return replace(state, next_measurement_time=grid.time(retry), next_plan_tick=tick,
+                       next_plan_start=grid.time(tick), records=state.records + (record,),
+                       budget=budget, recent_compute=recent, failures=failures,
+                       inflation=r.inflation, obstacle_inflation=r.obstacle_inflation,
+                       initial_cover=r.cover)
+
+
+def make_policy(settings, clock: ComputeClock | None = None) -> Policy:
+    """The policy that flies ``settings.mode``: a ``SelfTriggeredPolicy`` for
+    "safety" and "safety-liveness", the baselines' ``OpenLoopPolicy`` and
+    ``PeriodicPolicy`` for "open-loop" and "periodic"."""
+    from drake_reach.baselines import OpenLoopPolicy, PeriodicPolicy
+
+    kinds = {"open-loop": OpenLoopPolicy, "periodic": PeriodicPolicy}
+    kind = kinds.get(getattr(settings, "mode", None), SelfTriggeredPolicy)
+    return kind(settings=settings, clock=clock)
+
+
+def _settings_for(scenario, mode, settings):
+    """The policy's settings from (scenario, mode) or as given."""
+    if settings is None:
+        if scenario is None or mode is None:
+            raise ValueError("give a scenario and a mode, or settings")
+        from drake_reach.scenario import load_scenario
+        from drake_reach.settings import policy_settings
+
+        return policy_settings(load_scenario(scenario), mode)
+    from drake_reach.settings import PolicySettings
+
+    if not isinstance(settings, PolicySettings):
+        raise ValueError(f"settings must be a PolicySettings, got {settings!r}")
+    if scenario is not None or (mode is not None and mode != settings.mode):
+        raise ValueError(f"give settings alone (its mode is {settings.mode!r}), got "
+                         f"scenario={scenario!r}, mode={mode!r} too")
+    return settings
+
+
+def _covering_shape(cover, initial: Ellipsoid):
+    """(cover, ``initial`` with its shape replaced by ``cover`` where that contains it).
+
+    Every new initial shape is a new tube configuration whose shapes cost an SDP
+    per step. A larger initial set gives a larger, still sound tube (every
+    Minkowski outer bound of a superset bounds the subset), so a shape inflated by
+    0.1% is reused for as long as it contains the exact one.
+    """
+    shape = initial.shape
+    if cover is not None:
+        factor = np.linalg.cholesky(cover)
+        relative = np.linalg.solve(factor, np.linalg.solve(factor, shape).T)
+        if np.linalg.eigvalsh(0.5 * (relative + relative.T))[-1] <= 1.0:
+            return cover, Ellipsoid(initial.center, cover)
+    # A new cover: 0.1% larger, and positive definite so that it can be factored.
+    scale = max(float(np.max(np.abs(shape))), 1e-300)
+    cover = 1.001 * shape + 1e-12 * scale * np.eye(len(shape))
+    return cover, Ellipsoid(initial.center, cover)

@@ -1,0 +1,380 @@
+"""Every setting of Algorithm 1 with one owner: the scenario -> the policy's settings.
+
+``policy_settings(scenario, mode)`` is the one place where a ``Scenario`` becomes
+the settings the scheduling core (``drake_reach.policy``) reads; each default lives
+once, as a field default of the small frozen config that uses it (or, where the
+scenario code needs it too, as the module constant that default names). Fault
+injection is not here: ``[faults]`` changes the world the vehicle flies in (the
+disturbance sources, the compute clock; ``drake_reach.mission``), not what the
+scheduler knows.
+
+    PolicySettings
+    ├── mode                 "open-loop" | "safety" | "safety-liveness" | "periodic"
+    ├── tube: TubeSettings   model (eq. 3), dt, N, N_x, U, the wind bound, the Minkowski bound
+    ├── task: TaskSettings   goals, static obstacles, lambda_g, lambda_d, vehicle radius
+    ├── planner              v_max, clearance, jerk limit, tracking gains, fallback ladder
+    ├── lag: LagSettings     how the cascade's lag enters the tubes (attitude_lag)
+    ├── timing               t_r, the compute budget, goal lead, stall detection, rate
+    ├── monitor              the assumption monitor's inflation ladder
+    └── moving               the moving obstacles and their bounds, or None
+
+Change one value of a copy with ``replace_setting(settings, "timing.goal_lead_time",
+0.0)`` (``analysis/ablation.py`` does).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_reach.ellipsoid import Ellipsoid
+from drake_reach.linear_model import LinearModel
+from drake_reach.online_simulation import DEFAULT_GAINS
+from drake_reach.planning import FALLBACK_LADDER
+from drake_reach.reach_tube import DEFAULT_METHOD, METHODS
+from drake_reach.scenario import CASCADE_LAG_MODELS, MEASURED, Scenario
+
+#: The scheduling modes of Table I.
+MODES = ("open-loop", "safety", "safety-liveness", "periodic")
+
+#: The part of eta_u's radius reserved for the cascade's lag behind the commands
+#: (m/s^2); the simulation injects actuator noise with the rest of U's radius, so
+#: the tube's U is exercised, not only the lag.
+CASCADE_LAG_ALLOWANCE = 0.12
+
+#: Factor on the linear lag prediction, for the cascade's nonlinearity (the
+#: prediction was never exceeded by more than 1.2e-6 m/s^2 in
+#: analysis/results/cascade_error.md; 25% leaves room for tilts and thrust coupling).
+LAG_MARGIN = 1.25
+
+
+@dataclass(frozen=True, eq=False)
+class TubeSettings:
+    """How the reach tubes are built (eq. 3, Sec. IV).
+
+    Args:
+        model: the planning model (eq. 3).
+        dt: the controller step delta t (= T / N), s.
+        horizon_steps: N, the reach sets per tube (T = N dt).
+        sensor_shape: N_x (4, 4), the shape of the sensor noise eta_x.
+        input_shape: U (2, 2), the shape of eta_u as the scenario declares it.
+        wind_bound: the ellipsoid the wind d stays in, as the tube assumes it.
+        method: the Minkowski bound (``reach_tube.METHODS``).
+        input_radius_step: per-plan U radii are rounded up to this (m/s^2), so
+            the tubes of different plans share a few cached shape configurations.
+    """
+
+    model: LinearModel
+    dt: float
+    horizon_steps: int
+    sensor_shape: np.ndarray
+    input_shape: np.ndarray
+    wind_bound: Ellipsoid
+    method: str = DEFAULT_METHOD
+    input_radius_step: float = 0.005
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"tube.method must be one of {', '.join(METHODS)}; got "
+                             f"{self.method!r}")
+
+    @property
+    def horizon(self) -> float:
+        """T = N dt, s."""
+        return self.horizon_steps * self.dt
+
+    def input_ball(self, radius: float) -> np.ndarray:
+        """The shape of the 2-D ball whose radius is ``radius`` rounded up to
+        ``input_radius_step`` (never below it: a tube's U must cover eta_u)."""
+        step = self.input_radius_step
+        return (math.ceil(radius / step) * step)**2 * np.eye(2)
+
+
+@dataclass(frozen=True, eq=False)
+class TaskSettings:
+    """What the mission asks for.
+
+    Args:
+        goals: (k, 2) goals in visiting order; the last is p_g.
+        obstacles: (n, 3) static discs [x, y, radius].
+        goal_tolerance: lambda_g, m.
+        deviation_bound: lambda_d, m (eq. 5).
+        vehicle_radius: added to every obstacle radius, m.
+    """
+
+    goals: np.ndarray
+    obstacles: np.ndarray
+    goal_tolerance: float
+    deviation_bound: float
+    vehicle_radius: float
+
+
+@dataclass(frozen=True, eq=False)
+class PlannerSettings:
+    """The replanner (Algorithm 1, lines 13-14; docs/planning.md).
+
+    Args:
+        max_speed: v_max, m/s.
+        clearance: the margin beyond obstacle radius + vehicle radius, m.
+        jerk_limit: m/s^3, or None for the planner's default.
+        gains: (K_P, K_D) of the tracking law of the online simulation and of
+            the closed-loop baseline.
+        ladder: the fallback rungs (``planning.PlanAttempt``) walked in order.
+        obstacle_sweep: a moving obstacle whose predicted set meets the plan is
+            routed around as its nominal sweep over this many horizons T.
+    """
+
+    max_speed: float
+    clearance: float
+    jerk_limit: float | None = None
+    gains: tuple = DEFAULT_GAINS
+    ladder: tuple = FALLBACK_LADDER
+    obstacle_sweep: float = 4.0
+
+    @property
+    def jerk_limits(self) -> dict:
+        """The jerk limit as the planner's keyword (empty for its default)."""
+        return {} if self.jerk_limit is None else {"jerk_limit": self.jerk_limit}
+
+
+@dataclass(frozen=True)
+class LagSettings:
+    """How the cascade's lag behind the commands enters the tubes (attitude_lag.py).
+
+    Args:
+        model: "predicted" (the tube's centers follow the cascade's predicted lag;
+            U's radius covers the injected noise plus ``(margin - 1)`` times the
+            lag bound) or "bounded" (U's radius keeps ``allowance`` for the whole
+            certified lag, as a noise).
+        attitude_frequency: omega_n of the cascade's roll/pitch loops (rad/s), or
+            None to skip the certificate (U is then trusted as given).
+        allowance: the part of U's radius reserved for the lag, m/s^2.
+        margin: factor on the linear lag prediction.
+        injected_noise_radius: the rest of U's radius (the actuator noise), m/s^2.
+    """
+
+    model: str = "predicted"
+    attitude_frequency: float | None = None
+    allowance: float = 0.0
+    margin: float = LAG_MARGIN
+    injected_noise_radius: float = 0.0
+
+    def __post_init__(self):
+        if self.model not in CASCADE_LAG_MODELS:
+            raise ValueError(f"lag.model must be one of {', '.join(CASCADE_LAG_MODELS)}; "
+                             f"got {self.model!r}")
+
+    @property
+    def predicted(self) -> bool:
+        """Whether the tubes follow the predicted lag."""
+        return self.model == "predicted" and self.attitude_frequency is not None
+
+
+@dataclass(frozen=True)
+class TimingSettings:
+    """When checks happen and how long they may take.
+
+    Args:
+        compute_time: t_r in s, or None for "measured": the CPU time of the
+            last ``budget_history`` checks (without tube-shape computations),
+            times ``budget_factor``, rounded up to whole controller steps.
+        budget_factor: see ``compute_time``.
+        budget_history: see ``compute_time``.
+        max_failed_checks: consecutive checks that could not keep Lemma 1 up to
+            the next one (nothing certified, t_r not fitting, a missed deadline)
+            before the mission is aborted; the first is retried at the earliest tick.
+        goal_lead_time: how long before the plan passes an intermediate goal the
+            last check ahead of it may come (s); 0 disables the rule.
+        stall_time: the mission is aborted when the vehicle has come no closer
+            (by ``progress_distance``) to the goal it heads for, nor passed a goal,
+            for this long (s).
+        progress_distance: see ``stall_time`` (m).
+        rate: the closed-loop baseline's check rate (Hz, mode "periodic").
+    """
+
+    compute_time: float | None = 0.0
+    budget_factor: float = 1.25
+    budget_history: int = 4
+    max_failed_checks: int = 2
+    goal_lead_time: float = 1.0
+    stall_time: float = 10.0
+    progress_distance: float = 0.1
+    rate: float = 40.0
+
+
+@dataclass(frozen=True)
+class MonitorSettings:
+    """The assumption monitor's response (``schedule.monitor``).
+
+    Args:
+        violation_inflation: when a measurement contradicts the tube in force,
+            U and the wind bound of every later tube are multiplied by this
+            (radii doubled); 1 only counts the violation.
+        max_inflation: a violation beyond this total factor (radii x 8) aborts.
+    """
+
+    violation_inflation: float = 4.0
+    max_inflation: float = 64.0
+
+
+@dataclass(frozen=True, eq=False)
+class MovingObstacleSettings:
+    """The moving obstacles (Sec. VIII future work; docs/reachability.md section 9).
+
+    Args:
+        discs: (m, 3) [x, y, radius] at t = 0.
+        velocities: (m, 2) nominal velocities, m/s.
+        velocity_bounds: (m,) bounds on the deviation from them, m/s.
+        position_error: the radius of a ball holding the obstacle measurement's
+            error, m.
+    """
+
+    discs: np.ndarray
+    velocities: np.ndarray
+    velocity_bounds: np.ndarray
+    position_error: float
+
+    def __len__(self) -> int:
+        return len(self.discs)
+
+
+@dataclass(frozen=True, eq=False)
+class PolicySettings:
+    """Everything Algorithm 1 needs to know, in SI units (see the module docstring)."""
+
+    mode: str
+    tube: TubeSettings
+    task: TaskSettings
+    planner: PlannerSettings
+    lag: LagSettings = LagSettings()
+    timing: TimingSettings = TimingSettings()
+    monitor: MonitorSettings = MonitorSettings()
+    moving: MovingObstacleSettings | None = None
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}; got {self.mode!r}")
+
+    @property
+    def dt(self) -> float:
+        return self.tube.dt
+
+
+def input_budget(scenario: Scenario) -> tuple[float, float]:
+    """(lag allowance, injected noise radius): the two parts of eta_u's radius, m/s^2."""
+    radius = math.sqrt(max(float(np.linalg.eigvalsh(scenario.uncertainty.input)[0]), 0.0))
+    allowance = min(CASCADE_LAG_ALLOWANCE, radius)
+    return allowance, radius - allowance
+
+
+def actuator_noise_shape(scenario: Scenario) -> np.ndarray:
+    """The shape of the acceleration noise the simulation adds to the commands.
+
+    eta_u of eq. 3 must cover the cascade's lag (at most CASCADE_LAG_ALLOWANCE,
+    certified per plan) and this injected noise together, so the injected ball has
+    radius ``sqrt(lambda_min(U)) - CASCADE_LAG_ALLOWANCE`` (zero when U leaves no
+    room). The cascade low-passes the noise with a positive, unit-gain impulse
+    response, so what it adds to the acceleration stays in the same ball.
+    """
+    return input_budget(scenario)[1] ** 2 * np.eye(2)
+
+
+def jerk_limit(scenario: Scenario, attitude_frequency: float) -> float:
+    """The planner's jerk limit that keeps the cascade's lag inside its allowance.
+
+    A command ramp of jerk j lags by about j * dt * sum_k g(k dt) (0.11 j at
+    omega_n = 20 rad/s and dt = 1/40 s); 80% of the allowance leaves room for the
+    online simulation's PD corrections on top of the trajectory's jerk.
+    """
+    from drake_reach.cascade import lag_error_bound
+
+    allowance, _ = input_budget(scenario)
+    ramp = np.outer(np.arange(400) * scenario.dt, [1.0, 0.0])
+    lag_per_jerk = float(lag_error_bound(ramp, scenario.dt, attitude_frequency).max())
+    return 0.8 * allowance / (LAG_MARGIN * lag_per_jerk)
+
+
+def obstacle_position_error(scenario: Scenario) -> float:
+    """The radius of the ball holding the obstacle measurement's error: the
+    largest semi-axis of the sensor's position block of N_x (m)."""
+    block = np.asarray(scenario.uncertainty.sensor)[:2, :2]
+    return float(np.sqrt(max(np.linalg.eigvalsh(block)[-1], 0.0)))
+
+
+def _moving_settings(scenario: Scenario) -> MovingObstacleSettings | None:
+    if not scenario.has_moving_obstacles:
+        return None
+    moving = scenario.moving
+    return MovingObstacleSettings(
+        discs=scenario.obstacles[moving], velocities=scenario.obstacle_velocities[moving],
+        velocity_bounds=scenario.obstacle_velocity_bounds[moving],
+        position_error=obstacle_position_error(scenario))
+
+
+def policy_settings(scenario: Scenario, mode: str) -> PolicySettings:
+    """The settings of Algorithm 1 for ``scenario`` flown in ``mode`` (checked
+    first by ``preflight.check_mission``)."""
+    from drake_reach.cascade import CascadeGains
+    from drake_reach.preflight import check_mission
+
+    check_mission(scenario, mode)
+    u, schedule, mission = scenario.uncertainty, scenario.schedule, scenario.mission
+    frequency = CascadeGains().attitude_frequency
+    allowance, injected = input_budget(scenario)
+    return PolicySettings(
+        mode=mode,
+        tube=TubeSettings(
+            model=LinearModel.double_integrator(drag=u.drag), dt=scenario.dt,
+            horizon_steps=schedule.reach_sets, sensor_shape=u.sensor, input_shape=u.input,
+            wind_bound=Ellipsoid(np.zeros(2), scenario.wind_bound_shape())),
+        task=TaskSettings(
+            goals=mission.goals, obstacles=scenario.static_obstacles,
+            goal_tolerance=mission.goal_tolerance, deviation_bound=schedule.deviation,
+            vehicle_radius=scenario.vehicle.radius),
+        planner=PlannerSettings(
+            max_speed=mission.max_speed, clearance=mission.clearance,
+            jerk_limit=(jerk_limit(scenario, frequency) if mission.jerk_limit is None
+                        else mission.jerk_limit)),
+        lag=LagSettings(model=schedule.cascade_lag, attitude_frequency=frequency,
+                        allowance=allowance, injected_noise_radius=injected),
+        timing=TimingSettings(
+            compute_time=(None if schedule.compute_time == MEASURED
+                          else float(schedule.compute_time)),
+            rate=schedule.rate,
+            stall_time=max(TimingSettings.stall_time, 2.0 * schedule.horizon)),
+        monitor=(MonitorSettings() if schedule.monitor == "respond"
+                 else MonitorSettings(violation_inflation=1.0)),
+        moving=_moving_settings(scenario))
+
+
+#: The tables of ``PolicySettings`` (its dataclass-valued fields) and their types.
+SETTING_TABLES = {"tube": TubeSettings, "task": TaskSettings, "planner": PlannerSettings,
+                  "lag": LagSettings, "timing": TimingSettings, "monitor": MonitorSettings,
+                  "moving": MovingObstacleSettings}
+
+
+def check_setting_path(path: str) -> None:
+    """Raises ValueError unless ``path`` is ``"table.field"`` of ``PolicySettings``
+    (one that may be changed: not the mode)."""
+    table, _, name = path.partition(".") if isinstance(path, str) else ("", "", "")
+    kind = SETTING_TABLES.get(table)
+    fields = [] if kind is None else [f.name for f in dataclasses.fields(kind)]
+    if name not in fields:
+        known = ", ".join(f"{t}.{f.name}" for t, k in SETTING_TABLES.items()
+                          for f in dataclasses.fields(k))
+        raise ValueError(f"settings: {path!r} names no setting one may change (settings: "
+                         f"{known})")
+
+
+def replace_setting(settings: PolicySettings, path: str, value) -> PolicySettings:
+    """A copy of ``settings`` with the setting at the dotted ``path``
+    (``"timing.goal_lead_time"``, ``"tube.method"``) set to ``value``."""
+    check_setting_path(path)
+    table, _, name = path.partition(".")
+    inner = getattr(settings, table)
+    if inner is None:
+        raise ValueError(f"settings: {path!r}: these settings have no {table!r} table")
+    return dataclasses.replace(settings, **{table: dataclasses.replace(inner, **{name: value})})
