@@ -61,6 +61,8 @@ def main(argv=None) -> int:
 
     from drake_reach import experiments
 
+    from drake_reach import sweep_records
+
     jobs = experiments.monte_carlo_jobs("square", "safety-liveness", arguments.flights,
                                         first_seed=1000)
     started = time.perf_counter()
@@ -112,8 +114,8 @@ def main(argv=None) -> int:
 
     local, dask = "local pool, 2 processes", "Dask LocalCluster, 2 workers"
     one_local, one_dask = "in-process, 1 worker", "Dask LocalCluster, 1 worker"
-    same = ([experiments.flight_values(r) for r in records[local]]
-            == [experiments.flight_values(r) for r in records[dask]])
+    same = ([sweep_records.flight_values(r) for r in records[local]]
+            == [sweep_records.flight_values(r) for r in records[dask]])
     local_rate = statistics.median(rates[local])
     dask_over_local = statistics.median(ratios(local, dask))  # wall ratio = rate ratio^-1
     projected = 1000 / local_rate
@@ -171,7 +173,7 @@ def main(argv=None) -> int:
         f"{flight_wall[len(flight_wall) // 2]:.3f} s.",
         f"- Same seeds, same rows: the {len(records[local])} records of the local pool and "
         f"of Dask are {'identical' if same else '**not identical**'} (all keys but the "
-        f"wall-time ones, {', '.join(experiments.TIMING_KEYS)}).",
+        f"wall-time ones, {', '.join(sweep_records.TIMING_KEYS)}).",
     ]
     arguments.out.parent.mkdir(parents=True, exist_ok=True)
     arguments.out.write_text("\n".join(lines) + "\n", encoding="utf-8")

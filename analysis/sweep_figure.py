@@ -26,6 +26,8 @@ from pathlib import Path
 
 from drake_reach import experiments
 
+from drake_reach import sweep_records
+
 RESULTS = Path(__file__).resolve().parent / "results"
 
 #: Wind speeds |d| in m/s (along [1, 1] / sqrt(2)).
@@ -75,9 +77,9 @@ def plot(records, path: Path, seeds: int) -> None:
     wind_records = [r for r in records if "uncertainty.wind" in r]
     deviation_records = [r for r in records if "schedule.deviation" in r]
     figure, axes = pyplot.subplots(2, len(PANELS), figsize=(13.0, 7.0), layout="constrained")
-    experiments.plot_sweep(wind_records, None, key="uncertainty.wind", panels=PANELS,
+    sweep_records.plot_sweep(wind_records, None, key="uncertainty.wind", panels=PANELS,
                            axes=axes[0])
-    experiments.plot_sweep(deviation_records, None, key="schedule.deviation", panels=PANELS,
+    sweep_records.plot_sweep(deviation_records, None, key="schedule.deviation", panels=PANELS,
                            axes=axes[1])
     for axis in axes[0]:
         axis.set_xlabel("wind speed |d| (m/s), along [1, 1]/sqrt(2)")
@@ -106,7 +108,7 @@ def main(argv=None) -> int:
         parser.error(f"--seeds must be >= 1, got {arguments.seeds}")
     arguments.out_dir.mkdir(parents=True, exist_ok=True)
     if arguments.from_csv is not None:
-        records = experiments.read_csv(arguments.from_csv)
+        records = sweep_records.read_csv(arguments.from_csv)
     else:
         job_list = jobs(arguments.seeds)
         executor = "dask" if arguments.scheduler else (
@@ -114,17 +116,17 @@ def main(argv=None) -> int:
         records = experiments.fly(job_list, executor=executor, workers=arguments.workers,
                                   scheduler=arguments.scheduler,
                                   progress=experiments.ProgressBar(len(job_list), "sweep"))
-        experiments.write_csv(records, arguments.out_dir / "sweep.csv")
+        sweep_records.write_csv(records, arguments.out_dir / "sweep.csv")
     plot(records, arguments.out_dir / "sweep.png", arguments.seeds)
     columns = ("checks", "max_drift_m", "checks_per_metre", "mission_time_s",
                "goal_reached")
     for key in ("uncertainty.wind", "schedule.deviation"):
-        rows = experiments.group_statistics([r for r in records if key in r],
+        rows = sweep_records.group_statistics([r for r in records if key in r],
                                             ("mode", key), columns)
         print(f"\n{key}: mode | value | flights | checks | max drift cm | checks/m "
               "| mission time s | goal reached")
         for row in rows:
-            value = (experiments.sweep_axis_value(row[key]))
+            value = (sweep_records.sweep_axis_value(row[key]))
             print(f"{row['mode']} | {value:g} | {row['flights']} | {row['checks_mean']:.1f} "
                   f"| {100 * row['max_drift_m_mean']:.1f} | {row['checks_per_metre_mean']:.2f} "
                   f"| {row['mission_time_s_mean']:.1f} "

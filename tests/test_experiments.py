@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from drake_reach import cli, experiments
+from drake_reach import cli, experiments, sweep_records
 from drake_reach.experiments import (
     Job,
     ProgressBar,
@@ -151,8 +151,8 @@ def test_dask_local_cluster_gives_the_same_records(inprocess_records):
     # LocalCluster of two worker processes, no mocks.
     pytest.importorskip("dask.distributed", reason='needs pip install -e ".[dask]"')
     records = fly(tiny_jobs(), executor="dask", workers=2)
-    assert ([experiments.flight_values(r) for r in records]
-            == [experiments.flight_values(r) for r in inprocess_records])
+    assert ([sweep_records.flight_values(r) for r in records]
+            == [sweep_records.flight_values(r) for r in inprocess_records])
 
 
 def _profiling(dask_worker) -> bool:
@@ -178,11 +178,11 @@ def test_local_cluster_workers_do_not_sample_the_flights_stacks():
 def test_every_executor_gives_the_same_records(inprocess_records):
     records = {"inprocess": inprocess_records,
                "processes": fly(tiny_jobs(), executor="processes", workers=2)}
-    reference = [experiments.flight_values(r) for r in records["inprocess"]]
+    reference = [sweep_records.flight_values(r) for r in records["inprocess"]]
     assert all("error" not in r for r in reference)
-    assert [experiments.flight_values(r) for r in records["processes"]] == reference
+    assert [sweep_records.flight_values(r) for r in records["processes"]] == reference
     # Timing keys are the only ones dropped, and they are there.
-    assert set(experiments.TIMING_KEYS) <= set(records["inprocess"][1])
+    assert set(sweep_records.TIMING_KEYS) <= set(records["inprocess"][1])
     first = records["inprocess"][0]
     square = load_scenario("square")
     assert list(first)[:4] == ["scenario", "mode", "seed", "schedule.deviation"]
@@ -239,9 +239,9 @@ def test_write_csv_has_one_row_per_record(tmp_path):
                {"scenario": "square", "mode": "safety", "seed": 1,
                 "uncertainty.wind": [0.2, 0.0], "error": "ValueError: x"}]
     path = tmp_path / "flights.csv"
-    experiments.write_csv(records, path)
+    sweep_records.write_csv(records, path)
     # read_csv gives the records back (empty cells left out).
-    assert experiments.read_csv(path) == [
+    assert sweep_records.read_csv(path) == [
         records[0], {key: value for key, value in records[1].items()}]
     rows = list(csv.DictReader(path.open()))
     assert len(rows) == 2
@@ -257,7 +257,7 @@ def test_group_statistics_over_seeds():
                for c, g in ((8, True), (10, False))]
     records.append({"mode": "safety", "k": [0, 1], "error": "boom"})
     records.append({"mode": "safety", "k": [0, 2], "checks": 5, "goal_reached": True})
-    rows = experiments.group_statistics(records, ("mode", "k"), ("checks", "goal_reached"))
+    rows = sweep_records.group_statistics(records, ("mode", "k"), ("checks", "goal_reached"))
     assert len(rows) == 2
     assert rows[0]["flights"] == 2 and rows[0]["failed"] == 1
     assert rows[0]["checks_mean"] == 9.0 and rows[0]["checks_std"] == 1.0
@@ -286,12 +286,12 @@ def test_plot_sweep_draws_checks_drift_and_time(tmp_path):
                for mode in ("safety", "safety-liveness") for w in (0.0, 0.02, 0.04)
                for seed in (0, 1)]
     path = tmp_path / "sweep.png"
-    experiments.plot_sweep(records, path, key="uncertainty.wind")
+    sweep_records.plot_sweep(records, path, key="uncertainty.wind")
     data = path.read_bytes()
     assert data.startswith(PNG_MAGIC) and len(data) > 20_000
-    assert experiments.sweep_axis_value([0.03, 0.04]) == pytest.approx(0.05)
+    assert sweep_records.sweep_axis_value([0.03, 0.04]) == pytest.approx(0.05)
     with pytest.raises(ValueError, match="no finished flight has the swept key"):
-        experiments.plot_sweep(records, path, key="schedule.deviation")
+        sweep_records.plot_sweep(records, path, key="schedule.deviation")
 
 
 # --- drake-reach sweep and montecarlo ----------------------------------------------------------
