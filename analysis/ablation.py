@@ -192,7 +192,7 @@ def tightness(seed: int = 0) -> list[tuple[str, str, str]]:
                  "the LMI's feasible set is the closed form's family (docs/reachability.md)"))
 
     # 4. The lag prediction against the nonlinear vehicle, on this flight's commands.
-    from cascade_flight import fly_commands
+    from drake_reach.cascade_flight import fly_commands
 
     grid = np.arange(0.0, result.player_times[-1] - 1e-9, dt)
     index = np.searchsorted(result.player_times, grid + 1e-9) - 1

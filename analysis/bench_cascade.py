@@ -23,7 +23,7 @@ from drake_reach.wind import WindSource
 
 # analysis/_report.py: `python analysis/<script>.py` puts analysis/ on sys.path.
 from _report import write_report
-from cascade_flight import fly_commands, square_manoeuvre_commands
+from drake_reach.cascade_flight import fly_commands, square_manoeuvre_commands
 
 DT = 1.0 / 40.0
 DURATION = 20.0

@@ -40,7 +40,7 @@ from drake_reach.scenario import load_scenario
 from drake_reach.settings import MODES
 
 # `python analysis/bench_mission.py` puts analysis/ on sys.path.
-from cascade_flight import fly_commands
+from drake_reach.cascade_flight import fly_commands
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "bench_mission.md"
 
@@ -69,7 +69,7 @@ def baseline_work(commands, dt, drag) -> tuple[int, int]:
     Diagram and integrator settings, not timed)."""
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 
-    from cascade_flight import build_cascade_diagram
+    from drake_reach.cascade_flight import build_cascade_diagram
 
     diagram, parts = build_cascade_diagram(commands, dt, drag=drag)
     simulator = Simulator(diagram)

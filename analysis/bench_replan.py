@@ -31,13 +31,13 @@ import time
 
 import numpy as np
 
-from drake_reach import planning
+from drake_reach import routes
 from drake_reach.online_simulation import replan, seam_acceleration, simulate_tracking
 from drake_reach.planning import PlanAttempt, plan_trajectory, remaining_goals
 
 # analysis/_report.py: `python analysis/<script>.py` puts analysis/ on sys.path.
 from _report import write_report
-from tracking_reference import simulate_tracking_loop
+from drake_reach.online_simulation import simulate_tracking_loop
 
 RUNS = 200
 STEPS = 200
@@ -93,7 +93,7 @@ def cold_plan_time(state, case, start_time, acceleration, runs=RUNS):
     options = {k: v for k, v in case["options"].items() if k not in ("dt", "drag")}
     samples = []
     for _ in range(runs):
-        planning._octagon_graph.cache_clear()
+        routes.octagon_graph.cache_clear()
         start = time.perf_counter()
         plan_trajectory(state[:2], state[2:], case["goals_now"], case["obstacles"],
                         start_time=start_time, start_acceleration=acceleration, **options)

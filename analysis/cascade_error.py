@@ -29,7 +29,7 @@ import numpy as np
 from drake_reach.cascade import CascadeGains
 
 # `python analysis/cascade_error.py` puts analysis/ on sys.path.
-from cascade_flight import fly_commands, square_manoeuvre_commands
+from drake_reach.cascade_flight import fly_commands, square_manoeuvre_commands
 from drake_reach.linear_model import LinearModel
 
 # analysis/_report.py: `python analysis/<script>.py` puts analysis/ on sys.path.

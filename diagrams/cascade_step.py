@@ -11,16 +11,13 @@ Run: ``python diagrams/cascade_step.py``; writes ``diagrams/output/cascade_step.
 """
 
 import pathlib
-import sys
 
 import numpy as np
 
 from drake_reach.rendering import render_diagram
 from drake_reach.wind import WindSource
 
-# The cascade-alone flight helpers are analysis code (analysis/cascade_flight.py).
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "analysis"))
-from cascade_flight import build_cascade_diagram, fly_commands, \
+from drake_reach.cascade_flight import build_cascade_diagram, fly_commands, \
     square_manoeuvre_commands  # noqa: E402
 
 OUTPUT = pathlib.Path(__file__).resolve().parent / "output"

@@ -119,12 +119,9 @@ print(f"periodic: {periodic.checks} checks in {periodic.mission_time:.1f} s; "
 # (`predict_lag(...).step_bounds`).
 
 # %%
-import sys  # noqa: E402
-
-# The plant + cascade flight helpers live with the analysis scripts
-# (analysis/cascade_flight.py); the mission Diagram of step 6 uses the same blocks.
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "analysis"))
-from cascade_flight import build_cascade_diagram, fly_commands  # noqa: E402
+# The plant + cascade flown alone (drake_reach.cascade_flight); the mission Diagram
+# of step 6 uses the same blocks.
+from drake_reach.cascade_flight import build_cascade_diagram, fly_commands  # noqa: E402
 
 from drake_reach.attitude_lag import lagged_discretization, predict_lag  # noqa: E402
 from drake_reach.cascade import CascadeGains  # noqa: E402

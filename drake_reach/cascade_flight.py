@@ -1,13 +1,13 @@
 """The PID cascade flown alone, for its characterization: plant + cascade under
 zero-order-hold acceleration commands (+ wind), open loop in x-y.
 
-Test and benchmark code, not library: ``square_manoeuvre_commands`` (the
-reference manoeuvre on which the cascade's tracking error is measured),
-``build_cascade_diagram`` and ``fly_commands`` (returning a ``CascadeFlight``
-whose ``acceleration_errors`` is e(t) = a_xy_true - u - k o w). Used by
-``analysis/cascade_error.py``, ``bench_cascade.py``, ``bench_mission.py``,
-``diagrams/cascade_step.py`` and the cascade tests; the mission itself flies the
-cascade inside ``drake_reach.mission``.
+``square_manoeuvre_commands`` (the reference manoeuvre on which the cascade's
+tracking error is measured), ``build_cascade_diagram`` and ``fly_commands``
+(returning a ``CascadeFlight`` whose ``acceleration_errors`` is e(t) = a_xy_true -
+u - k o w): how a command sequence is flown by the vehicle alone, for its
+characterization (``analysis/cascade_error.py``, the benchmarks,
+``diagrams/cascade_step.py``, the cascade tests) and for excitation flights. The
+mission flies the cascade inside ``drake_reach.mission``.
 """
 
 from __future__ import annotations

@@ -6,15 +6,14 @@ list the built-in scenarios.
     drake-reach replay SCENARIO --mode MODE [--seed N] --out FILE.html
     drake-reach graph SCENARIO --out FILE [--mode MODE] [--max-depth D] [--loggers]
     drake-reach scenarios
-    drake-reach table1 [--seeds S] [--out FILE] [--workers W]
     drake-reach sweep SCENARIO --mode MODE[,MODE] --set KEY=V1,V2,... [--set ...] --seeds N
         --out FILE.csv [--plot FILE.png] [--workers K] [--executor E] [--scheduler ADDRESS]
     drake-reach montecarlo [SCENARIO] --runs N [--set KEY=VALUE ...] [--out FILE.csv] ...
 
 The commands call the same public functions a script would (``load_scenario``,
 ``drake_reach.mission.simulate``, ``build_mission_diagram``, ``render_diagram``,
-``drake_reach.experiments.fly``; ``table1`` adds the report code of the source
-checkout's analysis/paper.py).
+``drake_reach.experiments.fly``). The paper's Table I is a report, not a
+command: ``python analysis/table1.py`` (the analysis/ scripts of the checkout).
 Bad input (a bad scenario, mode or output path, or a ``ValueError`` from the
 library) exits with status 2 and one ``drake-reach: error: ...`` line on stderr,
 and leaves no output files: outputs are written to temporary files beside their
@@ -285,60 +284,6 @@ def _scenarios(arguments) -> int:
     return 0
 
 
-def _analysis_module(name: str):
-    """The report module ``analysis/<name>.py`` of the source checkout (the paper's
-    numbers and prose live there, not in the library), loaded once."""
-    import importlib.util
-
-    module_name = f"_drake_reach_analysis_{name}"
-    if module_name in sys.modules:
-        return sys.modules[module_name]
-    path = Path(__file__).resolve().parent.parent / "analysis" / f"{name}.py"
-    if not path.is_file():
-        raise UsageError(f"this command needs analysis/{name}.py of the drake_reach source "
-                         f"checkout (pip install -e .); not found at {path}")
-    spec = importlib.util.spec_from_file_location(module_name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[module_name] = module
-    try:
-        spec.loader.exec_module(module)
-    except BaseException:
-        del sys.modules[module_name]
-        raise
-    return module
-
-
-def _table1(arguments) -> int:
-    from drake_reach.experiments import ProgressBar
-    from drake_reach.scenario import load_scenario
-
-    scenario = load_scenario(arguments.scenario)
-    if arguments.seeds < 1:
-        raise UsageError(f"--seeds must be >= 1, got {arguments.seeds}")
-    if arguments.workers is not None and arguments.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {arguments.workers}")
-    out = Path(arguments.out) if arguments.out is not None else None
-    if out is not None:
-        _check_output("--out", out)
-    paper = _analysis_module("paper")
-    total = arguments.seeds * len(paper.TABLE1_MODES)
-    table = paper.table1(scenario, arguments.seeds, workers=arguments.workers,
-                         progress=ProgressBar(total, "table1"))
-    command = f"drake-reach table1 --seeds {arguments.seeds}"
-    if arguments.scenario != "square":
-        command += f" --scenario {arguments.scenario}"
-    if out is not None:
-        command += f" --out {out}"
-    text = paper.table1_markdown(table, command=command)
-    with _StagedOutputs() as staged:
-        if out is not None:
-            staged.path_for(out).write_text(text, encoding="utf-8")
-    print(text, end="")
-    if out is not None:
-        print(f"wrote {out}")
-    return 0
-
-
 def _integer_at_least(text: str, minimum: int) -> int:
     try:
         value = int(text)
@@ -421,19 +366,6 @@ def build_parser() -> argparse.ArgumentParser:
         description="List the built-in scenarios with their descriptions.")
     scenarios.set_defaults(run=_scenarios)
 
-    table = commands.add_parser(
-        "table1", help="fly the paper's Table I over many seeds",
-        description=("Fly the four modes of Table I on SCENARIO (default: square) for seeds "
-                     "0..S-1 and print the table beside the paper's numbers, as Markdown."),
-        epilog=modes_text, formatter_class=argparse.RawDescriptionHelpFormatter)
-    table.add_argument("--seeds", type=_positive_integer, default=20, metavar="S",
-                       help="number of seeds, 0..S-1 (default: 20)")
-    table.add_argument("--out", metavar="FILE", help="also write the Markdown to FILE")
-    table.add_argument("--scenario", default="square", metavar="SCENARIO",
-                       help=scenario_help + " (default: square)")
-    table.add_argument("--workers", type=_positive_integer, default=None, metavar="W",
-                       help="processes to fly in (default: the local cores)")
-    table.set_defaults(run=_table1)
     _add_batch_commands(commands, scenario_help, modes_text)
     return parser
 
@@ -513,6 +445,7 @@ def _check_batch_outputs(arguments) -> list:
 
 def _sweep(arguments) -> int:
     experiments = importlib.import_module("drake_reach.experiments")
+    sweep_records = importlib.import_module("drake_reach.sweep_records")
     from drake_reach.scenario import load_scenario
 
     scenario = load_scenario(arguments.scenario)
@@ -526,19 +459,21 @@ def _sweep(arguments) -> int:
     jobs = experiments.sweep_jobs(scenario, modes, values, arguments.seeds)
     records = _fly_batch(jobs, arguments, "sweep")
     with _StagedOutputs() as staged:
-        experiments.write_csv(records, staged.path_for(Path(arguments.out)))
+        sweep_records.write_csv(records, staged.path_for(Path(arguments.out)))
         if arguments.plot is not None:
             os.environ.setdefault("MPLBACKEND", "Agg")
-            experiments.plot_sweep(records, staged.path_for(Path(arguments.plot)),
-                                   key=next(iter(values)))
-    print(_sweep_table(experiments, records, list(values)))
+            sweep_records.plot_sweep(records, staged.path_for(Path(arguments.plot)),
+                                     key=next(iter(values)))
+    print(_sweep_table(records, list(values)))
     print(f"wrote {arguments.out}" + (f" and {arguments.plot}" if arguments.plot else ""))
     return 0
 
 
-def _sweep_table(experiments, records, keys) -> str:
+def _sweep_table(records, keys) -> str:
+    from drake_reach.sweep_records import group_statistics
+
     columns = ("checks", "max_drift_m", "mission_time_s", "goal_reached")
-    rows = experiments.group_statistics(records, ("mode", *keys), columns)
+    rows = group_statistics(records, ("mode", *keys), columns)
     header = ["mode", *keys, "flights", "checks", "max drift (m)", "mission time (s)",
               "goal reached"]
     lines = [" | ".join(header)]
@@ -554,6 +489,7 @@ def _sweep_table(experiments, records, keys) -> str:
 
 def _montecarlo(arguments) -> int:
     experiments = importlib.import_module("drake_reach.experiments")
+    sweep_records = importlib.import_module("drake_reach.sweep_records")
     from drake_reach.scenario import load_scenario
 
     scenario = load_scenario(arguments.scenario)
@@ -565,7 +501,7 @@ def _montecarlo(arguments) -> int:
     records = _fly_batch(jobs, arguments, "montecarlo")
     with _StagedOutputs() as staged:
         if arguments.out is not None:
-            experiments.write_csv(records, staged.path_for(Path(arguments.out)))
+            sweep_records.write_csv(records, staged.path_for(Path(arguments.out)))
     print(_montecarlo_table(records, modes))
     if arguments.out is not None:
         print(f"wrote {arguments.out}")

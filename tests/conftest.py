@@ -1,13 +1,4 @@
-import pathlib
-import sys
-
 import pytest
-
-# The report code and the test/benchmark helpers live in analysis/ (not the
-# library); its scripts import each other as top-level modules.
-ANALYSIS = pathlib.Path(__file__).resolve().parents[1] / "analysis"
-if str(ANALYSIS) not in sys.path:
-    sys.path.insert(0, str(ANALYSIS))
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -3,30 +3,36 @@ diagnostics they read (drake_reach.diagnostics).
 
 Each analysis script's ``main`` runs on a tiny setting (one or two seeds) into a
 temporary directory, so the committed results stay regenerable; the statistics,
-the shape claims and the diagnostics are checked on numbers; ``drake-reach
-table1`` is checked for its output and its one-line errors.
+the shape claims and the diagnostics are checked on numbers.
 """
 
 import importlib.util
 import math
 import re
+import sys
 import types
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-import paper
-from drake_reach import cli
-from drake_reach.diagnostics import (
+# The scripts under test run as ``python analysis/<script>.py``, with analysis/ on
+# sys.path (they import their report code, paper.py and _report.py, as siblings);
+# this module sets up the same, for itself.
+ANALYSIS = Path(__file__).resolve().parent.parent / "analysis"
+if str(ANALYSIS) not in sys.path:
+    sys.path.insert(0, str(ANALYSIS))
+
+import paper  # noqa: E402
+from drake_reach.diagnostics import (  # noqa: E402
     distance_flown,
     realized_input_noise,
     replan_delays,
     tube_margins,
 )
-from drake_reach.mission import simulate
-from drake_reach.scenario import load_scenario
-from paper import (
+from drake_reach.mission import simulate  # noqa: E402
+from drake_reach.scenario import load_scenario  # noqa: E402
+from paper import (  # noqa: E402
     PAPER_TABLE1,
     ModeStatistics,
     MonteCarlo,
@@ -36,7 +42,6 @@ from paper import (
     table1_shape,
 )
 
-ANALYSIS = Path(__file__).resolve().parent.parent / "analysis"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
@@ -379,42 +384,6 @@ def test_montecarlo_script_writes_report_and_histogram(tmp_path):
     assert re.search(r"^\| safety-liveness \| 1 \| 0 of 1 \|", text, re.M)
     assert "## Flights that broke a promise or failed" in text
     assert (tmp_path / "montecarlo_hist.png").read_bytes().startswith(PNG_MAGIC)
-
-
-# --- drake-reach table1 ------------------------------------------------------------------
-
-
-def test_cli_table1_prints_and_writes_the_same_markdown(tmp_path, capsys):
-    out = tmp_path / "t1.md"
-    assert cli.main(["table1", "--seeds", "1", "--workers", "1", "--out", str(out)]) == 0
-    printed = capsys.readouterr().out
-    written = out.read_text()
-    assert printed == written + f"wrote {out}\n"
-    assert f"Regenerate: `drake-reach table1 --seeds 1 --out {out}`" in written
-    for mode in PAPER_TABLE1:
-        assert f"| {paper.MODE_NAMES[mode]} |" in written
-    assert [p.name for p in tmp_path.iterdir()] == ["t1.md"]  # no temporaries left
-
-
-@pytest.mark.parametrize("arguments, message", [
-    (["--seeds", "0"], "argument --seeds: must be >= 1, got 0"),
-    (["--seeds", "two"], "argument --seeds: must be an integer, got 'two'"),
-    (["--workers", "0"], "argument --workers: must be >= 1, got 0"),
-    (["--scenario", "nowhere"], "unknown scenario 'nowhere'"),
-    (["--out", "missing_directory/t1.md"], "--out: directory"),
-])
-def test_cli_table1_bad_input_is_one_line_and_exit_2(arguments, message, tmp_path, capsys,
-                                                    monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    flown = []
-    monkeypatch.setattr(cli._analysis_module("paper"), "table1",
-                        lambda *a, **k: flown.append(a))
-    assert cli.main(["table1", *arguments]) == 2
-    error = capsys.readouterr().err
-    assert error.count("\n") == 1 and error.startswith("drake-reach: error: ")
-    assert message in error
-    assert flown == []  # rejected before any flight
-    assert list(tmp_path.iterdir()) == []
 
 
 def test_reliability_script_writes_both_tables(tmp_path):

@@ -4,7 +4,7 @@ vehicle, against its own definition, and the reach tube that follows it."""
 import numpy as np
 import pytest
 
-from cascade_flight import fly_commands
+from drake_reach.cascade_flight import fly_commands
 from drake_reach.attitude_lag import RESIDUAL_FLOOR, predict_lag
 from drake_reach.cascade import CascadeGains, lag_error_bound
 from drake_reach.ellipsoid import Ellipsoid

@@ -8,7 +8,7 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder, OutputPortSelection
 from pydrake.systems.primitives import ConstantVectorSource, Linearize
 
-from cascade_flight import (fly_commands, square_manoeuvre_commands, square_path,
+from drake_reach.cascade_flight import (fly_commands, square_manoeuvre_commands, square_path,
                             thrust_acceleration)
 from drake_reach.cascade import (CascadeGains, PidCascade, cascade_pid_gains,
                                  count_saturated_samples, hover_input_gains)

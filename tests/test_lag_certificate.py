@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import drake_reach
-from cascade_flight import fly_commands
+from drake_reach.cascade_flight import fly_commands
 from drake_reach.cascade import CascadeGains, lag_error_bound
 from drake_reach.settings import LAG_MARGIN, input_budget, jerk_limit
 from drake_reach.scenario import load_scenario

@@ -6,7 +6,7 @@ import pytest
 from drake_reach.linear_model import LinearModel
 from drake_reach.online_simulation import (
     DEFAULT_GAINS, OpenLoopPlan, replan, seam_acceleration, simulate_tracking)
-from tracking_reference import simulate_tracking_loop
+from drake_reach.online_simulation import simulate_tracking_loop
 from drake_reach.planning import PlanAttempt, plan_trajectory, remaining_goals
 
 SQUARE_GOALS = np.array([[2.0, 0.0], [2.0, 2.0], [0.0, 2.0], [0.0, 0.0]])
