@@ -44,7 +44,7 @@ _EXPORTS = {
     "Scenario": "scenario",
     "load_scenario": "scenario",
     "builtin_scenarios": "scenario",
-    "InputSegment": "player",
+    "InputSegment": "segments",
     "OpenLoopInputPlayer": "player",
     "SelfTriggeredScheduler": "scheduler",
     # The scheduling core: Algorithm 1 without Drake's systems framework.

@@ -16,7 +16,7 @@ import numpy as np
 
 from drake_reach.lag_certificate import certify_lag
 from drake_reach.planning import NoFeasibleTrajectoryError, PlanningError, remaining_goals
-from drake_reach.player import InputSegment
+from drake_reach.segments import InputSegment
 from drake_reach.policy import Policy
 from drake_reach.policy_state import PolicyState
 from drake_reach.records import CheckRecord

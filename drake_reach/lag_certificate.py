@@ -17,7 +17,7 @@ import numpy as np
 
 from drake_reach.attitude_lag import RESIDUAL_FLOOR, predict_lag
 from drake_reach.cascade import lag_error_bound
-from drake_reach.player import active_segment
+from drake_reach.segments import active_segment
 
 
 def certify_lag(lag, tube, history: np.ndarray, inputs: np.ndarray, predict: bool = True):

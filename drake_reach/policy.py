@@ -43,7 +43,7 @@ from drake_reach import goal_caps, monitor
 from drake_reach.lag_certificate import (certify_lag, command_history, commanded,
                                          unpredicted_shape)
 from drake_reach.planning import NoFeasibleTrajectoryError, PlanningError, remaining_goals
-from drake_reach.player import InputSegment, active_segment
+from drake_reach.segments import InputSegment, active_segment
 from drake_reach.policy_state import PolicyState, Step
 from drake_reach.reach_tube import propagate_set, reach_tube
 from drake_reach.records import CheckRecord, schedule_row

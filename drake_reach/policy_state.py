@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_reach.player import active_segment
+from drake_reach.segments import active_segment
 from drake_reach.records import CheckRecord
 
 # Plan start times live on the controller grid; a plan in force at a time that

@@ -7,6 +7,8 @@ import sys
 
 import pytest
 
+from drake_reach.scenario import load_scenario
+
 from drake_reach.cli import main
 
 JSON_KEYS = ("scenario", "mode", "seed", "checks", "check_times_s", "max_drift_m",
@@ -89,7 +91,7 @@ def test_graph_labels_blocks_by_name_and_short_class_at_each_depth(tmp_path, dep
     assert MISSION_BLOCKS | {("mission_square_safety-liveness", "Diagram")} <= headers
     assert not headers & LOGGERS and "VectorLogSink" not in dot
     assert "drake_reach." not in dot and "name=" not in dot
-    assert "mode=safety-liveness" in dot and "witness" in dot
+    assert "mode=safety-liveness" in dot and "checks on ticks at 40 Hz" in dot
     if depth == "1":
         assert headers == MISSION_BLOCKS | {("mission_square_safety-liveness", "Diagram")}
     else:
@@ -105,7 +107,7 @@ def test_graph_shows_the_mode_and_renders_to_svg(tmp_path):
     assert main(["graph", "line", "--mode", "periodic", "--out", str(out), "--max-depth",
                  "1"]) == 0
     svg = out.read_text()
-    for text in ("scheduler", "SelfTriggeredScheduler", "mode=periodic", "checks at 40 Hz",
+    for text in ("scheduler", "SelfTriggeredScheduler", "mode=periodic", "checks on ticks at 40 Hz",
                  "QuadrotorPlant"):
         assert text in svg
 
@@ -121,12 +123,13 @@ def test_json_check_times_are_the_scheduled_grid_times(tmp_path):
     times = summary["check_times_s"]
     result = simulate("square", "safety-liveness", 0)
     assert times == [round(float(t), 9) for t in result.check_times]
-    # Scheduled times on the 1/40 s grid, read as written (3.3, not 3.3000000000000003
-    # or 3.2999995 with the witness's internal lead).
+    # Scheduled times on the 1/40 s grid, read as written (3.3, not 3.3000000000000003).
     for t in times:
         assert t == round(t * 40) / 40
-    fired = [r.measurement_time for r in result.records]
-    assert any(t != f for t, f in zip(times, fired))  # the lead is real, and hidden
+    # Each check was made exactly at its tick k * dt (Drake's periodic event time).
+    dt = load_scenario("square").dt
+    for record in result.records:
+        assert record.measurement_time == round(record.measurement_time / dt) * dt
     assert len(summary["check_reasons"]) == summary["checks"]
     assert summary["check_reasons"][-1] == "end"
     assert isinstance(summary["liveness_violations"], int)
