@@ -18,6 +18,14 @@ Wind (docs/design.md, "Wind and drag") enters as the model's
 position, ``p_xy' = v_xy + w``, and adds a drag acceleration ``k o w`` to
 ``v_xy'``. This is the paper's disturbance model, kept on the plant so that the
 plant and the tube's model treat the wind identically.
+
+A vehicle may also feel an aerodynamic drag on its own velocity,
+``v_xy' -= diag(c) v_xy`` (``QuadrotorParameters.velocity_drag``, the scenario's
+``vehicle.velocity_drag``; rotor drag, about 0.3-0.5 /s on small quadrotors). In
+the drift convention above v is the velocity relative to the air (``p' = v +
+w``), so this is drag against the air. It is zero by default (eq. 2 as
+printed) and the tubes do not model it unless the scenario's ``[model]`` says so:
+a mismatch a scenario can declare.
 """
 
 from __future__ import annotations
@@ -31,6 +39,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Multiplexer, SymbolicVectorSystem
 
 from drake_reach.validation import as_finite_array, as_positive
+from drake_reach.vehicle_config import PRESET_PARAMETERS
 
 #: Gravitational acceleration in m/s^2 (the value of Drake's QuadrotorPlant).
 GRAVITY = 9.81
@@ -56,6 +65,8 @@ class QuadrotorParameters:
             N m/(rad/s)^2 (>= 0).
         max_rotor_speed: the rotor speed limit in rad/s (> 0); the squared rotor
             speeds are saturated to ``[0, max_rotor_speed^2]``.
+        velocity_drag: (c_x, c_y) in 1/s (>= 0): an aerodynamic drag ``- c v``
+            on the world x-y acceleration (zero: eq. 2 as printed).
 
     Raises:
         ValueError: naming the field, when a value is not finite or out of range.
@@ -67,6 +78,7 @@ class QuadrotorParameters:
     thrust_coefficient: float
     moment_coefficient: float
     max_rotor_speed: float
+    velocity_drag: tuple = (0.0, 0.0)
 
     def __post_init__(self):
         object.__setattr__(self, "mass", as_positive("mass", self.mass))
@@ -81,6 +93,10 @@ class QuadrotorParameters:
             "moment_coefficient", self.moment_coefficient, allow_zero=True))
         object.__setattr__(self, "max_rotor_speed",
                            as_positive("max_rotor_speed", self.max_rotor_speed))
+        drag = as_finite_array("velocity_drag", self.velocity_drag, shape=(2,))
+        if np.any(drag < 0):
+            raise ValueError(f"velocity_drag must be >= 0 (c_x, c_y), got {drag.tolist()}")
+        object.__setattr__(self, "velocity_drag", tuple(float(value) for value in drag))
         if self.hover_rotor_speed_squared() > self.max_rotor_speed**2:
             raise ValueError(
                 f"max_rotor_speed {self.max_rotor_speed:g} rad/s cannot hold the vehicle: "
@@ -104,10 +120,28 @@ class QuadrotorParameters:
         (rotors on the body axes), which is what this project flies with the same
         arm length. Not re-identified here; see docs/vehicle.md.
         """
+        return QuadrotorParameters(**PRESET_PARAMETERS["hummingbird"])
+
+    @staticmethod
+    def from_vehicle(config) -> "QuadrotorParameters":
+        """The parameters of a scenario's ``[vehicle]`` (``VehicleConfig``) or
+        ``[model]`` (a resolved ``ModelConfig``): its preset with ``mass``, the
+        inertia times ``inertia_scale``, kappa_f and kappa_m times
+        ``thrust_coefficient_scale`` (a rotor's thrust and drag moment scale
+        together), and ``velocity_drag``. The cascade's ``attitude_frequency`` is
+        not a plant parameter: pass ``CascadeGains(attitude_frequency=...)``.
+        The defaults give exactly ``hummingbird()``.
+        """
+        preset = PRESET_PARAMETERS[config.preset]
+        scale = float(config.thrust_coefficient_scale)
         return QuadrotorParameters(
-            mass=0.5, inertia=(3.65e-3, 3.68e-3, 7.03e-3), arm_length=0.17,
-            thrust_coefficient=5.57e-6, moment_coefficient=1.36e-7,
-            max_rotor_speed=1500.0)
+            mass=float(config.mass),
+            inertia=tuple(float(config.inertia_scale) * value for value in preset["inertia"]),
+            arm_length=preset["arm_length"],
+            thrust_coefficient=scale * preset["thrust_coefficient"],
+            moment_coefficient=scale * preset["moment_coefficient"],
+            max_rotor_speed=preset["max_rotor_speed"],
+            velocity_drag=tuple(float(c) for c in np.asarray(config.velocity_drag)))
 
     def mixer(self) -> np.ndarray:
         """The 4x4 matrix of Sec. III-A mapping ``omega_i^2`` to ``[F, M_x, M_y, M_z]``."""
@@ -128,7 +162,8 @@ class QuadrotorParameters:
 
 def quadrotor_dynamics(state, rotor_speeds_squared, wind, parameters: QuadrotorParameters,
                        drag=(0.0, 0.0), *, math=np):
-    """The right-hand side of eq. 2 plus the wind of eq. 3's G.
+    """The right-hand side of eq. 2 plus the wind of eq. 3's G and the
+    vehicle's velocity drag ``- c v`` (``QuadrotorParameters.velocity_drag``).
 
     Written once for numpy floats and for ``pydrake.symbolic`` expressions (pass
     ``math=pydrake.symbolic``), so the Drake system and the tests share it.
@@ -162,6 +197,14 @@ def quadrotor_dynamics(state, rotor_speeds_squared, wind, parameters: QuadrotorP
     thrust_x = c_phi * c_psi * s_theta + s_phi * s_psi
     thrust_y = c_phi * s_theta * s_psi - c_psi * s_phi
     thrust_z = c_theta * c_phi
+    a_x = thrust_x * F / m + drag[0] * wind[0]
+    a_y = thrust_y * F / m + drag[1] * wind[1]
+    # Only when nonzero, so that the default plant's expression is eq. 2's exactly.
+    c_x, c_y = parameters.velocity_drag
+    if c_x:
+        a_x = a_x - c_x * v_x
+    if c_y:
+        a_y = a_y - c_y * v_y
     return [
         v_x + wind[0],
         v_y + wind[1],
@@ -169,8 +212,8 @@ def quadrotor_dynamics(state, rotor_speeds_squared, wind, parameters: QuadrotorP
         w_x + s_phi * tan(theta) * w_y + c_phi * tan(theta) * w_z,
         c_phi * w_y - s_phi * w_z,
         (s_phi * w_y + c_phi * w_z) / c_theta,
-        thrust_x * F / m + drag[0] * wind[0],
-        thrust_y * F / m + drag[1] * wind[1],
+        a_x,
+        a_y,
         thrust_z * F / m - GRAVITY,
         (I_yy - I_zz) / I_xx * w_y * w_z + M_x / I_xx,
         (I_zz - I_xx) / I_yy * w_x * w_z + M_y / I_yy,
@@ -203,7 +246,8 @@ class QuadrotorPlant(Diagram):
     ``[0, max_rotor_speed^2]`` (rotors neither reverse nor exceed their limit;
     the cascade clips before this and reports it). ``wind`` (2) is the
     world-frame wind velocity w: ``p_xy' = v_xy + w`` and
-    ``v_xy' += diag(k) w`` exactly as ``G = [I; diag(k)]`` of eq. 3.
+    ``v_xy' += diag(k) w`` exactly as ``G = [I; diag(k)]`` of eq. 3; a nonzero
+    ``parameters.velocity_drag`` c adds ``v_xy' -= diag(c) v_xy``.
     ``state`` (12) is q of eq. 2 with body-frame angular velocities; it does
     not depend directly on the inputs.
 

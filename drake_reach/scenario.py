@@ -19,20 +19,24 @@ Built-in scenarios live in ``drake_reach/scenarios/*.toml`` (package data):
 from __future__ import annotations
 
 import dataclasses
-import difflib
-import functools
 import importlib.resources
 import os
+import stat
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from drake_reach.validation import _show, as_finite_array, as_positive, as_shape_matrix
+from drake_reach.validation import (_show, as_finite_array, as_in_range, as_positive,
+                                    as_shape_matrix, choice, is_numeric, keyword_checked,
+                                    largest_radius, number, numeric, read_only, text,
+                                    unknown_key_message)
+from drake_reach.vehicle_config import VEHICLE_PRESETS, ModelConfig, VehicleConfig
 
-#: Vehicle presets a scenario may name in ``vehicle.preset``.
-VEHICLE_PRESETS = ("hummingbird",)
+__all__ = ["VEHICLE_PRESETS", "MEASURED", "DEFAULT_CLEARANCE", "VehicleConfig", "ModelConfig",
+           "MissionConfig", "UncertaintyConfig", "ScheduleConfig", "FaultsConfig", "Scenario",
+           "parse_scenario", "load_scenario", "builtin_scenarios", "unknown_key_message"]
 
 #: The value of ``schedule.compute_time`` that asks for the measured replanning time.
 MEASURED = "measured"
@@ -40,115 +44,79 @@ MEASURED = "measured"
 #: ``mission.clearance`` when a file leaves it out, in metres.
 DEFAULT_CLEARANCE = 0.1
 
+# Ranges of the scenario values (docs/scenarios.md lists each with its reason).
+#: Positions (start, goals, obstacle centres) and lengths (radii, clearance,
+#: lambda_g, lambda_d) in metres stay within this of the origin: float64 resolves
+#: them to 2e-12 m, and no product or square of them comes near overflow.
+WORKSPACE = 10_000.0
+#: Every speed a scenario declares (v_max, |wind| + gust radius, an obstacle's
+#: velocity and its bound), m/s: above a storm's 33 m/s and any small multirotor's
+#: top speed.
+MAX_SPEED = 50.0
+#: ``mission.altitude`` in m: below 0.1 m the rotors would be in ground effect,
+#: which the plant does not model; 1 km is above any regulated small-drone ceiling.
+ALTITUDE_RANGE = (0.1, 1000.0)
+#: Largest ``mission.jerk_limit``, m/s^3 (1000 m/s^3 takes the acceleration to
+#: 2 m/s^2 in 2 ms: no limit in effect).
+MAX_JERK = 1000.0
+#: Largest semi-axis of the sensor shape N_x (m and m/s) and of U (m/s^2, about 1 g).
+MAX_NOISE_RADIUS = 10.0
+#: Largest wind drag coefficient ``uncertainty.drag``, 1/s.
+MAX_DRAG = 10.0
+#: Most reach sets per tube (memory; see docs/scenarios.md, "Ranges").
+MAX_REACH_SETS = 20_000
+#: Largest ``schedule.rate`` in Hz: every periodic check replans (about 3 ms of
+#: CPU), so 100 Hz already flies slower than real time; the paper's baseline is 40.
+MAX_RATE = 100.0
+#: Largest ``[faults]`` scale: a hundred times a declared bound is far beyond
+#: what any tube certifies; larger values only overflow.
+MAX_FAULT_SCALE = 100.0
+
+
+_numeric, _read_only, _text, _keyword_checked = numeric, read_only, text, keyword_checked
+
 
 def _one_line(error: Exception) -> str:
     # numpy prints matrices over several lines; a CLI error is one line.
     return " ".join(str(error).split())
 
 
-def _is_number(value) -> bool:
-    # bool is an int subclass, but `radius = true` is a typo, not 1 m.
-    return (isinstance(value, (int, float, np.integer, np.floating))
-            and not isinstance(value, (bool, np.bool_)))
+def _scalar(key: str, value, *, allow_zero: bool = False) -> float:
+    return as_positive(key, number(key, value), allow_zero=allow_zero)
 
 
-def _is_numeric(value) -> bool:
-    if isinstance(value, np.ndarray):
-        return value.dtype.kind in "iuf"
-    if isinstance(value, (list, tuple)):
-        return all(_is_numeric(item) for item in value)
-    return _is_number(value)
+def _length(key: str, value, *, allow_zero: bool = False) -> float:
+    """A length in metres, > 0 (>= 0 with ``allow_zero``), at most ``WORKSPACE``."""
+    number = _scalar(key, value, allow_zero=allow_zero)
+    return as_in_range(key, number, 0.0, WORKSPACE, unit=" m", why="the workspace bound")
 
 
-def _numeric(key: str, value):
-    """Rejects anything but numbers and (nested) lists of numbers; np.array would
-    otherwise turn ``"1.5"`` or ``true`` into a float silently."""
-    if not _is_numeric(value):
-        raise ValueError(f"{key} must be a number or a list of numbers, got {_show(value)}")
-    return value
+def _shape(key: str, value, size: int, *, radius: float, unit: str) -> np.ndarray:
+    shape = _read_only(as_shape_matrix(key, _numeric(key, value), size))
+    largest = largest_radius(shape)
+    if largest > radius:
+        raise ValueError(f"{key} must have semi-axes of at most {radius:g} {unit}, got a "
+                         f"largest semi-axis of {largest:.3g} {unit}: {_show(shape)}")
+    return shape
 
 
-def _read_only(array: np.ndarray) -> np.ndarray:
-    array = np.array(array, dtype=float)
-    array.setflags(write=False)
+def _position(key: str, value, shape=(2,)) -> np.ndarray:
+    array = as_finite_array(key, _numeric(key, value), shape=shape)
+    if array.size and np.max(np.abs(array)) > WORKSPACE:
+        raise ValueError(f"{key} must lie within {WORKSPACE:g} m of the origin in x and y "
+                         f"(the workspace bound), got {_show(array)}")
     return array
 
 
-def _scalar(key: str, value, *, allow_zero: bool = False) -> float:
-    return as_positive(key, _numeric(key, value), allow_zero=allow_zero)
-
-
-def _shape(key: str, value, size: int) -> np.ndarray:
-    return _read_only(as_shape_matrix(key, _numeric(key, value), size))
-
-
-def _text(key: str, value) -> str:
-    if not isinstance(value, str):
-        raise ValueError(f"{key} must be a string, got {_show(value)}")
-    return value
-
-
-def unknown_key_message(prefix: str, name, value, known) -> str:
-    """``unknown key <prefix><name> = <value>``, with a "did you mean" for a near
-    miss among ``known`` and the list of known keys."""
-    known = tuple(known)
-    close = difflib.get_close_matches(str(name), known, n=1)
-    hint = f"did you mean {prefix}{close[0]}? " if close else ""
-    return f"unknown key {prefix}{name} = {_show(value)} ({hint}known: {', '.join(known)})"
-
-
-def _keyword_checked(prefix: str):
-    """Makes a config dataclass reject unknown and missing keys with the
-    ValueError a TOML file gets (not Python's TypeError), so a scenario built or
-    changed in code (``Scenario.replace``, ``dataclasses.replace``) is checked
-    exactly like a file."""
-    def decorate(cls):
-        fields = dataclasses.fields(cls)
-        names = tuple(field.name for field in fields)
-        required = tuple(field.name for field in fields
-                         if field.default is dataclasses.MISSING
-                         and field.default_factory is dataclasses.MISSING)
-        generated = cls.__init__
-
-        @functools.wraps(generated)
-        def __init__(self, *args, **kwargs):
-            if len(args) > len(names):
-                raise ValueError(f"{cls.__name__} takes at most {len(names)} values "
-                                 f"({', '.join(names)}), got {len(args)}")
-            for name, value in kwargs.items():
-                if name not in names:
-                    raise ValueError(unknown_key_message(prefix, name, value, names))
-            given = set(names[:len(args)]) | set(kwargs)
-            for name in required:
-                if name not in given:
-                    raise ValueError(f"missing required key {prefix}{name}")
-            generated(self, *args, **kwargs)
-
-        cls.__init__ = __init__
-        return cls
-    return decorate
-
-
-@_keyword_checked("vehicle.")
-@dataclass(frozen=True)
-class VehicleConfig:
-    """The vehicle (TOML table ``[vehicle]``).
-
-    Args:
-        preset: the quadrotor parameter set, one of ``VEHICLE_PRESETS``.
-        radius: the vehicle's radius in metres; an obstacle disc is hit when the
-            position is within ``obstacle radius + radius`` of its centre.
-    """
-
-    preset: str = "hummingbird"
-    radius: float = 0.0
-
-    def __post_init__(self):
-        preset = _text("vehicle.preset", self.preset)
-        if preset not in VEHICLE_PRESETS:
-            raise ValueError(
-                f"vehicle.preset must be one of {', '.join(VEHICLE_PRESETS)}, got {preset!r}")
-        object.__setattr__(self, "radius", _scalar("vehicle.radius", self.radius, allow_zero=True))
+def _speed_vector(key: str, value) -> np.ndarray:
+    array = as_finite_array(key, _numeric(key, value), shape=(2,))
+    # Component first, so that hypot never sees a number it would overflow on.
+    speed = float(np.max(np.abs(array)))
+    speed = float(np.hypot(*array)) if speed <= MAX_SPEED else speed
+    if speed > MAX_SPEED:
+        raise ValueError(f"{key} must be at most {MAX_SPEED:g} m/s long, got {_show(array)} "
+                         f"({speed:.3g} m/s)")
+    return array
 
 
 @_keyword_checked("mission.")
@@ -178,22 +146,27 @@ class MissionConfig:
     jerk_limit: float | None = None
 
     def __post_init__(self):
-        start = as_finite_array("mission.start", _numeric("mission.start", self.start), shape=(2,))
+        start = _position("mission.start", self.start)
         goals = np.asarray(_numeric("mission.goals", self.goals), dtype=float)
         if goals.size == 0:
             raise ValueError(f"mission.goals must list at least one goal, got {_show(self.goals)}")
-        goals = as_finite_array("mission.goals", goals, shape=(-1, 2))
+        goals = _position("mission.goals", goals, shape=(-1, 2))
         object.__setattr__(self, "start", _read_only(start))
         object.__setattr__(self, "goals", _read_only(goals))
-        object.__setattr__(self, "altitude", _scalar("mission.altitude", self.altitude))
-        object.__setattr__(self, "max_speed", _scalar("mission.max_speed", self.max_speed))
+        object.__setattr__(self, "altitude", as_in_range(
+            "mission.altitude", _scalar("mission.altitude", self.altitude), *ALTITUDE_RANGE,
+            unit=" m", why="no ground effect below, no regulated flight above"))
+        object.__setattr__(self, "max_speed", as_in_range(
+            "mission.max_speed", _scalar("mission.max_speed", self.max_speed), 0.0,
+            MAX_SPEED, unit=" m/s", why="beyond any small multirotor's top speed"))
         object.__setattr__(self, "goal_tolerance",
-                           _scalar("mission.goal_tolerance", self.goal_tolerance))
+                           _length("mission.goal_tolerance", self.goal_tolerance))
         object.__setattr__(self, "clearance",
-                           _scalar("mission.clearance", self.clearance, allow_zero=True))
+                           _length("mission.clearance", self.clearance, allow_zero=True))
         if self.jerk_limit is not None:
-            object.__setattr__(self, "jerk_limit",
-                               _scalar("mission.jerk_limit", self.jerk_limit))
+            object.__setattr__(self, "jerk_limit", as_in_range(
+                "mission.jerk_limit", _scalar("mission.jerk_limit", self.jerk_limit), 0.0,
+                MAX_JERK, unit=" m/s^3", why="no limit in effect beyond it"))
 
 
 @_keyword_checked("uncertainty.")
@@ -218,17 +191,24 @@ class UncertaintyConfig:
     drag: np.ndarray = (0.0, 0.0)
 
     def __post_init__(self):
-        object.__setattr__(self, "sensor", _shape("uncertainty.sensor", self.sensor, 4))
-        object.__setattr__(self, "input", _shape("uncertainty.input", self.input, 2))
-        wind = as_finite_array("uncertainty.wind", _numeric("uncertainty.wind", self.wind),
-                               shape=(2,))
-        object.__setattr__(self, "wind", _read_only(wind))
-        object.__setattr__(self, "gust", _shape("uncertainty.gust", self.gust, 2))
+        object.__setattr__(self, "sensor", _shape("uncertainty.sensor", self.sensor, 4,
+                                                  radius=MAX_NOISE_RADIUS, unit="m (m/s)"))
+        object.__setattr__(self, "input", _shape("uncertainty.input", self.input, 2,
+                                                 radius=MAX_NOISE_RADIUS, unit="m/s^2"))
+        object.__setattr__(self, "wind", _read_only(_speed_vector("uncertainty.wind",
+                                                                  self.wind)))
+        object.__setattr__(self, "gust", _shape("uncertainty.gust", self.gust, 2,
+                                                radius=MAX_SPEED, unit="m/s"))
         drag = as_finite_array("uncertainty.drag", _numeric("uncertainty.drag", self.drag),
                                shape=(2,))
-        if np.any(drag < 0):
-            raise ValueError(f"uncertainty.drag must be >= 0, got {_show(drag)}")
+        for index, coefficient in enumerate(drag):
+            as_in_range(f"uncertainty.drag[{index}]", coefficient, 0.0, MAX_DRAG, unit=" /s",
+                        why="a velocity time constant of 0.1 s")
         object.__setattr__(self, "drag", _read_only(drag))
+        speed = float(np.linalg.norm(self.wind)) + largest_radius(self.gust)
+        if speed > MAX_SPEED:
+            raise ValueError(f"uncertainty.wind and uncertainty.gust together reach "
+                             f"{speed:.3g} m/s, more than {MAX_SPEED:g} m/s")
 
     def wind_bound_shape(self) -> np.ndarray:
         """The (2, 2) shape of the smallest zero-centred ball containing
@@ -283,15 +263,19 @@ class ScheduleConfig:
     cascade_lag: str = "predicted"
 
     def __post_init__(self):
-        horizon = _scalar("schedule.horizon", self.horizon)
-        object.__setattr__(self, "horizon", horizon)
         reach_sets = self.reach_sets
         if not isinstance(reach_sets, (int, np.integer)) or isinstance(reach_sets, (bool, np.bool_)):
             raise ValueError(f"schedule.reach_sets must be an integer, got {_show(reach_sets)}")
-        if reach_sets < 1:
-            raise ValueError(f"schedule.reach_sets must be >= 1, got {int(reach_sets)}")
+        if not 1 <= reach_sets <= MAX_REACH_SETS:
+            raise ValueError(f"schedule.reach_sets must be between 1 and {MAX_REACH_SETS} (the "
+                             f"memory of a flight's tubes, docs/scenarios.md), got "
+                             f"{int(reach_sets)}")
         object.__setattr__(self, "reach_sets", int(reach_sets))
-        object.__setattr__(self, "deviation", _scalar("schedule.deviation", self.deviation))
+        # The step dt = horizon / reach_sets is checked before flight
+        # (preflight.check_schedule), with the mode's other limits.
+        object.__setattr__(self, "horizon", _scalar("schedule.horizon", self.horizon))
+        horizon = self.horizon
+        object.__setattr__(self, "deviation", _length("schedule.deviation", self.deviation))
         compute_time = self.compute_time
         if isinstance(compute_time, str):
             if compute_time != MEASURED:
@@ -303,14 +287,11 @@ class ScheduleConfig:
                 raise ValueError(f"schedule.compute_time must be < schedule.horizon "
                                  f"({horizon:g} s), got {compute_time:g}")
         object.__setattr__(self, "compute_time", compute_time)
-        object.__setattr__(self, "rate", _scalar("schedule.rate", self.rate))
-        if self.monitor not in MONITOR_RESPONSES:
-            raise ValueError(f"schedule.monitor must be one of "
-                             f"{', '.join(map(repr, MONITOR_RESPONSES))}, got {_show(self.monitor)}")
-        if self.cascade_lag not in CASCADE_LAG_MODELS:
-            raise ValueError(f"schedule.cascade_lag must be one of "
-                             f"{', '.join(map(repr, CASCADE_LAG_MODELS))}, got "
-                             f"{_show(self.cascade_lag)}")
+        object.__setattr__(self, "rate", as_in_range(
+            "schedule.rate", _scalar("schedule.rate", self.rate), 0.0, MAX_RATE, unit=" Hz",
+            why="every periodic check replans"))
+        choice("schedule.monitor", self.monitor, MONITOR_RESPONSES)
+        choice("schedule.cascade_lag", self.cascade_lag, CASCADE_LAG_MODELS)
 
     @property
     def dt(self) -> float:
@@ -351,10 +332,13 @@ class FaultsConfig:
     obstacle_speed_scale: float = 1.0
 
     def __post_init__(self):
-        for key in ("wind_scale", "input_noise_scale", "compute_overrun",
-                    "obstacle_speed_scale"):
-            object.__setattr__(self, key, _scalar(f"faults.{key}", getattr(self, key),
-                                                  allow_zero=True))
+        for key in ("wind_scale", "input_noise_scale", "obstacle_speed_scale"):
+            object.__setattr__(self, key, as_in_range(
+                f"faults.{key}", _scalar(f"faults.{key}", getattr(self, key), allow_zero=True),
+                0.0, MAX_FAULT_SCALE, why="far beyond what any tube certifies"))
+        # At most the horizon: checked by the Scenario, which knows it.
+        object.__setattr__(self, "compute_overrun", _scalar(
+            "faults.compute_overrun", self.compute_overrun, allow_zero=True))
         if not isinstance(self.adversarial, (bool, np.bool_)):
             raise ValueError(f"faults.adversarial must be true or false, got "
                              f"{_show(self.adversarial)}")
@@ -390,6 +374,12 @@ class Scenario:
             velocity may deviate from its nominal one at any time (TOML
             ``[[obstacles]] velocity_bound``); None for all zero. An obstacle with
             zero velocity and zero bound is static (``static_obstacles``).
+        model: the ``ModelConfig`` the scheduler believes; None (or keys left
+            out) for the vehicle's values. Always complete after construction
+            (``ModelConfig.resolved``).
+        source: where the scenario was read from (a path, or ``"square
+            (built-in)"``), or "" when built in code; pre-flight messages start
+            with it.
     """
 
     name: str
@@ -402,17 +392,23 @@ class Scenario:
     faults: FaultsConfig = FaultsConfig()
     obstacle_velocities: np.ndarray | None = None
     obstacle_velocity_bounds: np.ndarray | None = None
+    model: ModelConfig | None = None
+    source: str = ""
 
     def __post_init__(self):
         if not _text("name", self.name).strip():
             raise ValueError("name must be a non-empty string, got ''")
         _text("description", self.description)
+        _text("source", self.source)
+        if self.model is None:
+            object.__setattr__(self, "model", ModelConfig())
         for key, kind in (("vehicle", VehicleConfig), ("mission", MissionConfig),
                           ("uncertainty", UncertaintyConfig), ("schedule", ScheduleConfig),
-                          ("faults", FaultsConfig)):
+                          ("faults", FaultsConfig), ("model", ModelConfig)):
             if not isinstance(getattr(self, key), kind):
                 raise ValueError(f"{key} must be a {kind.__name__}, got "
                                  f"{_show(getattr(self, key))}")
+        object.__setattr__(self, "model", self.model.resolved(self.vehicle))
         obstacles = np.asarray(_numeric("obstacles", self.obstacles), dtype=float)
         if obstacles.size == 0:
             obstacles = np.zeros((0, 3))
@@ -423,18 +419,42 @@ class Scenario:
             raise ValueError(f"obstacles must have shape (n, 3) [x, y, radius], got "
                              f"{obstacles.shape}")
         for index, (x, y, radius) in enumerate(obstacles):
-            if radius < 0:
-                raise ValueError(f"obstacles[{index}].radius must be >= 0, got {radius:g}")
+            _position(f"obstacles[{index}].position", [x, y])
+            _length(f"obstacles[{index}].radius", radius, allow_zero=True)
         object.__setattr__(self, "obstacles", _read_only(obstacles))
         self._set_motion(len(obstacles))
         self._check_free("mission.start", self.mission.start)
         for index, goal in enumerate(self.mission.goals):
             self._check_free(f"mission.goals[{index}]", goal)
+        self._check_goal_tolerance()
+        overrun, horizon = self.faults.compute_overrun, self.schedule.horizon
+        if overrun > horizon:
+            raise ValueError(f"faults.compute_overrun must be at most schedule.horizon = "
+                             f"{horizon:g} s (a later check finds its plan's tube long "
+                             f"ended), got {overrun:g}")
+
+    def _check_goal_tolerance(self):
+        mission = self.mission
+        tolerance = mission.goal_tolerance
+        points = np.vstack([mission.start, mission.goals])
+        legs = np.hypot(*np.diff(points, axis=0).T)
+        for index, leg in enumerate(legs):
+            if 0.0 < leg <= tolerance:
+                raise ValueError(
+                    f"mission.goal_tolerance = {tolerance:g} m must be below the length of "
+                    f"every leg, but the leg to mission.goals[{index}] is {leg:.4g} m: that "
+                    "goal would count as reached where the leg starts")
+        noise = largest_radius(self.uncertainty.sensor[:2, :2])
+        if tolerance < noise:
+            raise ValueError(
+                f"mission.goal_tolerance = {tolerance:g} m is below the sensor's position "
+                f"noise (semi-axis {noise:.3g} m of uncertainty.sensor): no check could "
+                "tell that the goal was reached")
 
     def _set_motion(self, count: int):
         velocities, bounds = self.obstacle_velocities, self.obstacle_velocity_bounds
-        if (velocities is not None and bounds is not None and _is_numeric(velocities)
-                and _is_numeric(bounds) and not np.any(np.asarray(velocities, dtype=float))
+        if (velocities is not None and bounds is not None and is_numeric(velocities)
+                and is_numeric(bounds) and not np.any(np.asarray(velocities, dtype=float))
                 and not np.any(np.asarray(bounds, dtype=float))):
             # All static: a replaced ``obstacles`` array of another length (for
             # example ``dataclasses.replace``) keeps every obstacle static.
@@ -452,9 +472,9 @@ class Scenario:
         bounds = as_finite_array("obstacle_velocity_bounds", bounds.reshape(-1),
                                  shape=(count,))
         for index, bound in enumerate(bounds):
-            if bound < 0:
-                raise ValueError(f"obstacles[{index}].velocity_bound must be >= 0, got "
-                                 f"{bound:g}")
+            as_in_range(f"obstacles[{index}].velocity_bound", bound, 0.0, MAX_SPEED,
+                        unit=" m/s", why="the speed bound")
+            _speed_vector(f"obstacles[{index}].velocity", velocities[index])
         object.__setattr__(self, "obstacle_velocities", _read_only(velocities))
         object.__setattr__(self, "obstacle_velocity_bounds", _read_only(bounds))
 
@@ -508,7 +528,10 @@ class Scenario:
             if key not in names:
                 raise ValueError(unknown_key_message("", key, value, names))
             current = getattr(self, key, None)
-            if isinstance(value, dict) and dataclasses.is_dataclass(current):
+            if isinstance(value, dict) and key == "model":
+                # Keys the model took from the vehicle keep following it.
+                changes[key] = ModelConfig(**{**current.given(), **value})
+            elif isinstance(value, dict) and dataclasses.is_dataclass(current):
                 changes[key] = dataclasses.replace(current, **value)
         return dataclasses.replace(self, **changes)
 
@@ -519,7 +542,12 @@ class Scenario:
 #: Optional keys of an ``[[obstacles]]`` table.
 _OBSTACLE_OPTIONAL = ("radius", "velocity", "velocity_bound")
 _TABLES = {
-    "vehicle": (VehicleConfig, (), ("preset", "radius")),
+    "vehicle": (VehicleConfig, (), ("preset", "radius", "mass", "inertia_scale",
+                                    "thrust_coefficient_scale", "attitude_frequency",
+                                    "velocity_drag")),
+    "model": (ModelConfig, (), ("preset", "mass", "inertia_scale", "thrust_coefficient_scale",
+                                "attitude_frequency", "velocity_drag", "wind", "lag_damping",
+                                "lag_delay")),
     "mission": (MissionConfig, ("start", "goals", "altitude", "max_speed", "goal_tolerance"),
                 ("clearance", "jerk_limit")),
     "uncertainty": (UncertaintyConfig, ("sensor", "input", "wind"), ("gust", "drag")),
@@ -543,18 +571,19 @@ def _check_keys(key: str, table, required, optional):
             raise ValueError(f"missing required key {prefix}{name}")
 
 
-def parse_scenario(data: dict, *, default_name: str = "scenario") -> Scenario:
+def parse_scenario(data: dict, *, default_name: str = "scenario", source: str = "") -> Scenario:
     """Builds a ``Scenario`` from a parsed TOML document (a dict).
 
     Args:
         data: the document, as ``tomllib.loads`` returns it.
         default_name: ``name`` when the document has none (the file's stem).
+        source: ``Scenario.source`` (where the document was read from).
 
     Raises:
         ValueError: naming the dotted key and the value of the first problem.
     """
     _check_keys("", data, ("mission", "uncertainty", "schedule"),
-                ("name", "description", "vehicle", "obstacles", "faults"))
+                ("name", "description", "vehicle", "model", "obstacles", "faults"))
     configs = {}
     for key, (kind, required, optional) in _TABLES.items():
         table = data.get(key, {})
@@ -586,7 +615,7 @@ def parse_scenario(data: dict, *, default_name: str = "scenario") -> Scenario:
     return Scenario(name=data.get("name", default_name),
                     description=data.get("description", ""),
                     obstacles=np.array(discs, dtype=float).reshape(-1, 3), **configs,
-                    **motion)
+                    **motion, source=source)
 
 
 def _builtin_directory():
@@ -597,6 +626,31 @@ def builtin_scenarios() -> list[str]:
     """The names of the built-in scenarios, sorted."""
     return sorted(entry.name[:-len(".toml")] for entry in _builtin_directory().iterdir()
                   if entry.name.endswith(".toml"))
+
+
+#: Largest scenario file read, in bytes (the built-ins are about 1.5 kB).
+MAX_FILE_SIZE = 1_000_000
+
+
+def _read_scenario_file(path: Path) -> str:
+    """The text of a regular scenario file; a FIFO or a device (``/dev/zero``)
+    would block or never end, so only regular files are read."""
+    source = str(path)
+    try:
+        # O_NONBLOCK: opening a FIFO without a writer would otherwise wait forever.
+        descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(descriptor, "rb") as handle:
+            status = os.fstat(descriptor)
+            if not stat.S_ISREG(status.st_mode):
+                raise ValueError(f"scenario file {source} is not a regular file")
+            if status.st_size > MAX_FILE_SIZE:
+                raise ValueError(f"scenario file {source} is {status.st_size} bytes, more "
+                                 f"than {MAX_FILE_SIZE} (a scenario is a few kB)")
+            return handle.read(MAX_FILE_SIZE + 1).decode("utf-8")
+    except FileNotFoundError:
+        raise ValueError(f"scenario file {source} does not exist") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise ValueError(f"cannot read scenario file {source}: {error}") from None
 
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
@@ -623,12 +677,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
           or "/" in text or os.path.isfile(text)):
         path = Path(text)
         source = str(path)
-        try:
-            content = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise ValueError(f"scenario file {source} does not exist") from None
-        except (OSError, UnicodeDecodeError) as error:
-            raise ValueError(f"cannot read scenario file {source}: {error}") from None
+        content = _read_scenario_file(path)
         default_name = path.stem
     else:
         raise ValueError(f"unknown scenario {text!r}: not a file, and the built-ins are "
@@ -638,6 +687,6 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"{source}: not valid TOML: {_one_line(error)}") from None
     try:
-        return parse_scenario(data, default_name=default_name)
+        return parse_scenario(data, default_name=default_name, source=source)
     except ValueError as error:
         raise ValueError(f"{source}: {_one_line(error)}") from None

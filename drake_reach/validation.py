@@ -7,6 +7,10 @@ stderr knows what to fix.
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
+import functools
+
 import numpy as np
 
 #: Relative tolerance for symmetry and positive semidefiniteness of shape matrices:
@@ -26,7 +30,8 @@ def as_finite_array(name: str, value, *, shape: tuple | None = None,
     that it has exactly ``shape`` (``-1`` matches any size) or ``ndim`` dimensions."""
     try:
         array = np.array(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
+        # OverflowError: an integer beyond float range (TOML integers are unbounded).
         raise ValueError(f"{name} must be numeric, got {_show(value)}") from None
     if ndim is not None and array.ndim != ndim:
         raise ValueError(
@@ -79,3 +84,125 @@ def as_positive(name: str, value, *, allow_zero: bool = False) -> float:
         bound = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"{name} must be {bound}, got {number:g}")
     return number
+
+
+def as_in_range(name: str, value, low: float, high: float, *, unit: str = "",
+                why: str = "", allow_low: bool = True) -> float:
+    """Returns ``value`` as a finite float in ``[low, high]`` (``(low, high]``
+    without ``allow_low``); the message names ``name``, the bound with ``unit``
+    and, when given, ``why`` (what makes it the bound)."""
+    number = float(as_finite_array(name, value, shape=()))
+    reason = f" ({why})" if why else ""
+    if number < low or (number == low and not allow_low):
+        bound = ">=" if allow_low else ">"
+        raise ValueError(f"{name} must be {bound} {low:g}{unit}{reason}, got {number:g}")
+    if number > high:
+        raise ValueError(f"{name} must be at most {high:g}{unit}{reason}, got {number:g}")
+    return number
+
+
+def largest_radius(shape) -> float:
+    """The largest semi-axis sqrt(lambda_max) of a PSD shape matrix (0 for a zero
+    matrix); computed on the matrix scaled to norm 1, so that no square of a huge
+    entry overflows."""
+    shape = np.asarray(shape, dtype=float)
+    scale = float(np.max(np.abs(shape))) if shape.size else 0.0
+    if scale == 0.0:
+        return 0.0
+    return float(np.sqrt(max(float(np.linalg.eigvalsh(shape / scale)[-1]), 0.0) * scale))
+
+
+# --- scenario fields: the checks shared by the scenario's config dataclasses -------
+
+
+def is_number(value) -> bool:
+    """A real number that is not a bool (``radius = true`` is a typo, not 1 m)."""
+    return (isinstance(value, (int, float, np.integer, np.floating))
+            and not isinstance(value, (bool, np.bool_)))
+
+
+def is_numeric(value) -> bool:
+    """A number or a (nested) list, tuple or numeric array of numbers."""
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind in "iuf"
+    if isinstance(value, (list, tuple)):
+        return all(is_numeric(item) for item in value)
+    return is_number(value)
+
+
+def numeric(key: str, value):
+    """Rejects anything but numbers and (nested) lists of numbers; np.array would
+    otherwise turn ``"1.5"`` or ``true`` into a float silently."""
+    if not is_numeric(value):
+        raise ValueError(f"{key} must be a number or a list of numbers, got {_show(value)}")
+    return value
+
+
+def number(key: str, value):
+    """Rejects anything but a single number (not a bool, not a list)."""
+    if not is_number(value):
+        raise ValueError(f"{key} must be a number, got {_show(value)}")
+    return value
+
+
+def read_only(array) -> np.ndarray:
+    """A read-only float copy of ``array``."""
+    array = np.array(array, dtype=float)
+    array.setflags(write=False)
+    return array
+
+
+def text(key: str, value) -> str:
+    """``value``, which must be a string."""
+    if not isinstance(value, str):
+        raise ValueError(f"{key} must be a string, got {_show(value)}")
+    return value
+
+
+def choice(key: str, value, choices) -> str:
+    """``value``, which must be one of the strings ``choices``."""
+    if not isinstance(value, str) or value not in choices:
+        raise ValueError(f"{key} must be one of {', '.join(map(repr, choices))}, got "
+                         f"{_show(value)}")
+    return value
+
+
+def unknown_key_message(prefix: str, name, value, known) -> str:
+    """``unknown key <prefix><name> = <value>``, with a "did you mean" for a near
+    miss among ``known`` and the list of known keys."""
+    known = tuple(known)
+    close = difflib.get_close_matches(str(name), known, n=1)
+    hint = f"did you mean {prefix}{close[0]}? " if close else ""
+    return f"unknown key {prefix}{name} = {_show(value)} ({hint}known: {', '.join(known)})"
+
+
+def keyword_checked(prefix: str):
+    """Makes a config dataclass reject unknown and missing keys with the
+    ValueError a TOML file gets (not Python's TypeError), so a scenario built or
+    changed in code (``Scenario.replace``, ``dataclasses.replace``) is checked
+    exactly like a file."""
+    def decorate(cls):
+        fields = [field for field in dataclasses.fields(cls) if field.init]
+        names = tuple(field.name for field in fields)
+        required = tuple(field.name for field in fields
+                         if field.default is dataclasses.MISSING
+                         and field.default_factory is dataclasses.MISSING)
+        generated = cls.__init__
+
+        @functools.wraps(generated)
+        def __init__(self, *args, **kwargs):
+            if len(args) > len(names):
+                raise ValueError(f"{cls.__name__} takes at most {len(names)} values "
+                                 f"({', '.join(names)}), got {len(args)}")
+            for name, value in kwargs.items():
+                if name not in names:
+                    raise ValueError(unknown_key_message(prefix, name, value, names))
+            given = set(names[:len(args)]) | set(kwargs)
+            for name in required:
+                if name not in given:
+                    raise ValueError(f"missing required key {prefix}{name}")
+            generated(self, *args, **kwargs)
+
+        cls.__init__ = __init__
+        return cls
+    return decorate

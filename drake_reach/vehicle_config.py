@@ -1,0 +1,244 @@
+"""The vehicle that is flown and the model the scheduler believes: the scenario
+tables ``[vehicle]`` and ``[model]`` (docs/scenarios.md).
+
+``VehicleConfig`` describes the true quadrotor of the simulation (its preset, size,
+mass, inertia, rotor thrust, the bandwidth of its attitude cascade and an
+aerodynamic velocity drag the tubes do not model). ``ModelConfig`` holds the same
+physical keys as the scheduler believes them, plus how its model treats the wind
+and the cascade's lag; every physical key left out of ``[model]`` takes the
+vehicle's value, so by default the model is exact. Both are frozen and complete
+after ``Scenario`` resolves them: ``scenario.vehicle`` builds the plant and the
+cascade, ``scenario.model`` the scheduler's model
+(``QuadrotorParameters.from_vehicle`` takes either).
+
+This module does not import the systems framework, so loading a scenario stays
+cheap.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_reach.validation import (as_finite_array, as_in_range, choice, keyword_checked,
+                                    number, numeric, read_only)
+
+#: The parameter sets a scenario may name in ``vehicle.preset``: the figures of
+#: ``QuadrotorParameters`` (quadrotor.py cites their source).
+PRESET_PARAMETERS = {
+    "hummingbird": dict(mass=0.5, inertia=(3.65e-3, 3.68e-3, 7.03e-3), arm_length=0.17,
+                        thrust_coefficient=5.57e-6, moment_coefficient=1.36e-7,
+                        max_rotor_speed=1500.0),
+}
+VEHICLE_PRESETS = tuple(PRESET_PARAMETERS)
+
+#: omega_n of the roll and pitch loops of the cascade that ``add_mission`` flies
+#: when ``vehicle.attitude_frequency`` is left out (``CascadeGains()``), rad/s.
+DEFAULT_ATTITUDE_FREQUENCY = 20.0
+
+#: Range of ``mass`` (as a multiple of the preset's) and of the two scales: beyond
+#: a factor of 10 either way the preset's arm, rotors and cascade describe
+#: another vehicle, not a variant of this one.
+SCALE_RANGE = (0.1, 10.0)
+#: The rotors at full speed must lift this many times the weight: hover at no more
+#: than 2/3 of the thrust leaves the cascade room to tilt, climb and steer.
+MIN_THRUST_TO_WEIGHT = 1.5
+#: Range of ``attitude_frequency`` in rad/s: below 2 rad/s the cascade lags the
+#: commands by seconds (its jerk limit falls with omega_n); above 100 rad/s the
+#: loop is stiffer than the rotors it drives (a 5 ms motor lag).
+ATTITUDE_FREQUENCY_RANGE = (2.0, 100.0)
+#: Largest ``velocity_drag`` coefficient in 1/s: a velocity time constant of 0.1 s
+#: (rotor drag of small quadrotors is 0.3-0.5 /s).
+MAX_VELOCITY_DRAG = 10.0
+#: How the scheduler's model lets the wind act (``model.wind``): ``"drift"`` is
+#: eq. 3's G = [I; diag(k)] (the wind carries the position); ``"force"`` lets it act
+#: through the drag on the velocity relative to the air.
+WIND_MODELS = ("drift", "force")
+#: Range of ``model.lag_damping`` (zeta of the lag model omega_n^2 / (s^2 + 2 zeta
+#: omega_n s + omega_n^2)).
+LAG_DAMPING_RANGE = (0.1, 10.0)
+#: Largest ``model.lag_delay`` in s: a cascade that answers half a second late
+#: is not a multirotor's.
+MAX_LAG_DELAY = 0.5
+
+#: The physical keys [vehicle] and [model] share (a [model] key left out takes the
+#: vehicle's value).
+PHYSICAL_KEYS = ("preset", "mass", "inertia_scale", "thrust_coefficient_scale",
+                 "attitude_frequency", "velocity_drag")
+
+
+def preset_mass(preset: str) -> float:
+    """The preset's mass in kg."""
+    return float(PRESET_PARAMETERS[preset]["mass"])
+
+
+def lifted_mass(preset: str, thrust_coefficient_scale: float) -> float:
+    """The largest mass in kg the preset's rotors (their thrust scaled by
+    ``thrust_coefficient_scale``) lift with ``MIN_THRUST_TO_WEIGHT``."""
+    figures = PRESET_PARAMETERS[preset]
+    thrust = 4.0 * figures["thrust_coefficient"] * thrust_coefficient_scale * \
+        figures["max_rotor_speed"] ** 2
+    return thrust / (MIN_THRUST_TO_WEIGHT * 9.81)
+
+
+def _check_value(prefix: str, name: str, value, preset: str):
+    """One physical key's value, range-checked on its own."""
+    key = f"{prefix}{name}"
+    if name == "preset":
+        return choice(key, value, VEHICLE_PRESETS)
+    if name == "velocity_drag":
+        drag = as_finite_array(key, numeric(key, value), shape=(2,))
+        for index, coefficient in enumerate(drag):
+            as_in_range(f"{key}[{index}]", coefficient, 0.0, MAX_VELOCITY_DRAG, unit=" /s",
+                        why="a velocity time constant of 0.1 s")
+        return read_only(drag)
+    if name == "attitude_frequency":
+        return as_in_range(key, number(key, value), *ATTITUDE_FREQUENCY_RANGE,
+                           unit=" rad/s", why="the range of multirotor attitude loops")
+    if name == "mass":
+        low, high = (scale * preset_mass(preset) for scale in SCALE_RANGE)
+        return as_in_range(key, number(key, value), low, high, unit=" kg",
+                           why=f"0.1 to 10 times the {preset}'s {preset_mass(preset):g} kg")
+    return as_in_range(key, number(key, value), *SCALE_RANGE,
+                       why=f"a variant of the {preset} preset")
+
+
+def _check_lift(prefix: str, config):
+    limit = lifted_mass(config.preset, config.thrust_coefficient_scale)
+    if config.mass > limit:
+        raise ValueError(
+            f"{prefix}mass = {config.mass:g} kg is more than the rotors lift with "
+            f"{MIN_THRUST_TO_WEIGHT:g} times the weight in thrust ({limit:.3g} kg at "
+            f"{prefix}thrust_coefficient_scale = {config.thrust_coefficient_scale:g})")
+
+
+@keyword_checked("vehicle.")
+@dataclass(frozen=True, eq=False)
+class VehicleConfig:
+    """The vehicle that is flown (TOML table ``[vehicle]``).
+
+    Args:
+        preset: the quadrotor parameter set, one of ``VEHICLE_PRESETS``.
+        radius: the vehicle's radius in metres; an obstacle disc is hit when the
+            position is within ``obstacle radius + radius`` of its centre.
+        mass: in kg; None (left out) for the preset's.
+        inertia_scale: the body inertia as a multiple of the preset's.
+        thrust_coefficient_scale: the rotors' thrust (and drag moment)
+            coefficient kappa_f as a multiple of the preset's.
+        attitude_frequency: omega_n of the cascade's roll and pitch loops in
+            rad/s; None for ``DEFAULT_ATTITUDE_FREQUENCY``.
+        velocity_drag: (c_x, c_y) in 1/s: the plant's world x-y acceleration
+            gets ``- c v`` (an aerodynamic drag the tubes do not model unless
+            ``[model]`` says so).
+    """
+
+    preset: str = "hummingbird"
+    radius: float = 0.0
+    mass: float | None = None
+    inertia_scale: float = 1.0
+    thrust_coefficient_scale: float = 1.0
+    attitude_frequency: float | None = None
+    velocity_drag: np.ndarray = (0.0, 0.0)
+
+    def __post_init__(self):
+        preset = _check_value("vehicle.", "preset", self.preset, "hummingbird")
+        radius = as_in_range("vehicle.radius", number("vehicle.radius", self.radius), 0.0,
+                             MAX_VEHICLE_RADIUS, unit=" m",
+                             why="the largest multirotors span about 4 m")
+        object.__setattr__(self, "radius", radius)
+        defaults = {"mass": preset_mass(preset),
+                    "attitude_frequency": DEFAULT_ATTITUDE_FREQUENCY}
+        for name in PHYSICAL_KEYS[1:]:
+            value = getattr(self, name)
+            value = defaults[name] if value is None and name in defaults else value
+            object.__setattr__(self, name, _check_value("vehicle.", name, value, preset))
+        _check_lift("vehicle.", self)
+
+
+#: Largest ``vehicle.radius`` in m.
+MAX_VEHICLE_RADIUS = 2.0
+
+
+@keyword_checked("model.")
+@dataclass(frozen=True, eq=False)
+class ModelConfig:
+    """The vehicle as the scheduler believes it (TOML table ``[model]``).
+
+    The physical keys are those of ``VehicleConfig`` (without ``radius``: the
+    planner and the collision check both use the vehicle's size); each one left
+    out (None) takes the vehicle's value when the ``Scenario`` resolves the
+    model. A resolved model has no None, and ``inherited`` names the keys it
+    took from the vehicle (they follow the vehicle in ``Scenario.replace``).
+
+    Args:
+        preset, mass, inertia_scale, thrust_coefficient_scale,
+        attitude_frequency, velocity_drag: as in ``VehicleConfig``.
+        wind: ``"drift"`` (eq. 3's G = [I; diag(k)], today's model) or
+            ``"force"``: how the model lets the wind act (``WIND_MODELS``).
+        lag_damping: zeta of the predicted cascade lag omega_n^2 / (s^2 +
+            2 zeta omega_n s + omega_n^2); 1 (critically damped) by default.
+        lag_delay: a pure delay in s before the cascade answers, >= 0.
+    """
+
+    preset: str | None = None
+    mass: float | None = None
+    inertia_scale: float | None = None
+    thrust_coefficient_scale: float | None = None
+    attitude_frequency: float | None = None
+    velocity_drag: np.ndarray | None = None
+    wind: str = "drift"
+    lag_damping: float = 1.0
+    lag_delay: float = 0.0
+
+    def __post_init__(self):
+        preset = self.preset
+        if preset is not None:
+            preset = _check_value("model.", "preset", preset, "hummingbird")
+        for name in PHYSICAL_KEYS[1:]:
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, _check_value(
+                    "model.", name, value, preset or "hummingbird"))
+        choice("model.wind", self.wind, WIND_MODELS)
+        object.__setattr__(self, "lag_damping", as_in_range(
+            "model.lag_damping", number("model.lag_damping", self.lag_damping),
+            *LAG_DAMPING_RANGE, why="zeta of the lag model; 1 is critically damped"))
+        object.__setattr__(self, "lag_delay", as_in_range(
+            "model.lag_delay", number("model.lag_delay", self.lag_delay), 0.0,
+            MAX_LAG_DELAY, unit=" s", why="a cascade's delay is milliseconds"))
+        if not hasattr(self, "_inherited"):
+            object.__setattr__(self, "_inherited", frozenset())
+
+    @property
+    def inherited(self) -> frozenset:
+        """The physical keys this model took from the vehicle."""
+        return self._inherited
+
+    def given(self) -> dict:
+        """The keys set explicitly (not taken from the vehicle), as keywords."""
+        values = {name: getattr(self, name) for name in PHYSICAL_KEYS
+                  if name not in self._inherited and getattr(self, name) is not None}
+        values.update(wind=self.wind, lag_damping=self.lag_damping, lag_delay=self.lag_delay)
+        return values
+
+    def resolved(self, vehicle: VehicleConfig) -> "ModelConfig":
+        """The complete model: every key left out (or inherited before) takes
+        ``vehicle``'s value. Raises ValueError (naming ``model.mass``) for a
+        believed mass its believed rotors could not lift."""
+        inherited = frozenset(name for name in PHYSICAL_KEYS
+                              if name in self._inherited or getattr(self, name) is None)
+        values = {name: getattr(vehicle if name in inherited else self, name)
+                  for name in PHYSICAL_KEYS}
+        model = ModelConfig(**values, wind=self.wind, lag_damping=self.lag_damping,
+                            lag_delay=self.lag_delay)
+        _check_lift("model.", model)
+        object.__setattr__(model, "_inherited", inherited)
+        return model
+
+    def differs_from(self, vehicle: VehicleConfig) -> tuple[str, ...]:
+        """The physical keys whose value here is not the vehicle's (a model
+        mismatch the scenario declares)."""
+        return tuple(name for name in PHYSICAL_KEYS if not np.array_equal(
+            np.asarray(getattr(self, name)), np.asarray(getattr(vehicle, name))))
+
