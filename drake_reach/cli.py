@@ -19,7 +19,10 @@ Bad input (a bad scenario, mode or output path, or a ``ValueError`` from the
 library) exits with status 2 and one ``drake-reach: error: ...`` line on stderr,
 and leaves no output files: outputs are written to temporary files beside their
 targets and moved into place only when all of them are complete (with the
-permissions a plain ``open`` would give them, 0666 less the umask). Any other
+permissions a plain ``open`` would give them, 0666 less the umask), and only over
+regular files or new paths: an output that is a FIFO, a device, a directory or a
+symbolic link (not followed: name its target), or the scenario file the command
+reads, is refused with exit 2 and replaces nothing. Any other
 exception is a bug and keeps its traceback. A reader that closes standard output
 early (``drake-reach simulate ... | head -3``) ends the command quietly, as the
 Python documentation recommends for SIGPIPE: status 1, no message.
@@ -28,10 +31,12 @@ Python documentation recommends for SIGPIPE: status 1, no message.
 from __future__ import annotations
 
 import argparse
+import contextvars
 import importlib
 import json
 import math
 import os
+import stat
 import sys
 import tempfile
 from pathlib import Path
@@ -78,24 +83,71 @@ def _load_mission():
     return importlib.import_module("drake_reach.mission")
 
 
+#: The input files of the running command (``main`` sets them from SCENARIO): no
+#: output may name one.
+_INPUTS: contextvars.ContextVar[tuple] = contextvars.ContextVar("inputs", default=())
+
+_KINDS = ((stat.S_ISLNK, "a symbolic link"), (stat.S_ISDIR, "a directory"),
+          (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+
+
+def _not_regular(path: Path) -> str | None:
+    """What ``path`` is when it exists and is not a regular file (its last
+    component not followed), else None."""
+    try:
+        mode = os.lstat(path).st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        return None     # a new path (its directory is checked on its own)
+    if stat.S_ISREG(mode):
+        return None
+    return next((kind for test, kind in _KINDS if test(mode)), "not a regular file")
+
+
+def _refuse_special(option: str, path: Path):
+    """Outputs are new files moved into place (``os.replace``), which would put a
+    regular file where a FIFO, a device or a directory was, or replace a symbolic
+    link itself: refused. A link is not followed either (docs/scenarios.md)."""
+    kind = _not_regular(path)
+    if kind is None:
+        return
+    if kind == "a symbolic link":
+        raise UsageError(f"{option} {str(path)!r} is a symbolic link (to {os.readlink(path)!r}): "
+                         "outputs replace regular files only; name the target itself")
+    raise UsageError(f"{option} {str(path)!r} is {kind}, not a regular file: outputs are "
+                     "written to a new file and moved into place, which would replace it")
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.abspath(a) == os.path.abspath(b)
+
+
 def _check_output(option: str, path: Path, suffixes=None):
     """Fails before any work if ``path`` cannot be written, so a long simulation
-    does not end in an error."""
+    does not end in an error, or if writing it would replace something other than
+    a regular file, or an input of the command."""
     if suffixes is not None and path.suffix.lower() not in suffixes:
         raise UsageError(f"{option} must end in {', '.join(suffixes)}, got {str(path)!r}")
-    if path.is_dir():
-        raise UsageError(f"{option} {str(path)!r} is a directory")
+    _refuse_special(option, path)
     directory = path.parent
     if not directory.is_dir():
         raise UsageError(f"{option}: directory {str(directory)!r} does not exist")
     if not os.access(directory, os.W_OK):
         raise UsageError(f"{option}: directory {str(directory)!r} is not writable")
+    for source in _INPUTS.get():
+        if _same_file(path, source):
+            raise UsageError(f"{option} {str(path)!r} is the scenario file the command reads")
 
 
 class _StagedOutputs:
     """Output files written to temporaries beside their targets (same suffix, so
     writers that go by extension still work) and moved into place with
-    ``os.replace`` only if the whole command succeeds."""
+    ``os.replace`` only if the whole command succeeds, and only over regular
+    files or new paths (checked again just before, for every target, so that
+    nothing is replaced if one has become a FIFO or a link meanwhile)."""
 
     def __init__(self):
         self._pending: list[tuple[Path, Path]] = []
@@ -114,10 +166,13 @@ class _StagedOutputs:
         return self
 
     def __exit__(self, kind, error, trace):
-        if kind is None:
-            for temporary, target in self._pending:
-                os.replace(temporary, target)
-        else:
+        try:
+            if kind is None:
+                for _, target in self._pending:
+                    _refuse_special("output", target)
+                for temporary, target in self._pending:
+                    os.replace(temporary, target)
+        finally:
             for temporary, _ in self._pending:
                 temporary.unlink(missing_ok=True)
         return False
@@ -666,8 +721,10 @@ def main(argv: list[str] | None = None) -> int:
     exit status: 0, 2 for bad input, 3 when ``simulate``'s mission ended without
     reaching its goal (its outputs are still written)."""
     parser = build_parser()
+    inputs = None
     try:
         arguments = parser.parse_args(argv)
+        inputs = _INPUTS.set(_input_files(arguments))
         status = arguments.run(arguments)
         sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
         return status
@@ -684,6 +741,22 @@ def main(argv: list[str] | None = None) -> int:
         message = " ".join(str(error).split()) or type(error).__name__
         print(f"{_PROGRAM}: error: {message}", file=sys.stderr)
         return 2
+    finally:
+        if inputs is not None:
+            _INPUTS.reset(inputs)
+
+
+def _input_files(arguments) -> tuple:
+    """The scenario file a command reads (none for a built-in name), as
+    ``load_scenario`` tells them apart."""
+    value = getattr(arguments, "scenario", None)
+    if not isinstance(value, str):
+        return ()
+    from drake_reach.scenario import builtin_scenarios
+
+    if value in builtin_scenarios() or not os.path.exists(value):
+        return ()
+    return (Path(value),)
 
 
 if __name__ == "__main__":
