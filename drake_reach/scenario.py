@@ -63,7 +63,9 @@ MAX_JERK = 1000.0
 MAX_NOISE_RADIUS = 10.0
 #: Largest wind drag coefficient ``uncertainty.drag``, 1/s.
 MAX_DRAG = 10.0
-#: Most reach sets per tube (memory; see docs/scenarios.md, "Ranges").
+#: Most reach sets per tube, from memory: a shape configuration keeps about 0.5 kB
+#: per set and the cache up to 32 of them, each check's tube 50 B per set more,
+#: so 20,000 sets stay under about 0.4 GB (docs/scenarios.md, "Ranges").
 MAX_REACH_SETS = 20_000
 #: Largest ``schedule.rate`` in Hz: every periodic check replans (about 3 ms of
 #: CPU), so 100 Hz already flies slower than real time; the paper's baseline is 40.
@@ -73,7 +75,7 @@ MAX_RATE = 100.0
 MAX_FAULT_SCALE = 100.0
 
 
-_numeric, _read_only, _text, _keyword_checked = numeric, read_only, text, keyword_checked
+_text = text    # load_scenario's local ``text`` is a path
 
 
 def _one_line(error: Exception) -> str:
@@ -87,12 +89,12 @@ def _scalar(key: str, value, *, allow_zero: bool = False) -> float:
 
 def _length(key: str, value, *, allow_zero: bool = False) -> float:
     """A length in metres, > 0 (>= 0 with ``allow_zero``), at most ``WORKSPACE``."""
-    number = _scalar(key, value, allow_zero=allow_zero)
-    return as_in_range(key, number, 0.0, WORKSPACE, unit=" m", why="the workspace bound")
+    length = _scalar(key, value, allow_zero=allow_zero)
+    return as_in_range(key, length, 0.0, WORKSPACE, unit=" m", why="the workspace bound")
 
 
 def _shape(key: str, value, size: int, *, radius: float, unit: str) -> np.ndarray:
-    shape = _read_only(as_shape_matrix(key, _numeric(key, value), size))
+    shape = read_only(as_shape_matrix(key, numeric(key, value), size))
     largest = largest_radius(shape)
     if largest > radius:
         raise ValueError(f"{key} must have semi-axes of at most {radius:g} {unit}, got a "
@@ -101,7 +103,7 @@ def _shape(key: str, value, size: int, *, radius: float, unit: str) -> np.ndarra
 
 
 def _position(key: str, value, shape=(2,)) -> np.ndarray:
-    array = as_finite_array(key, _numeric(key, value), shape=shape)
+    array = as_finite_array(key, numeric(key, value), shape=shape)
     if array.size and np.max(np.abs(array)) > WORKSPACE:
         raise ValueError(f"{key} must lie within {WORKSPACE:g} m of the origin in x and y "
                          f"(the workspace bound), got {_show(array)}")
@@ -109,7 +111,7 @@ def _position(key: str, value, shape=(2,)) -> np.ndarray:
 
 
 def _speed_vector(key: str, value) -> np.ndarray:
-    array = as_finite_array(key, _numeric(key, value), shape=(2,))
+    array = as_finite_array(key, numeric(key, value), shape=(2,))
     # Component first, so that hypot never sees a number it would overflow on.
     speed = float(np.max(np.abs(array)))
     speed = float(np.hypot(*array)) if speed <= MAX_SPEED else speed
@@ -119,7 +121,7 @@ def _speed_vector(key: str, value) -> np.ndarray:
     return array
 
 
-@_keyword_checked("mission.")
+@keyword_checked("mission.")
 @dataclass(frozen=True, eq=False)
 class MissionConfig:
     """Where to fly (TOML table ``[mission]``).
@@ -147,12 +149,12 @@ class MissionConfig:
 
     def __post_init__(self):
         start = _position("mission.start", self.start)
-        goals = np.asarray(_numeric("mission.goals", self.goals), dtype=float)
+        goals = np.asarray(numeric("mission.goals", self.goals), dtype=float)
         if goals.size == 0:
             raise ValueError(f"mission.goals must list at least one goal, got {_show(self.goals)}")
         goals = _position("mission.goals", goals, shape=(-1, 2))
-        object.__setattr__(self, "start", _read_only(start))
-        object.__setattr__(self, "goals", _read_only(goals))
+        object.__setattr__(self, "start", read_only(start))
+        object.__setattr__(self, "goals", read_only(goals))
         object.__setattr__(self, "altitude", as_in_range(
             "mission.altitude", _scalar("mission.altitude", self.altitude), *ALTITUDE_RANGE,
             unit=" m", why="no ground effect below, no regulated flight above"))
@@ -169,7 +171,7 @@ class MissionConfig:
                 MAX_JERK, unit=" m/s^3", why="no limit in effect beyond it"))
 
 
-@_keyword_checked("uncertainty.")
+@keyword_checked("uncertainty.")
 @dataclass(frozen=True, eq=False)
 class UncertaintyConfig:
     """Noise and wind bounds (TOML table ``[uncertainty]``); shapes in the
@@ -195,16 +197,16 @@ class UncertaintyConfig:
                                                   radius=MAX_NOISE_RADIUS, unit="m (m/s)"))
         object.__setattr__(self, "input", _shape("uncertainty.input", self.input, 2,
                                                  radius=MAX_NOISE_RADIUS, unit="m/s^2"))
-        object.__setattr__(self, "wind", _read_only(_speed_vector("uncertainty.wind",
+        object.__setattr__(self, "wind", read_only(_speed_vector("uncertainty.wind",
                                                                   self.wind)))
         object.__setattr__(self, "gust", _shape("uncertainty.gust", self.gust, 2,
                                                 radius=MAX_SPEED, unit="m/s"))
-        drag = as_finite_array("uncertainty.drag", _numeric("uncertainty.drag", self.drag),
+        drag = as_finite_array("uncertainty.drag", numeric("uncertainty.drag", self.drag),
                                shape=(2,))
         for index, coefficient in enumerate(drag):
             as_in_range(f"uncertainty.drag[{index}]", coefficient, 0.0, MAX_DRAG, unit=" /s",
                         why="a velocity time constant of 0.1 s")
-        object.__setattr__(self, "drag", _read_only(drag))
+        object.__setattr__(self, "drag", read_only(drag))
         speed = float(np.linalg.norm(self.wind)) + largest_radius(self.gust)
         if speed > MAX_SPEED:
             raise ValueError(f"uncertainty.wind and uncertainty.gust together reach "
@@ -219,7 +221,7 @@ class UncertaintyConfig:
         """
         radius = float(np.linalg.norm(self.wind)) + float(
             np.sqrt(max(0.0, np.linalg.eigvalsh(self.gust)[-1])))
-        return _read_only(radius**2 * np.eye(2))
+        return read_only(radius**2 * np.eye(2))
 
 
 #: The assumption monitor's responses (``schedule.monitor``).
@@ -230,7 +232,7 @@ MONITOR_RESPONSES = ("respond", "count")
 CASCADE_LAG_MODELS = ("predicted", "bounded")
 
 
-@_keyword_checked("schedule.")
+@keyword_checked("schedule.")
 @dataclass(frozen=True)
 class ScheduleConfig:
     """Reach tubes and checks (TOML table ``[schedule]``).
@@ -299,7 +301,7 @@ class ScheduleConfig:
         return self.horizon / self.reach_sets
 
 
-@_keyword_checked("faults.")
+@keyword_checked("faults.")
 @dataclass(frozen=True)
 class FaultsConfig:
     """Fault injection and worst-case disturbances (TOML table ``[faults]``), for
@@ -351,7 +353,7 @@ class FaultsConfig:
                 or self.compute_overrun > 0.0 or self.obstacle_speed_scale > 1.0)
 
 
-@_keyword_checked("")
+@keyword_checked("")
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """One mission: vehicle, goals, obstacles, uncertainty and schedule.
@@ -409,7 +411,7 @@ class Scenario:
                 raise ValueError(f"{key} must be a {kind.__name__}, got "
                                  f"{_show(getattr(self, key))}")
         object.__setattr__(self, "model", self.model.resolved(self.vehicle))
-        obstacles = np.asarray(_numeric("obstacles", self.obstacles), dtype=float)
+        obstacles = np.asarray(numeric("obstacles", self.obstacles), dtype=float)
         if obstacles.size == 0:
             obstacles = np.zeros((0, 3))
         obstacles = as_finite_array("obstacles", obstacles, ndim=2)
@@ -421,7 +423,7 @@ class Scenario:
         for index, (x, y, radius) in enumerate(obstacles):
             _position(f"obstacles[{index}].position", [x, y])
             _length(f"obstacles[{index}].radius", radius, allow_zero=True)
-        object.__setattr__(self, "obstacles", _read_only(obstacles))
+        object.__setattr__(self, "obstacles", read_only(obstacles))
         self._set_motion(len(obstacles))
         self._check_free("mission.start", self.mission.start)
         for index, goal in enumerate(self.mission.goals):
@@ -462,21 +464,21 @@ class Scenario:
             object.__setattr__(self, "obstacle_velocity_bounds", None)
         velocities = self.obstacle_velocities
         velocities = np.zeros((count, 2)) if velocities is None else np.asarray(
-            _numeric("obstacle_velocities", velocities), dtype=float)
+            numeric("obstacle_velocities", velocities), dtype=float)
         if velocities.size == 0 and count == 0:
             velocities = np.zeros((0, 2))
         velocities = as_finite_array("obstacle_velocities", velocities, shape=(count, 2))
         bounds = self.obstacle_velocity_bounds
         bounds = np.zeros(count) if bounds is None else np.asarray(
-            _numeric("obstacle_velocity_bounds", bounds), dtype=float)
+            numeric("obstacle_velocity_bounds", bounds), dtype=float)
         bounds = as_finite_array("obstacle_velocity_bounds", bounds.reshape(-1),
                                  shape=(count,))
         for index, bound in enumerate(bounds):
             as_in_range(f"obstacles[{index}].velocity_bound", bound, 0.0, MAX_SPEED,
                         unit=" m/s", why="the speed bound")
             _speed_vector(f"obstacles[{index}].velocity", velocities[index])
-        object.__setattr__(self, "obstacle_velocities", _read_only(velocities))
-        object.__setattr__(self, "obstacle_velocity_bounds", _read_only(bounds))
+        object.__setattr__(self, "obstacle_velocities", read_only(velocities))
+        object.__setattr__(self, "obstacle_velocity_bounds", read_only(bounds))
 
     @property
     def moving(self) -> np.ndarray:
@@ -494,7 +496,7 @@ class Scenario:
         """(m, 3) the discs that do not move (all of ``obstacles`` in a static scenario)."""
         if not self.has_moving_obstacles:
             return self.obstacles
-        return _read_only(self.obstacles[~self.moving])
+        return read_only(self.obstacles[~self.moving])
 
     def _check_free(self, key: str, position: np.ndarray):
         for index, (x, y, radius) in enumerate(self.obstacles):
@@ -598,11 +600,11 @@ def parse_scenario(data: dict, *, default_name: str = "scenario", source: str = 
         key = f"obstacles[{index}]"
         _check_keys(key, obstacle, ("position",), _OBSTACLE_OPTIONAL)
         position = as_finite_array(f"{key}.position",
-                                   _numeric(f"{key}.position", obstacle["position"]), shape=(2,))
+                                   numeric(f"{key}.position", obstacle["position"]), shape=(2,))
         radius = _scalar(f"{key}.radius", obstacle.get("radius", 0.0), allow_zero=True)
         discs.append([position[0], position[1], radius])
         velocities.append(as_finite_array(
-            f"{key}.velocity", _numeric(f"{key}.velocity", obstacle.get("velocity", [0.0, 0.0])),
+            f"{key}.velocity", numeric(f"{key}.velocity", obstacle.get("velocity", [0.0, 0.0])),
             shape=(2,)))
         bounds.append(_scalar(f"{key}.velocity_bound", obstacle.get("velocity_bound", 0.0),
                               allow_zero=True))

@@ -199,3 +199,13 @@ def test_model_built_in_code_is_resolved_by_the_scenario():
     assert custom.model.inherited == frozenset(PHYSICAL_KEYS) - {"attitude_frequency"}
     with pytest.raises(ValueError, match="model must be a ModelConfig"):
         dataclasses.replace(square, model={"mass": 1.0})
+
+
+def test_a_resolved_model_survives_pickling_for_worker_processes():
+    import pickle
+
+    scenario = load_scenario("square").replace(model={"attitude_frequency": 10.0})
+    copy = pickle.loads(pickle.dumps(scenario))
+    assert copy.model.inherited == scenario.model.inherited
+    assert copy.replace(vehicle={"mass": 0.7}).model.mass == 0.7
+    assert copy.replace(vehicle={"mass": 0.7}).model.attitude_frequency == 10.0
