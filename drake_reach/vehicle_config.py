@@ -37,17 +37,22 @@ VEHICLE_PRESETS = tuple(PRESET_PARAMETERS)
 #: when ``vehicle.attitude_frequency`` is left out (``CascadeGains()``), rad/s.
 DEFAULT_ATTITUDE_FREQUENCY = 20.0
 
-#: Range of ``mass`` (as a multiple of the preset's) and of the two scales: beyond
-#: a factor of 10 either way the preset's arm, rotors and cascade describe
-#: another vehicle, not a variant of this one.
-SCALE_RANGE = (0.1, 10.0)
-#: The rotors at full speed must lift this many times the weight: hover at no more
-#: than 2/3 of the thrust leaves the cascade room to tilt, climb and steer.
-MIN_THRUST_TO_WEIGHT = 1.5
-#: Range of ``attitude_frequency`` in rad/s: below 2 rad/s the cascade lags the
-#: commands by seconds (its jerk limit falls with omega_n); above 100 rad/s the
-#: loop is stiffer than the rotors it drives (a 5 ms motor lag).
-ATTITUDE_FREQUENCY_RANGE = (2.0, 100.0)
+#: Range of ``mass`` (as a multiple of the preset's) and of the two scales: the
+#: preset's cascade, designed on the hover linearization of the vehicle it flies,
+#: flew the planner's commands (2 m/s^2) with no rotor saturated at every corner
+#: of this box and of ``ATTITUDE_FREQUENCY_RANGE`` that ``MIN_ATTITUDE_AUTHORITY``
+#: admits; at 10 times the inertia or a tenth of the mass it saturated its rotors
+#: and diverged.
+SCALE_RANGE = (0.5, 2.0)
+#: Range of ``attitude_frequency`` in rad/s (RotorPy's Hummingbird is near 23).
+ATTITUDE_FREQUENCY_RANGE = (5.0, 50.0)
+#: The roll/pitch moment the rotors give at hover without changing the thrust,
+#: 2 d kappa_f min(w_h, w_max^2 - w_h), must match the attitude loop's
+#: proportional moment I omega_n^2 theta at a tilt error theta of at least this
+#: (rad): below it the loop saturates the rotors (measured: 0.011-0.015 rad
+#: diverged, 0.023 rad saturated 3 of 400 steps, the Hummingbird at 20 rad/s has
+#: 0.29 rad).
+MIN_ATTITUDE_AUTHORITY = 0.025
 #: Largest ``velocity_drag`` coefficient in 1/s: a velocity time constant of 0.1 s
 #: (rotor drag of small quadrotors is 0.3-0.5 /s).
 MAX_VELOCITY_DRAG = 10.0
@@ -73,15 +78,6 @@ def preset_mass(preset: str) -> float:
     return float(PRESET_PARAMETERS[preset]["mass"])
 
 
-def lifted_mass(preset: str, thrust_coefficient_scale: float) -> float:
-    """The largest mass in kg the preset's rotors (their thrust scaled by
-    ``thrust_coefficient_scale``) lift with ``MIN_THRUST_TO_WEIGHT``."""
-    figures = PRESET_PARAMETERS[preset]
-    thrust = 4.0 * figures["thrust_coefficient"] * thrust_coefficient_scale * \
-        figures["max_rotor_speed"] ** 2
-    return thrust / (MIN_THRUST_TO_WEIGHT * 9.81)
-
-
 def _check_value(prefix: str, name: str, value, preset: str):
     """One physical key's value, range-checked on its own."""
     key = f"{prefix}{name}"
@@ -95,22 +91,38 @@ def _check_value(prefix: str, name: str, value, preset: str):
         return read_only(drag)
     if name == "attitude_frequency":
         return as_in_range(key, number(key, value), *ATTITUDE_FREQUENCY_RANGE,
-                           unit=" rad/s", why="the range of multirotor attitude loops")
+                           unit=" rad/s", why="the range the preset's cascade flies")
     if name == "mass":
         low, high = (scale * preset_mass(preset) for scale in SCALE_RANGE)
         return as_in_range(key, number(key, value), low, high, unit=" kg",
-                           why=f"0.1 to 10 times the {preset}'s {preset_mass(preset):g} kg")
+                           why=f"0.5 to 2 times the {preset}'s {preset_mass(preset):g} kg")
     return as_in_range(key, number(key, value), *SCALE_RANGE,
                        why=f"a variant of the {preset} preset")
 
 
-def _check_lift(prefix: str, config):
-    limit = lifted_mass(config.preset, config.thrust_coefficient_scale)
-    if config.mass > limit:
+def attitude_authority(config) -> float:
+    """The tilt error in rad at which the attitude loop's proportional moment
+    I omega_n^2 theta reaches what the rotors give at hover without changing the
+    thrust, 2 d kappa_f min(w_h, w_max^2 - w_h) (see ``MIN_ATTITUDE_AUTHORITY``)."""
+    figures = PRESET_PARAMETERS[config.preset]
+    thrust_coefficient = figures["thrust_coefficient"] * config.thrust_coefficient_scale
+    hover = config.mass * 9.81 / (4.0 * thrust_coefficient)
+    moment = 2.0 * figures["arm_length"] * thrust_coefficient * min(
+        hover, figures["max_rotor_speed"] ** 2 - hover)
+    inertia = config.inertia_scale * max(figures["inertia"][:2])
+    return moment / (inertia * config.attitude_frequency ** 2)
+
+
+def _check_vehicle(prefix: str, config):
+    """The check that takes several keys: the attitude authority."""
+    authority = attitude_authority(config)
+    if authority < MIN_ATTITUDE_AUTHORITY:
         raise ValueError(
-            f"{prefix}mass = {config.mass:g} kg is more than the rotors lift with "
-            f"{MIN_THRUST_TO_WEIGHT:g} times the weight in thrust ({limit:.3g} kg at "
-            f"{prefix}thrust_coefficient_scale = {config.thrust_coefficient_scale:g})")
+            f"{prefix}attitude_frequency = {config.attitude_frequency:g} rad/s is too fast "
+            f"for {prefix}inertia_scale = {config.inertia_scale:g} and {prefix}mass = "
+            f"{config.mass:g} kg: the rotors' moment at hover meets the attitude loop's at a "
+            f"tilt error of {authority:.3g} rad, below {MIN_ATTITUDE_AUTHORITY:g} rad (the "
+            "loop would saturate them); lower it")
 
 
 @keyword_checked("vehicle.")
@@ -153,7 +165,7 @@ class VehicleConfig:
             value = getattr(self, name)
             value = defaults[name] if value is None and name in defaults else value
             object.__setattr__(self, name, _check_value("vehicle.", name, value, preset))
-        _check_lift("vehicle.", self)
+        _check_vehicle("vehicle.", self)
 
 
 #: Largest ``vehicle.radius`` in m.
@@ -224,15 +236,15 @@ class ModelConfig:
 
     def resolved(self, vehicle: VehicleConfig) -> "ModelConfig":
         """The complete model: every key left out (or inherited before) takes
-        ``vehicle``'s value. Raises ValueError (naming ``model.mass``) for a
-        believed mass its believed rotors could not lift."""
+        ``vehicle``'s value. Raises ValueError (naming the ``model.`` keys)
+        for a believed vehicle whose attitude loop would saturate its rotors."""
         inherited = frozenset(name for name in PHYSICAL_KEYS
                               if name in self._inherited or getattr(self, name) is None)
         values = {name: getattr(vehicle if name in inherited else self, name)
                   for name in PHYSICAL_KEYS}
         model = ModelConfig(**values, wind=self.wind, lag_damping=self.lag_damping,
                             lag_delay=self.lag_delay)
-        _check_lift("model.", model)
+        _check_vehicle("model.", model)
         object.__setattr__(model, "_inherited", inherited)
         return model
 

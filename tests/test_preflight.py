@@ -87,7 +87,7 @@ def rejected(tmp_path, name, changes, mode="safety-liveness"):
     ("square", {"uncertainty.sensor": 1e300}, "safety",
      ["uncertainty.sensor must have semi-axes of at most 10"]),
     ("square", {"vehicle.attitude_frequency": 1e300}, "safety",
-     ["vehicle.attitude_frequency must be at most 100 rad/s"]),
+     ["vehicle.attitude_frequency must be at most 50 rad/s"]),
 ])
 def test_issue_examples_are_rejected_before_flight(tmp_path, name, changes, mode, fragments):
     message = rejected(tmp_path, name, changes, mode)

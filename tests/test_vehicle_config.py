@@ -12,8 +12,9 @@ import pytest
 from drake_reach.cascade import CascadeGains
 from drake_reach.quadrotor import GRAVITY, QuadrotorParameters, QuadrotorPlant
 from drake_reach.scenario import builtin_scenarios, load_scenario, parse_scenario
-from drake_reach.vehicle_config import (DEFAULT_ATTITUDE_FREQUENCY, PHYSICAL_KEYS,
-                                        ModelConfig, VehicleConfig, lifted_mass)
+from drake_reach.vehicle_config import (DEFAULT_ATTITUDE_FREQUENCY, MIN_ATTITUDE_AUTHORITY,
+                                        PHYSICAL_KEYS, ModelConfig, VehicleConfig,
+                                        attitude_authority)
 
 from scenario_text import MINIMAL
 
@@ -158,12 +159,15 @@ def test_zero_velocity_drag_leaves_the_plant_expression_unchanged():
 
 
 @pytest.mark.parametrize("tables, fragment", [
-    ({"vehicle": {"mass": 0.0}}, "vehicle.mass must be >= 0.05 kg"),
-    ({"vehicle": {"mass": 1e300}}, "vehicle.mass must be at most 5 kg"),
-    ({"vehicle": {"mass": 4.0}}, "vehicle.mass = 4 kg is more than the rotors lift"),
-    ({"vehicle": {"thrust_coefficient_scale": 0.1}}, "vehicle.mass = 0.5 kg is more than"),
+    ({"vehicle": {"mass": 0.0}}, "vehicle.mass must be >= 0.25 kg"),
+    ({"vehicle": {"mass": 1e300}}, "vehicle.mass must be at most 1 kg"),
+    ({"vehicle": {"thrust_coefficient_scale": 0.1}}, "vehicle.thrust_coefficient_scale must "
+                                                     "be >= 0.5"),
+    ({"vehicle": {"inertia_scale": 10.0}}, "vehicle.inertia_scale must be at most 2"),
+    ({"vehicle": {"attitude_frequency": 50.0, "inertia_scale": 2.0}},
+     "vehicle.attitude_frequency = 50 rad/s is too fast for vehicle.inertia_scale = 2"),
     ({"vehicle": {"inertia_scale": float("nan")}}, "vehicle.inertia_scale must be finite"),
-    ({"vehicle": {"attitude_frequency": 1e-300}}, "vehicle.attitude_frequency must be >= 2"),
+    ({"vehicle": {"attitude_frequency": 1e-300}}, "vehicle.attitude_frequency must be >= 5"),
     ({"vehicle": {"velocity_drag": [1e308, 0.0]}}, "vehicle.velocity_drag[0] must be at most 10"),
     ({"vehicle": {"velocity_drag": 0.3}}, "vehicle.velocity_drag must have shape (2,)"),
     ({"vehicle": {"mass": "heavy"}}, "vehicle.mass must be a number, got 'heavy'"),
@@ -172,7 +176,8 @@ def test_zero_velocity_drag_leaves_the_plant_expression_unchanged():
     ({"model": {"lag_damping": 0.0}}, "model.lag_damping must be >= 0.1"),
     ({"model": {"lag_delay": -1}}, "model.lag_delay must be >= 0 s"),
     ({"model": {"lag_delay": 2**70}}, "model.lag_delay must be at most 0.5 s"),
-    ({"model": {"mass": 4.0}}, "model.mass = 4 kg is more than the rotors lift"),
+    ({"model": {"attitude_frequency": 50.0, "mass": 0.25}},
+     "model.attitude_frequency = 50 rad/s is too fast"),
     ({"model": {"radius": 0.1}}, "unknown key model.radius"),
     ({"model": {"mas": 0.5}}, "did you mean model.mass?"),
     ({"model": 3}, "model must be a table"),
@@ -183,13 +188,18 @@ def test_bad_vehicle_and_model_values_name_their_key(tables, fragment):
     assert fragment in str(error.value)
 
 
-def test_lift_limit_is_the_thrust_to_weight_margin():
-    # 4 kappa_f w_max^2 = 50.1 N lifts 3.41 kg with 1.5 times its weight.
-    assert lifted_mass("hummingbird", 1.0) == pytest.approx(
-        4 * 5.57e-6 * 1500.0**2 / (1.5 * 9.81))
-    VehicleConfig(mass=3.4)
-    with pytest.raises(ValueError, match="more than the rotors lift"):
-        VehicleConfig(mass=3.5)
+def test_attitude_authority_is_the_tilt_error_where_the_rotors_saturate():
+    # Hummingbird at hover: w_h = m g / (4 kappa_f); the moment 2 d kappa_f w_h =
+    # d m g / 2 = 0.417 N m meets I_yy omega^2 theta = 3.68e-3 * 400 * theta at
+    # theta = 0.283 rad.
+    assert attitude_authority(VehicleConfig()) == pytest.approx(
+        0.17 * 0.5 * 9.81 / 2 / (3.68e-3 * 20.0**2), rel=1e-12)
+    # The corners of the box: fast, heavy-inertia and light is refused, heavier is not.
+    VehicleConfig(attitude_frequency=50.0, inertia_scale=2.0, mass=1.0)
+    with pytest.raises(ValueError, match="too fast"):
+        VehicleConfig(attitude_frequency=50.0, inertia_scale=2.0, mass=0.5)
+    assert attitude_authority(VehicleConfig(attitude_frequency=50.0, inertia_scale=2.0,
+                                            mass=1.0)) > MIN_ATTITUDE_AUTHORITY
 
 
 def test_model_built_in_code_is_resolved_by_the_scenario():
