@@ -85,15 +85,22 @@ def tracking_spectral_radius(dt: float) -> float:
 
 
 @functools.lru_cache(maxsize=1)
-def largest_stable_step() -> float:
-    """The largest dt in ``DT_RANGE`` at which the tracking law is stable (to 1e-6 s)."""
+def stability_bracket() -> tuple[float, float]:
+    """(stable, unstable): the tracking law is stable at dt = ``stable`` and not
+    at ``unstable``, 1e-6 s apart (bisection in ``DT_RANGE``); (1 s, inf) if it is
+    stable over the whole range."""
     low, high = DT_RANGE
     if tracking_spectral_radius(high) < 1.0:
-        return high
+        return high, math.inf
     while high - low > 1e-6:
         middle = 0.5 * (low + high)
         low, high = (middle, high) if tracking_spectral_radius(middle) < 1.0 else (low, middle)
-    return low
+    return low, high
+
+
+def largest_stable_step() -> float:
+    """The largest dt in ``DT_RANGE`` at which the tracking law is stable (to 1e-6 s)."""
+    return stability_bracket()[0]
 
 
 def check_schedule(scenario) -> None:
@@ -109,7 +116,7 @@ def check_schedule(scenario) -> None:
                   f"{sets * DT_RANGE[0]:g} s" if fewest >= MIN_REACH_SETS else
                   f"use a horizon of at least {MIN_REACH_SETS * DT_RANGE[0]:g} s")
         raise ValueError(f"{given}, below the shortest step {DT_RANGE[0]:g} s: {advice}")
-    stable = largest_stable_step()
+    stable, unstable = stability_bracket()
     if dt > stable:
         most = math.ceil(horizon / stable)
         from drake_reach.scenario import MAX_REACH_SETS
@@ -117,11 +124,12 @@ def check_schedule(scenario) -> None:
         advice = (f"use at least {most} reach sets or a shorter horizon"
                   if most <= MAX_REACH_SETS else
                   f"use a horizon of at most {MAX_REACH_SETS * stable:.4g} s")
+        # The radius at dt itself only up to 1 s: beyond, expm of the step overflows.
+        shown = min(dt, DT_RANGE[1])
         raise ValueError(
-            f"{given}, above {stable:.4g} s, where the tracking law (K_P, K_D) of the "
-            f"online simulation becomes unstable (spectral radius "
-            f"{tracking_spectral_radius(min(dt, DT_RANGE[1])):.3g} at "
-            f"{min(dt, DT_RANGE[1]):.3g} s): {advice}")
+            f"{given}: the tracking law (K_P, K_D) of the online simulation is unstable "
+            f"from dt = {unstable:.4g} s on (spectral radius "
+            f"{tracking_spectral_radius(shown):.3g} at {shown:.3g} s): {advice}")
     if sets < MIN_REACH_SETS:
         raise ValueError(f"schedule.reach_sets = {sets}: a horizon must span at least "
                          f"{MIN_REACH_SETS} controller steps (use at least {MIN_REACH_SETS})")
