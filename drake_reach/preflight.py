@@ -34,6 +34,10 @@ from drake_reach.reach_tube import propagate_set
 DT_RANGE = (1e-3, 1.0)
 #: Fewest reach sets per tube: a horizon spans at least this many steps.
 MIN_REACH_SETS = 4
+#: Shortest horizon T in s: a check comes at least once per horizon and each one
+#: replans, so 0.1 s is ten checks a second (the periodic mode's ``MAX_RATE`` is
+#: 100 Hz; a 4 ms horizon at 1 ms steps ran past 30 s of CPU on the experiment).
+MIN_HORIZON = 0.1
 #: Longest leg, in seconds at ``mission.max_speed``: the planner's spline segments
 #: last at most 1000 s, and a leg from rest to rest fails to time beyond about
 #: 570 s of straight flight at v_max (measured at 1 cm/s, 1 m/s and 20 m/s alike).
@@ -110,11 +114,15 @@ def check_schedule(scenario) -> None:
     horizon, sets, dt = schedule.horizon, schedule.reach_sets, scenario.dt
     given = (f"schedule.horizon = {horizon:g} s with schedule.reach_sets = {sets} gives a "
              f"controller step dt = {dt:.3g} s")
+    if horizon < MIN_HORIZON:
+        raise ValueError(
+            f"schedule.horizon = {horizon:g} s is shorter than {MIN_HORIZON:g} s: a check "
+            "comes at least once per horizon and each replans; use a longer horizon (with "
+            f"{sets} reach sets, dt = {MIN_HORIZON / sets:.3g} s at {MIN_HORIZON:g} s)")
     if dt < DT_RANGE[0]:
         fewest = math.floor(horizon / DT_RANGE[0])
-        advice = (f"use at most {fewest} reach sets or a horizon of at least "
-                  f"{sets * DT_RANGE[0]:g} s" if fewest >= MIN_REACH_SETS else
-                  f"use a horizon of at least {MIN_REACH_SETS * DT_RANGE[0]:g} s")
+        advice = f"use at most {fewest} reach sets or a horizon of at least " \
+            f"{sets * DT_RANGE[0]:g} s"
         raise ValueError(f"{given}, below the shortest step {DT_RANGE[0]:g} s: {advice}")
     stable, unstable = stability_bracket()
     if dt > stable:

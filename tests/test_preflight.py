@@ -46,10 +46,9 @@ def rejected(tmp_path, name, changes, mode="safety-liveness"):
     ("square", {"schedule.reach_sets": 2**70}, "safety",
      ["schedule.reach_sets must be between 1 and 20000", "got 1180591620717411303424"]),
     ("square", {"schedule.horizon": 1e-300}, "safety",
-     ["schedule.horizon = 1e-300 s with schedule.reach_sets = 200", "below the shortest step",
-      "use a horizon of at least 0.004 s"]),
+     ["schedule.horizon = 1e-300 s is shorter than 0.1 s", "use a longer horizon"]),
     ("square", {"schedule.horizon": 1e-6}, "safety",
-     ["dt = 5e-09 s", "use a horizon of at least 0.004 s"]),
+     ["schedule.horizon = 1e-06 s is shorter than 0.1 s"]),
     ("square", {"schedule.horizon": 0.1}, "safety",
      ["dt = 0.0005 s", "use at most 100 reach sets or a horizon of at least 0.2 s"]),
     ("square", {"schedule.horizon": 1e300}, "safety",
@@ -57,7 +56,7 @@ def rejected(tmp_path, name, changes, mode="safety-liveness"):
     ("square", {"schedule.reach_sets": 3}, "safety",
      ["schedule.reach_sets = 3 gives a controller step dt = 1.67 s",
       "use at least 11 reach sets or a shorter horizon"]),
-    ("square", {"schedule.reach_sets": 2, "schedule.horizon": 0.004}, "safety",
+    ("square", {"schedule.reach_sets": 2, "schedule.horizon": 0.2}, "safety",
      ["schedule.reach_sets = 2: a horizon must span at least 4 controller steps"]),
     ("square", {"mission.jerk_limit": 1e-9}, "safety",
      ["mission.jerk_limit = 1e-09 m/s^3 cannot be honoured", "raise it"]),
@@ -139,7 +138,7 @@ def test_preflight_prints_no_warning_on_extreme_but_valid_values():
         for changes in ({"uncertainty": {"drag": [10.0, 10.0]}},
                         {"mission": {"start": [9999.0, -9999.0], "goals": [[9990.0, -9990.0]]}},
                         {"uncertainty": {"wind": [0.0, 0.0], "sensor": 1e-300}},
-                        {"schedule": {"horizon": 0.004, "reach_sets": 4}}):
+                        {"schedule": {"horizon": 0.1, "reach_sets": 4}}):
             scenario = square.replace(**changes)
             try:
                 check_mission(scenario, "safety-liveness")
