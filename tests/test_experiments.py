@@ -46,7 +46,7 @@ def test_overrides_replace_values_in_dotted_form():
 
 @pytest.mark.parametrize("overrides, message", [
     ({"schedule.devation": 0.1}, "unknown key schedule.devation = 0.1 (known: schedule.horizon"),
-    ({"wheather.wind": 1}, "unknown key wheather.wind = 1 (known: faults, mission, schedule"),
+    ({"wheather.wind": 1}, "unknown key wheather.wind = 1 (known: faults, mission, model, schedule"),
     ({"altitude": 1}, "unknown key altitude = 1"),
     ({"schedule.deviation": -0.1}, "schedule.deviation must be > 0, got -0.1"),
     ({"uncertainty.wind": [0.1]}, "uncertainty.wind must have shape (2,)"),
