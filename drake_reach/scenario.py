@@ -4,8 +4,10 @@ flight, read from TOML files (see ``docs/scenarios.md`` for the schema).
 A ``Scenario`` is a tree of frozen dataclasses whose numpy arrays are read-only, so
 a scenario handed to a Diagram cannot change under it. Every field is checked when
 the dataclass is constructed (also by ``dataclasses.replace`` and
-``Scenario.replace``); a bad value raises ``ValueError`` naming the dotted TOML key
-(``uncertainty.sensor``) and the value.
+``Scenario.replace``) against a range a user can read off docs/scenarios.md
+("Ranges"); a bad value raises ``ValueError`` naming the dotted TOML key
+(``uncertainty.sensor``) and the value. The vehicle that is flown and the model
+the scheduler believes (``[vehicle]``, ``[model]``) are ``drake_reach.vehicle_config``.
 
 Built-in scenarios live in ``drake_reach/scenarios/*.toml`` (package data):
 
