@@ -50,6 +50,7 @@ Plain numpy: no simulator, no RotorPy.
 from __future__ import annotations
 
 import csv
+import pathlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -407,17 +408,20 @@ def identify(log: FlightLog, *, margin: float = DEFAULT_MARGIN) -> IdentifiedMod
 def excitation_commands(duration: float = 15.0, dt: float = 1.0 / 40.0, *,
                         peak: float = 1.0, acceleration_limit: float = 2.0,
                         lowest: float = 0.15, highest: float = 4.0, count: int = 8,
-                        ramp: float = 1.0) -> np.ndarray:
+                        falloff: float = 0.5, ramp: float = 1.0) -> np.ndarray:
     """A multi-sine excitation of the x-y acceleration, held over steps of dt.
 
     ``2 count`` frequencies log-spaced in [lowest, highest] (snapped to multiples of
     1/duration, so each sine is periodic over the flight) go alternately to x and y,
     so the two axes are uncorrelated; Schroeder phases keep the crest factor low.
-    Raised-cosine ramps of ``ramp`` s start and end the signal at zero, and it is
-    scaled so that the largest commanded norm is ``peak``. The low frequencies move
-    the velocity (for the drag), the high ones the attitude loop (for the lag). Flown
-    open loop, the vehicle wanders: at the defaults about 1 m from its start (keep
-    3 m clear, or lower ``peak``).
+    The sine at f has amplitude ``(f / f_lowest)^-falloff``. Raised-cosine ramps of
+    ``ramp`` s start and end the signal at zero, and it is scaled so that the largest
+    commanded norm is ``peak``. The low frequencies move the velocity (for the drag),
+    the high ones the attitude loop (for the lag). The residual bound is measured only
+    where the flight went: choose ``peak`` (and ``falloff``) so that the speed reaches
+    the missions' (on the Hummingbird: peak 1 m/s^2 gives 0.54 m/s, 1.5 gives 0.81 m/s).
+    Flown open loop, the vehicle wanders: about 1 m from its start at peak 1, 1.6 m at
+    1.5 (keep twice that clear).
 
     Args:
         duration: the flight's length in s (10-20 s is enough).
@@ -426,6 +430,7 @@ def excitation_commands(duration: float = 15.0, dt: float = 1.0 / 40.0, *,
         acceleration_limit: the vehicle's limit in m/s^2.
         lowest, highest: the frequency band in Hz (highest below 1 / (2 dt)).
         count: frequencies per axis.
+        falloff: >= 0, the amplitudes' power-law decay with frequency.
         ramp: the length of each ramp in s (at most duration / 4).
 
     Returns:
@@ -442,6 +447,7 @@ def excitation_commands(duration: float = 15.0, dt: float = 1.0 / 40.0, *,
                          f"lowest {lowest:g}, highest {highest:g}")
     if not isinstance(count, (int, np.integer)) or count < 1:
         raise ValueError(f"count must be a positive integer, got {count!r}")
+    falloff = as_positive("falloff", falloff, allow_zero=True)
     ramp = as_positive("ramp", ramp, allow_zero=True)
     if ramp > duration / 4.0:
         raise ValueError(f"ramp must be at most duration / 4 = {duration / 4:g} s, "
@@ -456,8 +462,8 @@ def excitation_commands(duration: float = 15.0, dt: float = 1.0 / 40.0, *,
         chosen = frequencies[axis::2]
         index = np.arange(1, len(chosen) + 1)
         phases = -np.pi * index * (index - 1) / len(chosen)
-        signal[:, axis] = np.sum(np.sin(2 * np.pi * np.outer(times, chosen) + phases),
-                                 axis=1)
+        weights = (chosen / chosen[0])**(-falloff)
+        signal[:, axis] = np.sin(2 * np.pi * np.outer(times, chosen) + phases) @ weights
     window = np.ones(steps)
     if ramp > 0:
         window = np.minimum(window, np.sin(0.5 * np.pi * np.minimum(
@@ -471,5 +477,5 @@ def identify_command(log_path, out_path, *, margin: float = DEFAULT_MARGIN) -> I
     the TOML tables and returns the ``IdentifiedModel``."""
     model = identify(read_flight_log(log_path), margin=margin)
     with open(out_path, "w") as stream:
-        stream.write(model.toml_text(source=str(log_path)))
+        stream.write(model.toml_text(source=pathlib.Path(log_path).name))
     return model

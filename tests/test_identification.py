@@ -68,7 +68,8 @@ def test_lag_step_means_are_the_filters_exact_step_means(damping, delay):
 def _synthetic_log(seed, frequency=25.0, damping=0.8, delay=0.013, drag=(0.4, 0.55),
                    input_error=0.02, velocity_noise=2e-4):
     rng = np.random.default_rng(seed)
-    commands = excitation_commands(15.0, DT)
+    # Equal amplitudes (falloff 0): the most content near the lag for a noisy log.
+    commands = excitation_commands(15.0, DT, falloff=0.0)
     # Bounded input error (uniform in a disc of radius input_error), held per step.
     angle = rng.uniform(0, 2 * np.pi, len(commands))
     radius = input_error * np.sqrt(rng.uniform(0, 1, len(commands)))
@@ -149,3 +150,33 @@ def test_the_excitation_is_a_bounded_uncorrelated_multisine_from_and_to_rest():
     frequencies = np.fft.rfftfreq(len(commands), DT)
     assert spectrum[frequencies < 0.5].max() > 0.2 * spectrum.max()
     assert spectrum[frequencies > 2.0].max() > 0.2 * spectrum.max()
+
+
+@pytest.mark.rotorpy
+@pytest.mark.slow
+def test_a_rotorpy_excitation_flight_recovers_its_parameter_files_drag_and_lag():
+    pytest.importorskip("rotorpy", reason="RotorPy is not installed "
+                        "(pip install -e '.[rotorpy]')")
+    from rotorpy.vehicles.hummingbird_params import quad_params
+
+    from drake_reach.rotorpy_vehicle import DEFAULT_CONTROL_PERIOD, fly_commands
+    from identify_rotorpy import parameter_file_values, true_lag
+
+    commands = excitation_commands(12.0, DT)
+    times, states = fly_commands(commands, DT, accuracy=1e-4)
+    model = identify(FlightLog.from_arrays(times, commands, states[:, 6:8]))
+    values = parameter_file_values(quad_params, DEFAULT_CONTROL_PERIOD)
+    # Rotor drag n k_d omega_hover / m; RotorPy's quadratic body drag adds about 1%.
+    assert np.allclose(model.velocity_drag, values["drag"], rtol=0.10)
+    # The lag the parameter file implies (SE3Control's gains through tau_m, the
+    # controller's hold and latency, rotor-drag rate damping), projected on the
+    # model's family without RotorPy code (analysis/identify_rotorpy.py).
+    truth = true_lag(commands, DT, values)
+    assert model.attitude_frequency == pytest.approx(truth.attitude_frequency, rel=0.10)
+    assert model.lag_damping == pytest.approx(truth.lag_damping, rel=0.10)
+    assert model.lag_delay == pytest.approx(truth.lag_delay, rel=0.10)
+    mean_delay = 2 * model.lag_damping / model.attitude_frequency + model.lag_delay
+    assert mean_delay == pytest.approx(np.mean(values["mean_delay"]), rel=0.05)
+    # The naive reading (sqrt(kp_att), no motor lag) is not what RotorPy flies.
+    assert abs(model.attitude_frequency / values["naive_frequency"] - 1) > 0.1
+    assert model.residual_max < 0.01
