@@ -121,6 +121,44 @@ class FlightLog:
         return FlightLog(dt=dt, commands=commands, velocities=velocities)
 
 
+def flight_log_from_samples(dt: float, state_times, states, command_times,
+                            commands) -> FlightLog:
+    """A ``FlightLog`` on the grid k dt from dense logs (e.g. the mission's
+    ``VectorLogSink``s of the eq. 2 state and of the acceleration command).
+
+    The velocity at t_k is interpolated linearly from ``states[:, 6:8]`` (exact when
+    the log has a sample at every tick, as the mission's per-step logs do); the
+    command of step k is the last command sample strictly inside (t_k, t_{k+1}),
+    because a log sampled at a tick records the value from before that tick's update.
+    The grid starts at the first state sample and ends at the last tick both logs cover.
+
+    Args:
+        dt: the controller step in s.
+        state_times: (n,) increasing sample times; states: (n, 12) eq. 2 states.
+        command_times: (m,) increasing sample times; commands: (m, 2).
+    """
+    dt = as_positive("dt", dt)
+    state_times = as_finite_array("state_times", state_times, shape=(-1,))
+    states = as_finite_array("states", states, shape=(len(state_times), 12))
+    command_times = as_finite_array("command_times", command_times, shape=(-1,))
+    commands = as_finite_array("commands", commands, shape=(len(command_times), 2))
+    start = state_times[0]
+    end = min(state_times[-1], command_times[-1])
+    count = int(np.floor((end - start) / dt + 1e-9))
+    ticks = start + np.arange(count + 1) * dt
+    velocities = np.stack([np.interp(ticks, state_times, states[:, i]) for i in (6, 7)],
+                          axis=1)
+    # The last command sample inside (t_k, t_{k+1}); samples within 1e-9 dt of a tick
+    # (round-off) count as at the tick, where they show the previous step's command.
+    tolerance = 1e-9 * dt
+    last = np.searchsorted(command_times, ticks[1:] - tolerance, side="left") - 1
+    if np.any(last < 0) or np.any(
+            command_times[np.maximum(last, 0)] <= ticks[:-1] + tolerance):
+        raise ValueError("commands must have a sample strictly inside every step "
+                         "(t_k, t_k+1) of the grid")
+    return FlightLog(dt=dt, commands=commands[last], velocities=velocities)
+
+
 def read_flight_log(path) -> FlightLog:
     """The ``FlightLog`` of a CSV file in the module docstring's format."""
     with open(path, newline="") as stream:
@@ -393,8 +431,10 @@ def identify(log: FlightLog, *, margin: float = DEFAULT_MARGIN) -> IdentifiedMod
     start = grid[int(np.argmin([fit.cost(point) for point in grid]))]
     point = _levenberg_marquardt(fit, start)
     frequency, damping, delay = fit.parameters(point)
+    # tau = 0 is a legitimate answer (no pure delay); the other bounds are not.
     for name, value, (low, high) in (("attitude_frequency", frequency, FREQUENCY_RANGE),
-                                     ("lag_damping", damping, DAMPING_RANGE)):
+                                     ("lag_damping", damping, DAMPING_RANGE),
+                                     ("lag_delay", delay, (-np.inf, DELAY_RANGE[1]))):
         if np.isclose(value, low, rtol=1e-3) or np.isclose(value, high, rtol=1e-3):
             raise ValueError(f"the fitted {name} {value:.4g} is on the search bound "
                              f"[{low:g}, {high:g}]: the log does not determine the lag "

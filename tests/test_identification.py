@@ -180,3 +180,22 @@ def test_a_rotorpy_excitation_flight_recovers_its_parameter_files_drag_and_lag()
     # The naive reading (sqrt(kp_att), no motor lag) is not what RotorPy flies.
     assert abs(model.attitude_frequency / values["naive_frequency"] - 1) > 0.1
     assert model.residual_max < 0.01
+
+
+def test_a_flight_log_from_dense_logs_reads_the_commands_of_each_step():
+    from drake_reach.identification import flight_log_from_samples
+
+    # Dense logs as Drake's loggers keep them: samples at every tick and between;
+    # a sample at a tick records the command from before that tick's update.
+    commands = excitation_commands(3.0, DT, ramp=0.2)
+    sub = np.arange(0, len(commands) * 4 + 1) * DT / 4
+    step = np.minimum(np.ceil(sub / DT - 1e-9).astype(int) - 1, len(commands) - 1)
+    logged = np.where(step[:, None] >= 0, commands[np.maximum(step, 0)], 0.0)
+    states = np.zeros((len(sub), 12))
+    states[:, 6], states[:, 7] = np.sin(sub), np.cos(sub)
+    log = flight_log_from_samples(DT, sub, states, sub, logged)
+    assert np.array_equal(log.commands, commands)
+    ticks = np.arange(len(commands) + 1) * DT
+    assert np.allclose(log.velocities, np.stack([np.sin(ticks), np.cos(ticks)], axis=1))
+    with pytest.raises(ValueError, match="strictly inside every step"):
+        flight_log_from_samples(DT, sub, states, sub[::4], logged[::4])
