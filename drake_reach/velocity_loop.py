@@ -65,7 +65,6 @@ import numpy as np
 from drake_reach.attitude_lag import PredictedLag, filter_state, predict_lag
 from drake_reach.ellipsoid import Ellipsoid
 from drake_reach.linear_model import LinearModel, expm
-from drake_reach.minkowski import outer_sum_trace
 from drake_reach.reach_tube import ReachTube, noise_gramian, reach_tube
 from drake_reach.validation import as_finite_array, as_positive, as_shape_matrix
 
@@ -446,12 +445,17 @@ def _decomposed_shapes(closed, initial, step_noise, weight, steps):
 
 
 def _outer(shapes, weight):
+    """``minkowski.outer_sum_trace(shapes, weight)`` without its validation (the
+    shapes are built PSD here; the closed form is the same, tested equal)."""
     shapes = [s for s in shapes if s is not None and np.any(s)]
     if not shapes:
         return None
     if len(shapes) == 1:
         return shapes[0]
-    return outer_sum_trace(shapes, weight)
+    scores = np.array([np.sum(weight * s) for s in shapes])
+    traces = np.array([np.trace(s) for s in shapes])
+    roots = np.sqrt(np.maximum(scores, 1e-12 * traces))
+    return _symmetric(sum(s * (np.sum(roots) / r) for s, r in zip(shapes, roots)))
 
 
 _configurations: OrderedDict = OrderedDict()

@@ -321,3 +321,16 @@ def test_a_lag_without_a_cascade_raises():
     with pytest.raises(ValueError, match="lag: a predicted cascade lag needs"):
         velocity_loop_tube(MODEL, Ellipsoid(np.zeros(4), 1e-4 * np.eye(4)), inputs, DT,
                            1e-3, VelocityLoop(gain=5.0, sensor_shape=1e-4), lag=lag)
+
+
+def test_the_outer_sums_are_minkowskis_minimum_trace_members():
+    from drake_reach.minkowski import outer_sum_trace
+    from drake_reach.velocity_loop import _outer
+
+    rng = np.random.default_rng(5)
+    weight = np.diag([1.0, 1.0] + [1e-6] * 6)
+    for _ in range(20):
+        factors = rng.normal(size=(3, 8, 3))
+        shapes = [f @ f.T for f in factors] + [np.zeros((8, 8))]
+        np.testing.assert_allclose(_outer(shapes, weight), outer_sum_trace(shapes, weight),
+                                   rtol=1e-12, atol=1e-15)
