@@ -132,6 +132,7 @@ def fly(scenario_name="square", sensing="position", velocity_sensor=1e-4,
     loop = VelocityLoop(gain=gain, sensor_shape=velocity_sensor,
                         attitude_frequency=FREQUENCY, residual_fraction=residual_fraction)
     vehicle = _Vehicle(s, seed)
+    vehicle.z[:2] = scenario.mission.start
     rng = np.random.default_rng([seed, 7])
     sensor_factor = ellipsoid_factor(np.asarray(s.sensor_shape)) * (1 - 1e-9)
     noise_factor = ellipsoid_factor(input_budget(scenario)[1]**2 * np.eye(2)) * (1 - 1e-9)
