@@ -135,8 +135,9 @@ def test_measured_compute_time_with_a_cold_shape_cache(monkeypatch, tmp_path):
     late = [r for r in result.records if r.reason == "deadline"]
     assert all(float(r.failure.split("took ")[1].split(" s")[0]) < 0.5 for r in late)
     # Uncertified time comes from missed deadlines only: the retry, at most the
-    # overrun plus one tick each.
-    assert (result.uncertified_time > 0) == (len(late) > 0)
+    # overrun plus one tick each (a late check whose plan in force is certified
+    # past the retry leaves none).
+    assert result.uncertified_time == 0 or late
     assert result.uncertified_time <= len(late) * (0.5 + scenario.dt) + 1e-9
 
 
