@@ -3,7 +3,9 @@
     x' = A x + B (u + eta_u) + G d,    y = C x + eta_x
 
 with state ``x = [x, y, v_x, v_y]``, commanded acceleration ``u``, input noise
-``eta_u``, wind ``d = [w_x, w_y]`` and sensor noise ``eta_x``.
+``eta_u``, wind ``d = [w_x, w_y]`` and sensor noise ``eta_x``. Beyond the paper, a
+real vehicle's velocity damping (rotor and body drag) and the wind as a force
+through it (``double_integrator(damping=, wind="force")``).
 """
 
 from __future__ import annotations
@@ -14,6 +16,9 @@ from functools import lru_cache
 import numpy as np
 
 from drake_reach.validation import as_finite_array, as_positive
+
+#: How the wind d enters the model (``LinearModel.double_integrator``).
+WIND_READINGS = ("drift", "force")
 
 
 def expm(matrix: np.ndarray) -> np.ndarray:
@@ -68,22 +73,49 @@ class LinearModel:
             m.tobytes() + str(m.shape).encode() for m in (A, B, G, C)))
 
     @staticmethod
-    def double_integrator(drag=(0.0, 0.0)) -> "LinearModel":
-        """The paper's planar double integrator (eq. 3).
+    def double_integrator(drag=(0.0, 0.0), damping=(0.0, 0.0),
+                          wind: str = "drift") -> "LinearModel":
+        """The paper's planar double integrator (eq. 3), with optional velocity damping.
 
-        ``A`` and ``G = [I; diag(k_x, k_y)]`` and ``C = I`` are as printed. ``B`` is
-        ``[0; I]``: the paper prints ``B = [I; I]``, which would let the commanded
+        ``A = [[0, I], [0, -diag(c_x, c_y)]]`` (the paper's is undamped), ``B = [0; I]``
+        and ``C = I``. The paper prints ``B = [I; I]``, which would let the commanded
         acceleration move the position directly and is not a double integrator.
 
+        The wind d enters in one of two readings (docs/reachability.md, section 1):
+
+        - ``"drift"`` (the paper's, ``G = [I; diag(k_x, k_y)]``): the wind velocity
+          moves the position directly and adds an acceleration ``k d``;
+        - ``"force"`` (``G = [0; diag(c_x, c_y)]``): air-relative drag,
+          ``v' = u - c (v - d)``, so the wind acts only as the acceleration ``c d``
+          through the damping (how RotorPy applies it).
+
         Args:
-            drag: the drag parameters (k_x, k_y) in 1/s through which the wind
-                velocity d adds an acceleration ``k d``.
+            drag: the drift reading's (k_x, k_y) in 1/s; must be zero with "force".
+            damping: (c_x, c_y) >= 0 in 1/s, the rotor/body drag on the velocity
+                (per axis); "force" needs one of them > 0.
+            wind: "drift" or "force".
         """
         drag = as_finite_array("drag", drag, shape=(2,))
+        damping = as_finite_array("damping", damping, shape=(2,))
+        if np.any(damping < 0):
+            raise ValueError(f"damping must be >= 0 on both axes, got {damping}")
+        if wind not in WIND_READINGS:
+            raise ValueError(f"wind must be one of {WIND_READINGS}, got {wind!r}")
         A = np.zeros((4, 4))
         A[0, 2] = A[1, 3] = 1.0
+        # -0.0 would change the model's bytes (its cache key) for no damping.
+        A[2:, 2:] = np.diag([-c if c else 0.0 for c in damping])
         B = np.vstack([np.zeros((2, 2)), np.eye(2)])
-        G = np.vstack([np.eye(2), np.diag(drag)])
+        if wind == "drift":
+            G = np.vstack([np.eye(2), np.diag(drag)])
+        else:
+            if np.any(drag != 0):
+                raise ValueError(f"drag must be (0, 0) with wind='force' (the wind acts "
+                                 f"through damping there), got {drag}")
+            if not np.any(damping > 0):
+                raise ValueError(f"damping must be > 0 on an axis with wind='force' (the "
+                                 f"wind acts only through it), got {damping}")
+            G = np.vstack([np.zeros((2, 2)), np.diag(damping)])
         return LinearModel(A=A, B=B, G=G, C=np.eye(4))
 
     @property

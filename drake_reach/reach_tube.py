@@ -35,12 +35,16 @@ How (docs/reachability.md has the full argument).
    (Propagating ``X_{k+1} = Ad X_k Ad^T (+) W`` instead loses up to 30% in the
    position semi-axes: one ellipsoid cannot be the best seed for every later time.)
 4. Between samples: write ``p' = P A x + j(t)`` with ``j = P B (u + eta) + P G d``.
-   When ``P A A = 0`` (the position is a double integrator of its inputs, true for
-   eq. 3 with any drag), ``|d/dt (P A x)| <= M_k = |P A B u_k + P A G d_c| +
-   |P A B|_U + |P A G|_D``, and the linear-interpolation error of a function with
-   second derivative bounded by ``M_k`` is at most ``M_k dt^2 / 8``. The part of
-   ``j`` that varies within the step (``P B eta + P G (d - d_c)``) contributes at
-   most ``2 lambda (1 - lambda) dt`` times its range, ``<= dt/2 (|P B|_U + |P G|_D)``.
+   The smooth part ``f = P A x`` has ``f' = P A A x + P A B (u + eta) + P A G d``,
+   bounded on step k by ``M_k = |P A A c_k + P A B u_k + P A G d_c| + |P A B|_U +
+   |P A G|_D + S_k``. ``S_k = 0`` when ``P A A = 0`` (the position is a double
+   integrator of its inputs: eq. 3 with any drag); otherwise (velocity damping,
+   any LTI model) ``S_k = |P A A|_{X_k} + dt ||P A A|| e^{||A|| dt} (|A c_k| +
+   |A|_{X_k} + |B u_k + G d_c| + |B|_U + |G|_D)`` bounds ``|P A A (x(t) - c_k)|``
+   over the step. The linear-interpolation error of a function with second
+   derivative bounded by ``M_k`` is at most ``M_k dt^2 / 8``. The part of ``j``
+   that varies within the step (``P B eta + P G (d - d_c)``) contributes at most
+   ``2 lambda (1 - lambda) dt`` times its range, ``<= dt/2 (|P B|_U + |P G|_D)``.
    So ``delta_k = M_k dt^2/8 + dt/2 (|P B|_U + |P G|_D)``; ``|M|_S`` is the largest
    semi-axis of ``M eps(0, S)``.
 
@@ -263,11 +267,6 @@ class _Configuration:
         self.method = method
         n = model.num_states
         position_rows = np.eye(n)[:2]
-        if np.max(np.abs(position_rows @ model.A @ model.A)) > 0:
-            raise ValueError(
-                "model: the between-sample bound needs a position that is a double "
-                "integrator of the inputs (P A A = 0 with P the first two rows); got "
-                f"P A A = {position_rows @ model.A @ model.A}")
         self.w_eta, self.w_d = step_noise_shapes(model, dt, input_shape, disturbance_shape)
         self.Ad = model.discretize(dt)[0]
         PA = position_rows @ model.A
@@ -280,6 +279,18 @@ class _Configuration:
                              + _largest_semi_axis(self.PAG, D))
         self.jump_noise = (_largest_semi_axis(position_rows @ model.B, input_shape)
                            + _largest_semi_axis(position_rows @ model.G, D))
+        # The state's own part of d/dt (P A x) (module doc, step 4): none when the
+        # position is a double integrator of the inputs (P A A = 0, eq. 3).
+        self.PAA = PA @ model.A
+        self.curved = bool(np.any(self.PAA != 0))
+        if self.curved:
+            norm_A = float(np.linalg.norm(model.A, 2))
+            # s sup_{r <= dt} ||P A A Phi(r)|| <= dt ||P A A|| e^{||A|| dt} on a step.
+            self.growth = dt * float(np.linalg.norm(self.PAA, 2)) * math.exp(norm_A * dt)
+            self.forcing_noise = (_largest_semi_axis(model.B, input_shape)
+                                  + _largest_semi_axis(model.G, D))
+            self.B_norm = float(np.linalg.norm(model.B, 2))
+            self._state_semi_axes = None
         if method in ("position_trace", "sdp_position_trace"):
             # A tiny weight on the other states keeps the SDP's optimum bounded
             # (with none, the velocity block is free above) at no cost in position.
@@ -359,6 +370,27 @@ class _Configuration:
         if steps == self._shapes.shape[0] - 1:
             return self._shapes, self._position
         return self._shapes[:steps + 1], self._position.prefix(steps + 1)
+
+    def curvature(self, centers, inputs, disturbance_center, lag_bounds):
+        """(N,) ``S_k >= sup |P A A (x(t) - c_k)|`` on each step (module doc, step 4),
+        from the tube's set E(c_k, X_k) at t_k: the part of d/dt (P A x) that the
+        state's deviation and its motion within the step add when P A A != 0."""
+        steps = inputs.shape[0]
+        if self._state_semi_axes is None or len(self._state_semi_axes[0]) < steps:
+            images = (matrix @ self._shapes @ matrix.T for matrix in (self.PAA, self.model.A))
+            self._state_semi_axes = tuple(np.sqrt(np.maximum(np.linalg.eigvalsh(
+                0.5 * (image + image.transpose(0, 2, 1)))[:, -1], 0.0)) for image in images)
+        along, through = (axes[:steps] for axes in self._state_semi_axes)
+        start = centers[:steps]
+        forcing = inputs @ self.model.B.T
+        if disturbance_center is not None:
+            forcing = forcing + self.model.G @ disturbance_center
+        # |b(r)| for b = B (u_k - e_hat + eta) + G d, the state's forcing.
+        forcing = np.linalg.norm(forcing, axis=1) + self.forcing_noise
+        if lag_bounds is not None:
+            forcing = forcing + self.B_norm * lag_bounds
+        return along + self.growth * (
+            np.linalg.norm(start @ self.model.A.T, axis=1) + through + forcing)
 
 
 def _symmetric(matrix):
@@ -604,8 +636,8 @@ def reach_tube(model: LinearModel, initial: Ellipsoid, inputs, dt: float, input_
     exactly what is covered and how).
 
     Args:
-        model: the LTI model (3); its position must be a double integrator of its
-            inputs (``P A A = 0``), as in ``LinearModel.double_integrator``.
+        model: the LTI model (3), its position the first two states (any A: with
+            velocity damping, ``P A A != 0``, the between-sample bound adds S_k).
         initial: the initial set ``eps(x_0, X_0)`` (from eta_x), dimension n.
         inputs: (N, m) planned inputs u_k (N >= 1), held on ``[t_k, t_{k+1})``.
         dt: the step (> 0).
@@ -666,18 +698,24 @@ def reach_tube(model: LinearModel, initial: Ellipsoid, inputs, dt: float, input_
         model._key + dt_bytes + steps.to_bytes(4, "little"),
         lambda: _Propagation(model, dt, steps))
     centers = propagation.centers(initial.center, inputs, disturbance_center)
-    # delta_k (module doc, step 4).
-    smooth = inputs @ configuration.PAB.T
-    if disturbance_center is not None:
-        smooth = smooth + configuration.PAG @ disturbance_center
-    acceleration = np.sqrt(np.einsum("ki,ki->k", smooth, smooth)) + configuration.smooth_noise
     if lag is not None:
         if lag.offsets.shape != centers.shape:
             raise ValueError(f"lag must predict {steps} steps of a {n}-state model, got "
                              f"offsets of shape {lag.offsets.shape}")
         centers = centers + lag.offsets
         centers.setflags(write=False)
+    # delta_k (module doc, step 4).
+    smooth = inputs @ configuration.PAB.T
+    if disturbance_center is not None:
+        smooth = smooth + configuration.PAG @ disturbance_center
+    if configuration.curved:
+        smooth = smooth + centers[:steps] @ configuration.PAA.T
+    acceleration = np.sqrt(np.einsum("ki,ki->k", smooth, smooth)) + configuration.smooth_noise
+    if lag is not None:
         acceleration = acceleration + configuration.PAB_norm * lag.step_bounds
+    if configuration.curved:
+        acceleration = acceleration + configuration.curvature(
+            centers, inputs, disturbance_center, None if lag is None else lag.step_bounds)
     interpolation_error = acceleration * (dt * dt / 8.0) + (0.5 * dt) * configuration.jump_noise
     times = start_time + dt * np.arange(steps + 1)
     return ReachTube._trusted(times, centers, shapes, dt, interpolation_error, position)

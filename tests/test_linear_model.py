@@ -63,3 +63,42 @@ def test_models_hash_by_value():
     assert LinearModel.double_integrator((0.1, 0.1)) == LinearModel.double_integrator((0.1, 0.1))
     assert len({LinearModel.double_integrator((0.1, 0.1)),
                 LinearModel.double_integrator((0.1, 0.1))}) == 1
+
+
+def test_damping_and_the_two_wind_readings():
+    drift = LinearModel.double_integrator(drag=(0.1, 0.2), damping=(0.45, 0.3))
+    np.testing.assert_array_equal(drift.A[2:, 2:], np.diag([-0.45, -0.3]))
+    np.testing.assert_array_equal(drift.G, [[1, 0], [0, 1], [0.1, 0], [0, 0.2]])
+    force = LinearModel.double_integrator(damping=(0.45, 0.3), wind="force")
+    np.testing.assert_array_equal(force.G, [[0, 0], [0, 0], [0.45, 0], [0, 0.3]])
+    # Air-relative drag: a wind equal to the vehicle's velocity leaves no force.
+    v = np.array([0.7, -0.2])
+    np.testing.assert_allclose((force.A @ np.r_[0, 0, v] + force.G @ v)[2:], 0.0)
+    # No damping is the paper's model, byte for byte (the same cache keys).
+    paper = LinearModel(A=np.eye(4, k=2), B=np.vstack([np.zeros((2, 2)), np.eye(2)]),
+                        G=np.vstack([np.eye(2), np.diag([0.1, 0.2])]), C=np.eye(4))
+    assert LinearModel.double_integrator(drag=(0.1, 0.2), damping=(0.0, 0.0)) == paper
+
+
+def test_zoh_of_the_damped_model_is_exact():
+    c, dt = np.array([0.45, 0.3]), 0.1
+    Ad, Bd, Gd = LinearModel.double_integrator(damping=c, wind="force").discretize(dt)
+    decay = np.exp(-c * dt)
+    np.testing.assert_allclose(Ad[2:, 2:], np.diag(decay), rtol=1e-14)
+    np.testing.assert_allclose(Ad[:2, 2:], np.diag((1 - decay) / c), rtol=1e-14)
+    # v(dt) from rest under a held u: (1 - e^{-c dt}) / c u; p(dt): (dt - (1 - e^{-c dt}) / c) / c u.
+    np.testing.assert_allclose(Bd[2:], np.diag((1 - decay) / c), rtol=1e-14)
+    np.testing.assert_allclose(Bd[:2], np.diag((dt - (1 - decay) / c) / c), rtol=1e-12)
+    np.testing.assert_allclose(Gd, Bd @ np.diag(c), rtol=1e-12)
+
+
+@pytest.mark.parametrize("arguments, match", [
+    (dict(damping=(-0.1, 0.0)), "damping must be >= 0"),
+    (dict(damping=(0.1, np.inf)), "damping must be finite"),
+    (dict(wind="gust"), "wind must be one of"),
+    (dict(wind="force"), "damping must be > 0 on an axis"),
+    (dict(wind="force", damping=(0.4, 0.4), drag=(0.1, 0.1)), "drag must be"),
+])
+def test_bad_damping_and_wind(arguments, match):
+    with pytest.raises(ValueError, match=match):
+        LinearModel.double_integrator(**arguments)

@@ -345,9 +345,6 @@ def test_one_step_tube_and_accessors():
     (dict(disturbance=Ellipsoid(np.zeros(3), 1.0)), "disturbance"),
     (dict(method="best"), "method"),
     (dict(start_time=np.inf), "start_time"),
-    (dict(model=LinearModel(A=[[0.0, 1.0, 0.0], [-4.0, -0.3, 0.0], [0.0, 0.0, 0.0]],
-                            B=np.eye(3)[:, :2], G=np.eye(3)[:, :2], C=np.eye(3)),
-          initial=Ellipsoid(np.zeros(3), 1.0)), "double integrator"),
 ])
 def test_bad_arguments(change, match):
     model, initial, inputs, input_shape, disturbance = paper_case(5)
@@ -370,3 +367,124 @@ def test_copies_and_pickles():
     for name in ("times", "centers", "shapes", "interpolation_error"):
         np.testing.assert_array_equal(getattr(restored, name), getattr(tube, name))
     np.testing.assert_array_equal(restored._position.eigenvalues, tube._position.eigenvalues)
+
+
+# ----- models whose position is not a double integrator (P A A != 0) ---------------------
+
+DAMPING = (0.45, 0.3)   # 1/s: RotorPy's rotor drag is about 0.45 (issue 21)
+
+
+def damped_case(wind, steps=40):
+    model = LinearModel.double_integrator(drag=(0.1, 0.2) if wind == "drift" else (0, 0),
+                                          damping=DAMPING, wind=wind)
+    times = DT * np.arange(steps)
+    inputs = np.stack([0.8 * np.sin(1.3 * times), 0.5 * np.cos(0.7 * times)], axis=1)
+    initial = Ellipsoid([0.2, -0.1, 1.0, 0.6], np.diag([0.02, 0.01, 0.03, 0.02])**2)
+    return model, initial, inputs, 0.06**2 * np.eye(2), Ellipsoid([0.3, -0.2], 0.1**2 * np.eye(2))
+
+
+def held_class(rng, initial, input_shape, disturbance, count, total):
+    """eta_u and the wind on their boundaries, held along one random direction for the
+    whole flight (with x0 on the initial set's boundary along it)."""
+    aims = rng.normal(size=(count, 2))
+    aims /= np.linalg.norm(aims, axis=1, keepdims=True)
+
+    def boundary(shape, aim):
+        return aim @ shape / np.sqrt(np.einsum("mi,ij,mj->m", aim, shape, aim))[:, None]
+    x0 = initial.center + boundary(initial.shape, np.hstack([aims, aims]))
+    eta = np.repeat(boundary(input_shape, aims)[:, None], total, axis=1)
+    wind = disturbance.center + np.repeat(boundary(disturbance.shape, aims)[:, None], total,
+                                          axis=1)
+    return x0, eta, wind
+
+
+def fly_against(tube, model, initial, inputs, input_shape, disturbance, substeps, seed):
+    """Flies the Monte Carlo classes (and the held one) on ``model`` exactly and
+    returns (worst sample gauge, its depth after t_0, worst between-sample gauge,
+    worst |p - chord| / delta_k, the states)."""
+    rng = np.random.default_rng(seed)
+    x0, eta, wind, _ = signal_classes(rng, model, initial, inputs, DT, substeps, input_shape,
+                                      disturbance, 150)
+    held = held_class(rng, initial, input_shape, disturbance, 150, inputs.shape[0] * substeps)
+    x0, eta, wind = (np.concatenate([a, b]) for a, b in zip((x0, eta, wind), held))
+    states = simulate(model, x0, inputs, DT, substeps, eta, wind)
+    gauges = np.array([np.einsum("mi,ij,mj->m", states[:, k * substeps] - tube.centers[k],
+                                 np.linalg.inv(tube.shapes[k]),
+                                 states[:, k * substeps] - tube.centers[k])
+                       for k in range(len(tube))])
+    angles = np.linspace(0.0, 2.0 * np.pi, 256, endpoint=False)
+    directions = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    between = remainder = 0.0
+    for k in range(len(tube) - 1):
+        p0, p1 = states[:, k * substeps, :2], states[:, (k + 1) * substeps, :2]
+        for j in range(1, substeps):
+            fraction = j / substeps
+            p = states[:, k * substeps + j, :2]
+            between = max(between, float(np.max(between_sample_gauge(
+                tube, k, fraction, p, directions))))
+            chord = (1 - fraction) * p0 + fraction * p1
+            remainder = max(remainder, float(np.max(np.linalg.norm(p - chord, axis=1)))
+                            / tube.interpolation_error[k])
+    return gauges.max(), gauges[1:].max(), between, remainder, states
+
+
+@pytest.mark.parametrize("wind", ["drift", "force"])
+def test_damped_tube_holds_adversarial_flights_and_the_undamped_one_does_not(wind):
+    # Lemma 1 for velocity damping: x0 on the initial set's boundary, eta_u and the
+    # wind on their balls' boundaries (switching inside steps, bang-bang, held along
+    # one direction, and along the support directions), flown exactly on the damped
+    # model (8 sub-steps per step): every sample in tube[k], every point between
+    # samples in the between-sample set, the chord error within delta_k.
+    model, initial, inputs, input_shape, disturbance = damped_case(wind)
+    tube = reach_tube(model, initial, inputs, DT, input_shape, disturbance)
+    worst, depth, between, remainder, states = fly_against(
+        tube, model, initial, inputs, input_shape, disturbance, 8, seed=31)
+    print(f"\ndamped ({wind}): worst sample gauge {worst:.6f} (after t_0 {depth:.4f}), "
+          f"between {between:.4f}, |p - chord| / delta {remainder:.3f}")
+    assert worst <= 1.0 + 1e-9 and between <= 1.0 + 1e-9 and remainder <= 1.0
+    assert depth > 0.9          # the worst flights reach the boundary: not vacuous
+    # The same tube without the damping term in A (same G) is escaped.
+    undamped = LinearModel(A=LinearModel.double_integrator().A, B=model.B, G=model.G,
+                           C=model.C)
+    plain = reach_tube(undamped, initial, inputs, DT, input_shape, disturbance)
+    offsets = states[:, ::8] - plain.centers[None]
+    escapes = np.einsum("mki,kij,mkj->mk", offsets, np.linalg.inv(plain.shapes), offsets) > 1
+    print(f"undamped tube: {escapes.mean():.0%} of the samples escape")
+    assert escapes.mean() > 0.5
+
+
+def test_the_between_sample_bound_counts_the_damping_of_a_coasting_vehicle():
+    # Hovering commands at 1 m/s: the only curvature of p is the damping's -c v,
+    # which a P A A = 0 bound would not see; the chord error leaves such a delta
+    # and stays within the tube's.
+    model = LinearModel.double_integrator(damping=DAMPING, wind="force")
+    initial = Ellipsoid([0.0, 0.0, 1.0, -0.8], 1e-6 * np.eye(4))
+    inputs = np.zeros((20, 2))
+    input_shape, disturbance = 0.005**2 * np.eye(2), Ellipsoid(np.zeros(2), 0.01**2 * np.eye(2))
+    tube = reach_tube(model, initial, inputs, DT, input_shape, disturbance)
+    _, _, between, remainder, states = fly_against(
+        tube, model, initial, inputs, input_shape, disturbance, 16, seed=32)
+    assert between <= 1.0 + 1e-9 and remainder <= 1.0
+    # Without the state's term: |P A B|_U + |P A G|_D only (the P A A = 0 formula).
+    position = np.eye(4)[:2]
+    blind = ((0.005 + max(DAMPING) * 0.01) * DT**2 / 8 + 0.0)
+    chords = [np.linalg.norm(states[:, k * 16 + 8, :2]
+                             - 0.5 * (states[:, k * 16, :2] + states[:, (k + 1) * 16, :2]),
+                             axis=1).max() for k in range(20)]
+    assert np.allclose(position @ model.G, 0.0) and max(chords) > 2 * blind
+
+
+def test_a_general_lti_model_keeps_lemma_1_between_samples():
+    # Coupled springs and dampers with a wind that also drifts the position: no
+    # structure the bound could lean on (P A A, P B, P G all nonzero).
+    stiffness, damping = np.array([[2.0, 0.5], [0.5, 1.0]]), np.array([[0.3, 0.1], [0.0, 0.2]])
+    model = LinearModel(A=np.block([[np.zeros((2, 2)), np.eye(2)], [-stiffness, -damping]]),
+                        B=np.vstack([0.1 * np.eye(2), np.eye(2)]),
+                        G=np.array([[0.5, 0.0], [0.0, 0.5], [0.2, 0.1], [0.0, 0.3]]),
+                        C=np.eye(4))
+    _, initial, inputs, input_shape, disturbance = damped_case("drift", steps=30)
+    tube = reach_tube(model, initial, inputs, DT, input_shape, disturbance)
+    worst, depth, between, remainder, _ = fly_against(
+        tube, model, initial, inputs, input_shape, disturbance, 8, seed=33)
+    assert worst <= 1.0 + 1e-9 and between <= 1.0 + 1e-9 and remainder <= 1.0
+    assert depth > 0.9
