@@ -238,3 +238,215 @@ def test_mission_tubes_are_centred_on_the_lagged_nominal():
     for record in tubes:
         assert record.predicted_lag is not None
         np.testing.assert_allclose(record.tube.centers, record.plan.states, atol=1e-9)
+
+
+# ----- a lag given by its parameters (LagModel) ----------------------------------------
+
+from drake_reach.attitude_lag import (LagModel, as_lag_model, filter_state,  # noqa: E402
+                                      history_steps, lagged_discretization)
+
+#: RotorPy-like (issue 21: omega_n 23.3 rad/s, a 5 ms motor lag), an underdamped lag
+#: with a delay of two whole steps, and an overdamped one half a step late.
+LAGS = (LagModel(23.3, 0.7, 0.005), LagModel(15.0, 0.4, 2 * DT), LagModel(15.0, 1.5, DT / 2))
+SUBSTEPS = 40   # a multiple of tau / (dt / SUBSTEPS) for every lag above
+
+
+def _fine_lagged_flight(model, lag, commands, start, x0, noise=None, wind=None, plan=0):
+    """The vehicle behind ``lag`` flown exactly on SUBSTEPS pieces per step, the
+    delayed command constant on each piece (tau is a whole number of pieces):
+    state [x; y; y'; int y], from rest (``start`` 0) or at steady state at
+    ``commands[0]`` held forever before (``start`` 1); x is set to ``x0`` at step
+    ``plan``, and eta_u and the wind (one row per piece) act from there. Returns
+    the states at the pieces' ends from step ``plan`` on."""
+    n, m = model.num_states, 2
+    size = n + 3 * m
+    A = np.zeros((size, size))
+    A[:n, :n] = model.A
+    A[:n, n:n + m] = model.B
+    A[n:n + m, n + m:2 * m + n] = np.eye(m)
+    A[n + m:n + 2 * m, n:n + m] = -lag.frequency**2 * np.eye(m)
+    A[n + m:n + 2 * m, n + m:n + 2 * m] = -2 * lag.damping * lag.frequency * np.eye(m)
+    A[n + 2 * m:, n:n + m] = np.eye(m)
+    inputs = np.zeros((size, 3 * m))
+    inputs[n + m:n + 2 * m, :m] = lag.frequency**2 * np.eye(m)
+    inputs[:n, m:2 * m] = model.B
+    inputs[:n, 2 * m:] = model.G
+    h = DT / SUBSTEPS
+    augmented = np.zeros((size + 3 * m,) * 2)
+    augmented[:size, :size] = A * h
+    augmented[:size, size:] = inputs * h
+    exponential = expm(augmented)
+    Ad, Bd = exponential[:size, :size], exponential[:size, size:]
+    late = int(round(lag.delay / h))
+    z = np.zeros(size)
+    if start:
+        z[n:n + m] = commands[0]
+    total, first = len(commands) * SUBSTEPS, plan * SUBSTEPS
+    noise = np.zeros((total - first, m)) if noise is None else noise
+    wind = np.zeros((total - first, m)) if wind is None else wind
+    states = []
+    for i in range(total):
+        if i == first:
+            z[:n] = x0
+            states.append(z.copy())
+        j = (i - late) // SUBSTEPS
+        delayed = commands[j] if j >= 0 else (commands[0] if start else np.zeros(m))
+        signals = (noise[i - first], wind[i - first]) if i >= first else (np.zeros(m),) * 2
+        z = Ad @ z + Bd @ np.concatenate([delayed, *signals])
+        if i >= first:
+            states.append(z.copy())
+    return np.array(states)
+
+
+@pytest.mark.parametrize("lag", LAGS, ids=str)
+@pytest.mark.parametrize("full", [False, True], ids=["from rest", "a full history"])
+def test_the_prediction_is_exact_for_a_lag_given_by_its_parameters(lag, full):
+    # Offsets, step means and step bounds against the definition: the continuous
+    # lagged vehicle flown exactly (40 pieces per step).
+    commands = jerky_commands(11, count=200 if full else 100)
+    split = history_steps(DT, lag) if full else 25
+    history, inputs = commands[:split], commands[split:]
+    lag_prediction = predict_lag(MODEL, DT, history, inputs, lag)
+    flown = _fine_lagged_flight(MODEL, lag, commands, int(full), np.zeros(4))
+    Ad, Bd, _ = MODEL.discretize(DT)
+    at_ticks = flown[::SUBSTEPS]
+    plain = [at_ticks[split, :4]]
+    for command in inputs:
+        plain.append(Ad @ plain[-1] + Bd @ command)
+    np.testing.assert_allclose(lag_prediction.offsets, at_ticks[split:, :4] - plain, atol=1e-9)
+    integral = at_ticks[split:, -2:]
+    np.testing.assert_allclose(lag_prediction.step_means,
+                               inputs - np.diff(integral, axis=0) / DT, atol=1e-9)
+    # |e(t)| on every piece's end stays within L_k and reaches it (a tight bound).
+    error = np.linalg.norm(np.repeat(inputs, SUBSTEPS, axis=0)
+                           - flown[split * SUBSTEPS + 1:, 4:6], axis=1).reshape(-1, SUBSTEPS)
+    assert np.all(error.max(axis=1) <= lag_prediction.step_bounds + 1e-9)
+    assert np.max(error.max(axis=1) / lag_prediction.step_bounds) > 0.8
+    # The lagged discretization flies the same states from the filter state.
+    Al, Bl = lagged_discretization(MODEL, DT, lag)
+    z = np.concatenate([at_ticks[split, :4], filter_state(DT, history, lag)])
+    for k, command in enumerate(inputs):
+        z = Al @ z + Bl @ command
+    np.testing.assert_allclose(z[:4], at_ticks[-1, :4], atol=1e-9)
+
+
+def test_a_float_frequency_is_the_cascade_bit_for_bit():
+    commands = jerky_commands(12, count=160)
+    for history in (commands[:25], commands[:40]):
+        inputs = commands[len(history):]
+        as_float = predict_lag(MODEL, DT, history, inputs, OMEGA)
+        as_model = predict_lag(MODEL, DT, history, inputs, LagModel(OMEGA))
+        for name in ("offsets", "step_means", "step_bounds"):
+            np.testing.assert_array_equal(getattr(as_float, name), getattr(as_model, name))
+        np.testing.assert_array_equal(filter_state(DT, history, OMEGA),
+                                      filter_state(DT, history, LagModel(OMEGA, 1.0, 0.0)))
+    np.testing.assert_array_equal(lag_error_bound(commands, DT, OMEGA),
+                                  lag_error_bound(commands, DT, LagModel(OMEGA)))
+    for a, b in zip(lagged_discretization(MODEL, DT, OMEGA),
+                    lagged_discretization(MODEL, DT, LagModel(OMEGA))):
+        np.testing.assert_array_equal(a, b)
+    # The general formulas (any damping, delays) agree with the cascade's own.
+    from drake_reach.attitude_lag import _cascade_step_means, _step_means
+    start = filter_state(DT, commands[:40], OMEGA)
+    np.testing.assert_allclose(_step_means(DT, start, commands[40:], LagModel(OMEGA)),
+                               _cascade_step_means(DT, commands[:40], commands, OMEGA),
+                               atol=1e-13)
+    near = LagModel(OMEGA, 1.0 - 1e-9).kernel_bounds(60, DT)
+    np.testing.assert_allclose(near, LagModel(OMEGA).kernel_bounds(60, DT), atol=1e-8)
+
+
+@pytest.mark.parametrize("damping", [0.3, 0.7, 1.0, 1.0 + 1e-9, 1.5, 4.0])
+def test_step_error_and_its_step_maxima_follow_the_filter(damping):
+    lag = LagModel(15.0, damping, 0.013)
+    times = np.linspace(0.0, 0.8, 8001)
+    # 1 - the step response of the filter (expm of its companion matrix), delayed.
+    A = np.array([[0.0, 1.0], [-lag.frequency**2, -2 * damping * lag.frequency]])
+    response = [(np.linalg.solve(A, (expm(A * max(t - lag.delay, 0.0)) - np.eye(2))
+                                 @ np.array([0.0, lag.frequency**2])))[0] for t in times]
+    np.testing.assert_allclose(lag.step_error(times), 1.0 - np.array(response), atol=1e-9)
+    bounds = lag.kernel_bounds(32, DT)
+    values = np.abs(lag.step_error(times))
+    dense = np.array([values[250 * i:250 * (i + 1) + 1].max() for i in range(32)])  # both ends
+    assert np.all(bounds >= dense - 1e-12)
+    np.testing.assert_allclose(bounds, dense, atol=2e-5)
+    assert lag.memory() > 1.0 / lag.frequency
+    assert np.abs(lag.step_error(lag.memory() + np.linspace(0, 2, 200))).max() <= 1e-7
+
+
+def test_history_steps_and_bad_lags():
+    assert history_steps(DT, OMEGA) == 40 and history_steps(DT, LagModel(OMEGA)) == 40
+    assert history_steps(DT, LagModel(5.0, 0.5, 0.2)) > 100
+    assert as_lag_model(20) == LagModel(20.0)
+    for bad, match in ((0.0, "attitude_frequency must be > 0"), ("fast", "a LagModel"),
+                       (True, "a LagModel")):
+        with pytest.raises(ValueError, match=match):
+            as_lag_model(bad)
+    for arguments, match in ((dict(frequency=-1.0), "frequency must be > 0"),
+                             (dict(frequency=20.0, damping=0.0), "damping must be > 0"),
+                             (dict(frequency=20.0, delay=-0.01), "delay must be >= 0")):
+        with pytest.raises(ValueError, match=match):
+            LagModel(**arguments)
+    with pytest.raises(ValueError, match="attitude_frequency"):
+        lag_error_bound(np.zeros((3, 2)), DT, -20.0)
+
+
+@pytest.mark.parametrize("wind_reading", ["drift", "force"])
+def test_a_damped_tube_following_a_rotorpy_like_lag_holds_lemma_1(wind_reading):
+    # The tube of a damped model whose centers follow LagModel(23.3, 0.7, 5 ms):
+    # flights of that vehicle with eta_u and the wind on their balls' boundaries
+    # (switching four times per step, or held along one direction) stay inside it
+    # at and between samples and reach its boundary; the same U around the
+    # prediction of the cascade's lag at the same omega_n (no damping ratio, no
+    # delay) is escaped.
+    lag = LAGS[0]
+    model = LinearModel.double_integrator(drag=(0.1, 0.1) if wind_reading == "drift" else (0, 0),
+                                          damping=(0.45, 0.3), wind=wind_reading)
+    rng = np.random.default_rng(40)
+    commands = jerky_commands(13, count=history_steps(DT, lag) + 120)
+    history, inputs = commands[:-120], commands[-120:]
+    prediction = predict_lag(model, DT, history, inputs, lag)
+    noise_radius = 0.03 + (LAG_MARGIN - 1.0) * prediction.step_bounds.max() + RESIDUAL_FLOOR
+    wind_radius = 0.014
+    initial = Ellipsoid(np.array([0.3, -0.1, 0.2, 0.1]), 1e-4 * np.eye(4))
+    arguments = (model, initial, inputs, DT, noise_radius**2 * np.eye(2))
+    wind_set = Ellipsoid(np.zeros(2), wind_radius**2 * np.eye(2))
+    tube = reach_tube(*arguments, disturbance=wind_set, lag=prediction)
+    cascade = reach_tube(*arguments, disturbance=wind_set,
+                         lag=predict_lag(model, DT, history, inputs, lag.frequency))
+    angles = np.linspace(0, 2 * np.pi, 256, endpoint=False)
+    directions = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    pieces = len(inputs) * SUBSTEPS
+    deepest, escapes = 0.0, 0
+    for flight in range(6):
+        aim = _boundary(rng, 1.0, 2)
+        if flight % 2:
+            noise = np.repeat(_boundary(rng, noise_radius, (pieces // 10, 2)), 10, axis=0)
+            wind = np.repeat(_boundary(rng, wind_radius, (pieces // 10, 2)), 10, axis=0)
+        else:
+            noise = np.tile(noise_radius * aim, (pieces, 1))
+            wind = np.tile(wind_radius * aim, (pieces, 1))
+        x0 = initial.center + 1e-2 * np.concatenate([aim, aim]) / np.sqrt(2)
+        # The flight starts at the plan with the lag's state the history left.
+        flown = _fine_lagged_flight(model, lag, np.vstack([history, inputs]), 1, x0, noise,
+                                    wind, plan=len(history))[:, :4]
+        for k in range(len(inputs) + 1):
+            state = flown[k * SUBSTEPS]
+            assert tube[k].contains(state, tol=1e-9), (k, state)
+            escapes += not cascade[k].contains(state)
+            if k:
+                offset = state[:2] - tube.centers[k, :2]
+                deepest = max(deepest, float(offset @ np.linalg.solve(tube.shapes[k, :2, :2],
+                                                                      offset)))
+        for k in range(len(inputs)):
+            h = [np.sqrt(np.einsum("di,ij,dj->d", directions, tube.shapes[j, :2, :2],
+                                   directions)) for j in (k, k + 1)]
+            for i in range(1, SUBSTEPS, 4):
+                s = i / SUBSTEPS
+                center = (1 - s) * tube.centers[k, :2] + s * tube.centers[k + 1, :2]
+                bound = (1 - s) * h[0] + s * h[1] + tube.interpolation_error[k]
+                offset = flown[k * SUBSTEPS + i, :2] - center
+                assert np.all(offset @ directions.T <= bound + 1e-9)
+    print(f"\n{wind_reading}: depth {deepest:.4f}; {escapes} of {6 * (len(inputs) + 1)} "
+          f"samples outside the cascade-lag tube")
+    assert deepest > 0.9
+    assert escapes > 0
