@@ -21,11 +21,13 @@ it if there are ``tau_i >= 0``, ``sum tau_i <= 1`` with
     [[diag(tau_i I), L^T], [L, Q]] >= 0        (a Schur complement of
                                                  Q >= sum_i Q_i / tau_i),
 
-an LMI in (Q, tau) whose objective can be a (weighted) trace; for minimum volume
-the same condition in ``P = Q^{-1}``, ``L^T P L <= diag(tau_i I)``, with
+an LMI in (Q, tau) whose objective can be a (weighted) trace, or the largest
+eigenvalue of a projection of Q ("radius"); for minimum volume the same condition
+in ``P = Q^{-1}``, ``L^T P L <= diag(tau_i I)``, with
 ``AddMaximizeLogDeterminantCost(P)``. The LMI's feasible set is exactly (F) (plus
-larger matrices), so the SDP minimum trace equals the closed form, which is the
-cross-check; minimum volume has no closed form. An SDP answer satisfies its
+larger matrices), so for a positive definite weight the SDP's minimum trace is
+attained only at the closed-form member, whatever the summands
+(docs/reachability.md, section 3); "radius" and volume have no closed form. An SDP answer satisfies its
 constraints only to solver tolerance, so ``outer_sum_sdp`` does not return the
 solver's Q: it re-derives the member of (F) for the solver's multipliers tau,
 which contains the sum exactly (inflated by a relative rounding margin), and
@@ -44,7 +46,7 @@ from drake_reach.validation import as_finite_array, as_shape_matrix
 #: check itself).
 SOUNDNESS_MARGIN = 1e-12
 
-OBJECTIVES = ("trace", "volume")
+OBJECTIVES = ("trace", "radius", "volume")
 
 
 def _as_shapes(shapes) -> list[np.ndarray]:
@@ -173,9 +175,13 @@ def outer_sum_sdp(shapes, objective: str = "trace", weight=None, solver: str = "
 
     Args:
         shapes: K shape matrices (n, n).
-        objective: "trace" (minimum ``tr(W Q)``, LMI in (Q, tau)) or "volume"
+        objective: "trace" (minimum ``tr(W Q)``, LMI in (Q, tau)), "radius"
+            (minimum largest eigenvalue of ``W Q W`` for a projection W, i.e. the
+            largest semi-axis of the projection: what eq. 5's deviation test reads;
+            a ``1e-6`` trace term keeps the rest of Q bounded) or "volume"
             (maximum ``log det P``, ``P = Q^{-1}``, needs a full-rank sum).
-        weight: PSD weight W for "trace" (default I).
+        weight: PSD weight W for "trace" (default I); for "radius" an orthogonal
+            projection (default I: the largest semi-axis of Q).
         solver: "clarabel" (default) or "scs".
         return_info: also return a dict with the solver's tau, the raw Q, its
             shortfall ``inflation`` below the certified member (> 0 means the raw
@@ -184,12 +190,13 @@ def outer_sum_sdp(shapes, objective: str = "trace", weight=None, solver: str = "
     Returns:
         (n, n) sound shape matrix (and the info dict if asked).
     """
-    from pydrake.solvers import MathematicalProgram
     shapes = _as_shapes(shapes)
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     n = shapes[0].shape[0]
     weight = _as_weight(weight, n)
+    if objective == "radius" and not np.allclose(weight @ weight, weight, atol=1e-12):
+        raise ValueError(f"weight must be an orthogonal projection for 'radius', got {weight}")
     solver_instance = _make_solver(solver)
     active = [i for i, s in enumerate(shapes) if np.any(s != 0.0)]
     if not active:
@@ -205,74 +212,114 @@ def outer_sum_sdp(shapes, objective: str = "trace", weight=None, solver: str = "
     scale = 1.0 / diagonal
     scaled = [scale[:, None] * shapes[i] * scale[None, :] for i in active]
     factors = [_factor(0.5 * (s + s.T)) for s in scaled]
-    ranks = [f.shape[1] for f in factors]
-    L = np.hstack(factors)
-    r = L.shape[1]
-    prog = MathematicalProgram()
-    tau = prog.NewContinuousVariables(len(active), "tau")
-    prog.AddLinearConstraint(np.ones((1, len(active))), [-np.inf], [1.0], tau)
-    prog.AddBoundingBoxConstraint(0.0, 1.0, tau)
-    size = r + n
-    block_offsets = np.cumsum([0] + ranks)
-    if objective == "trace":
-        Q = prog.NewSymmetricContinuousVariables(n, "Q")
-        # [[diag(tau_i I), L^T], [L, Q]] >= 0, written as F0 + sum x_j F_j.
-        F0 = np.zeros((size, size))
-        F0[:r, r:] = L.T
-        F0[r:, :r] = L
-        matrices = [F0, *_tau_blocks(size, block_offsets)]
-        variables = list(tau)
-        for row in range(n):
-            for col in range(row, n):
-                Fq = np.zeros((size, size))
-                Fq[r + row, r + col] = Fq[r + col, r + row] = 1.0
-                matrices.append(Fq)
-                variables.append(Q[row, col])
-        prog.AddLinearMatrixInequalityConstraint(matrices, np.array(variables))
-        scaled_weight = diagonal[:, None] * weight * diagonal[None, :]
-        # Normalize the objective to order one (the solvers' tolerances are
-        # absolute): the trace of the plain sum is within a factor K of the optimum.
-        scaled_weight = scaled_weight / max(float(np.sum(scaled_weight * sum(scaled))), 1e-300)
-        coefficients = []
-        cost_variables = []
-        for row in range(n):
-            for col in range(row, n):
-                coefficients.append(scaled_weight[row, col] * (1.0 if row == col else 2.0))
-                cost_variables.append(Q[row, col])
-        prog.AddLinearCost(np.array(coefficients), 0.0, np.array(cost_variables))
+    if objective == "volume":
+        prog, tau, read = _volume_program(factors, n)
     else:
-        if np.linalg.matrix_rank(L) < n:
-            raise ValueError("objective 'volume' needs a full-rank Minkowski sum; "
-                             f"the summands span rank {np.linalg.matrix_rank(L)} < {n}")
-        P = prog.NewSymmetricContinuousVariables(n, "P")
-        # diag(tau_i I) - L^T P L >= 0.
-        F0 = np.zeros((r, r))
-        matrices = [F0, *_tau_blocks(r, block_offsets)]
-        variables = list(tau)
-        for row in range(n):
-            for col in range(row, n):
-                E = np.zeros((n, n))
-                E[row, col] = E[col, row] = 1.0
-                matrices.append(-(L.T @ E @ L))
-                variables.append(P[row, col])
-        prog.AddLinearMatrixInequalityConstraint(matrices, np.array(variables))
-        prog.AddPositiveSemidefiniteConstraint(P)
-        prog.AddMaximizeLogDeterminantCost(P)
+        prog, tau, read = _trace_program(factors, n, objective, weight, diagonal, scaled)
     result = solver_instance.Solve(prog)
     if not result.is_success():
         raise RuntimeError(
             f"{solver} failed on the Minkowski-sum SDP: {result.get_solution_result()}")
     tau_value = np.clip(result.GetSolution(tau), 0.0, None)
-    if objective == "trace":
-        raw_scaled = result.GetSolution(Q)
-    else:
-        raw_scaled = np.linalg.inv(result.GetSolution(P))
+    raw_scaled = read(result)
     raw = diagonal[:, None] * raw_scaled * diagonal[None, :]
     raw = 0.5 * (raw + raw.T)
     sound, inflation, full_tau = _certify(shapes, active, tau_value, raw)
     if return_info:
         return sound, {"tau": full_tau, "raw": raw, "inflation": inflation, "solver": solver}
     return sound
+
+
+def _simplex_program(factors):
+    """The program with tau on the simplex, and the S-procedure LMI's size data."""
+    from pydrake.solvers import MathematicalProgram
+    prog = MathematicalProgram()
+    tau = prog.NewContinuousVariables(len(factors), "tau")
+    prog.AddLinearConstraint(np.ones((1, len(factors))), [-np.inf], [1.0], tau)
+    prog.AddBoundingBoxConstraint(0.0, 1.0, tau)
+    ranks = [f.shape[1] for f in factors]
+    return prog, tau, np.hstack(factors), np.cumsum([0] + ranks)
+
+
+def _symmetric_coefficients(size, offset, n, transform=None):
+    """The LMI coefficient of each entry Q[row, col] (row <= col) of a symmetric
+    n x n variable placed at ``offset`` of a (size, size) matrix (optionally
+    congruence-transformed there: ``T E T^T``)."""
+    matrices = []
+    for row in range(n):
+        for col in range(row, n):
+            entry = np.zeros((n, n))
+            entry[row, col] = entry[col, row] = 1.0
+            if transform is not None:
+                entry = transform @ entry @ transform.T
+            block = np.zeros((size, size))
+            block[offset:offset + entry.shape[0], offset:offset + entry.shape[0]] = entry
+            matrices.append(block)
+    return matrices
+
+
+def _trace_program(factors, n, objective, weight, diagonal, scaled):
+    """min tr(W Q) (or the largest eigenvalue of W Q W, "radius") subject to
+    [[diag(tau_i I), L^T], [L, Q]] >= 0, in the balanced coordinates."""
+    prog, tau, L, block_offsets = _simplex_program(factors)
+    r = L.shape[1]
+    size = r + n
+    Q = prog.NewSymmetricContinuousVariables(n, "Q")
+    entries = [Q[row, col] for row in range(n) for col in range(row, n)]
+    # [[diag(tau_i I), L^T], [L, Q]] >= 0, written as F0 + sum x_j F_j.
+    F0 = np.zeros((size, size))
+    F0[:r, r:] = L.T
+    F0[r:, :r] = L
+    prog.AddLinearMatrixInequalityConstraint(
+        [F0, *_tau_blocks(size, block_offsets), *_symmetric_coefficients(size, r, n)],
+        np.array(list(tau) + entries))
+    if objective == "radius":
+        # t I - V^T D Q_s D V >= 0 with V an orthonormal basis of W's range
+        # (Q = D Q_s D in the caller's coordinates), and the trace of every block
+        # kept small so the directions W ignores stay bounded.
+        t = prog.NewContinuousVariables(1, "t")
+        values, vectors = np.linalg.eigh(weight)
+        basis = vectors[:, values > 0.5]
+        transform = basis.T @ np.diag(diagonal)
+        p = basis.shape[1]
+        coefficients = [-block for block in _symmetric_coefficients(p, 0, n, transform)]
+        prog.AddLinearMatrixInequalityConstraint(
+            [np.zeros((p, p)), np.eye(p), *coefficients], np.array([t[0]] + entries))
+        cost_weight = 1e-6 * np.eye(n) / max(float(np.trace(sum(scaled))), 1e-300)
+        scale_t = 1.0 / max(float(np.linalg.eigvalsh(
+            transform @ sum(scaled) @ transform.T)[-1]), 1e-300)
+        prog.AddLinearCost(np.array([scale_t]), 0.0, t)
+    else:
+        cost_weight = diagonal[:, None] * weight * diagonal[None, :]
+        # Normalize the objective to order one (the solvers' tolerances are
+        # absolute): the trace of the plain sum is within a factor K of the optimum.
+        cost_weight = cost_weight / max(float(np.sum(cost_weight * sum(scaled))), 1e-300)
+    coefficients = [cost_weight[row, col] * (1.0 if row == col else 2.0)
+                    for row in range(n) for col in range(row, n)]
+    prog.AddLinearCost(np.array(coefficients), 0.0, np.array(entries))
+    return prog, tau, lambda result: result.GetSolution(Q)
+
+
+def _volume_program(factors, n):
+    """max log det P subject to diag(tau_i I) - L^T P L >= 0 (P = Q^{-1})."""
+    prog, tau, L, block_offsets = _simplex_program(factors)
+    if np.linalg.matrix_rank(L) < n:
+        raise ValueError("objective 'volume' needs a full-rank Minkowski sum; "
+                         f"the summands span rank {np.linalg.matrix_rank(L)} < {n}")
+    r = L.shape[1]
+    P = prog.NewSymmetricContinuousVariables(n, "P")
+    matrices = [np.zeros((r, r)), *_tau_blocks(r, block_offsets)]
+    variables = list(tau)
+    for row in range(n):
+        for col in range(row, n):
+            E = np.zeros((n, n))
+            E[row, col] = E[col, row] = 1.0
+            matrices.append(-(L.T @ E @ L))
+            variables.append(P[row, col])
+    prog.AddLinearMatrixInequalityConstraint(matrices, np.array(variables))
+    prog.AddPositiveSemidefiniteConstraint(P)
+    prog.AddMaximizeLogDeterminantCost(P)
+    return prog, tau, lambda result: np.linalg.inv(result.GetSolution(P))
 
 
 def _certify(shapes, active, tau_value, raw):

@@ -30,8 +30,11 @@ How (docs/reachability.md has the full argument).
    bound, so the greedy minimum-trace choice at each step is the minimum-trace
    member of family (F) for the whole sum (the weights stay consistent), at every
    k at once. ``X_k`` is the outer bound of ``Phi_k X_0 Phi_k^T (+) Z_k`` chosen by
-   ``method`` (``minkowski.py``); the default is the MathematicalProgram
-   S-procedure bound with minimum trace of the position block, certified sound.
+   ``method`` (``minkowski.py``); the bound is the MathematicalProgram
+   S-procedure SDP with minimum trace of the position block
+   (``sdp_position_trace``), whose optimum is the closed-form member
+   ``alpha_i ~ sqrt(tr(W Q_i))`` in every configuration (docs/reachability.md,
+   section 3), so the default ``position_trace`` computes it in closed form.
    (Propagating ``X_{k+1} = Ad X_k Ad^T (+) W`` instead loses up to 30% in the
    position semi-axes: one ellipsoid cannot be the best seed for every later time.)
 4. Between samples: write ``p' = P A x + j(t)`` with ``j = P B (u + eta) + P G d``.
@@ -59,10 +62,7 @@ module's other names with ``from drake_reach.reach_tube import ReachTube, ...``.
 
 from __future__ import annotations
 
-import hashlib
 import math
-import os
-import pathlib
 import struct
 import time as _wall_clock
 from collections import OrderedDict
@@ -74,9 +74,11 @@ from drake_reach.linear_model import LinearModel, expm
 from drake_reach.minkowski import _trace_member, outer_sum_sdp
 from drake_reach.validation import as_finite_array, as_positive, as_shape_matrix
 
-#: Minkowski bound used at each step. "sdp_*" use MathematicalProgram (Clarabel).
+#: Minkowski bound used at each step. "sdp_*" use MathematicalProgram (Clarabel);
+#: "position_trace" and "trace" are the optima of "sdp_position_trace" and
+#: "sdp_trace" in closed form (the same bound, to solver tolerance).
 METHODS = ("sdp_position_trace", "sdp_trace", "sdp_volume", "position_trace", "trace")
-DEFAULT_METHOD = "sdp_position_trace"
+DEFAULT_METHOD = "position_trace"
 
 #: Weight of the non-position states in the position-trace objectives.
 POSITION_WEIGHT_FLOOR = 1e-6
@@ -335,24 +337,6 @@ class _Configuration:
     def computed_steps(self) -> int:
         return self._shapes.shape[0] - 1
 
-    def recursion_state(self) -> dict:
-        """The arrays that let a later process continue this configuration."""
-        n = self._shapes.shape[1]
-        return {"shapes": self._shapes, "power": self._power,
-                "noise": np.zeros((0, n)) if self._noise is None else self._noise}
-
-    def restore(self, state: dict):
-        """Continues from ``recursion_state()`` of an identical configuration."""
-        shapes = np.array(state["shapes"], dtype=float)
-        if shapes.ndim != 3 or shapes.shape[1:] != self._shapes.shape[1:] or not (
-                np.array_equal(shapes[0], self._shapes[0])):
-            raise ValueError("cached shapes do not belong to this configuration")
-        shapes.setflags(write=False)
-        self._shapes, self._position = shapes, None
-        self._power = np.array(state["power"], dtype=float)
-        noise = np.array(state["noise"], dtype=float)
-        self._noise = noise if noise.size else None
-
     def shapes(self, steps):
         """(steps+1, n, n) read-only shapes and their position data."""
         have = self._shapes.shape[0] - 1
@@ -370,6 +354,23 @@ class _Configuration:
         if steps == self._shapes.shape[0] - 1:
             return self._shapes, self._position
         return self._shapes[:steps + 1], self._position.prefix(steps + 1)
+
+    def interpolation_error(self, centers, inputs, disturbance_center, lag_bounds):
+        """(N,) delta_k of the module doc, step 4, for the tube's centers (the lag's
+        offsets included) and inputs; ``lag_bounds`` are the lag's L_k or None."""
+        dt = self.dt
+        smooth = inputs @ self.PAB.T
+        if disturbance_center is not None:
+            smooth = smooth + self.PAG @ disturbance_center
+        if self.curved:
+            smooth = smooth + centers[:inputs.shape[0]] @ self.PAA.T
+        acceleration = np.sqrt(np.einsum("ki,ki->k", smooth, smooth)) + self.smooth_noise
+        if lag_bounds is not None:
+            acceleration = acceleration + self.PAB_norm * lag_bounds
+        if self.curved:
+            acceleration = acceleration + self.curvature(centers, inputs, disturbance_center,
+                                                         lag_bounds)
+        return acceleration * (dt * dt / 8.0) + (0.5 * dt) * self.jump_noise
 
     def curvature(self, centers, inputs, disturbance_center, lag_bounds):
         """(N,) ``S_k >= sup |P A A (x(t) - c_k)|`` on each step (module doc, step 4),
@@ -486,65 +487,6 @@ _propagations = _LeastRecentlyUsed(CACHE_SIZE)
 # Validated input shapes by their bytes: as_shape_matrix's eigenvalue check would
 # otherwise dominate a cached call.
 _validated_input_shapes = _LeastRecentlyUsed(CACHE_SIZE)
-
-
-def disk_cache_directory() -> pathlib.Path | None:
-    """Where SDP tube shapes are kept between processes, or None for nowhere.
-
-    A configuration's MathematicalProgram shapes cost about a second for 200 sets
-    and depend only on (model, dt, X_0, U, D, method) and on the code computing
-    them, so they are saved (keyed by a hash of all of these) and reloaded by later
-    processes. ``DRAKE_REACH_CACHE`` names the directory; set it to an empty string
-    to keep nothing on disk. Default: ``$XDG_CACHE_HOME/drake_reach`` or
-    ``~/.cache/drake_reach``.
-    """
-    value = os.environ.get("DRAKE_REACH_CACHE")
-    if value is not None:
-        return pathlib.Path(value) if value else None
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return pathlib.Path(base) / "drake_reach"
-
-
-# The shapes also depend on the code that computes them.
-_CODE_HASH = hashlib.sha256(b"".join(
-    pathlib.Path(path).read_bytes() for path in (
-        __file__, pathlib.Path(__file__).with_name("minkowski.py")))).hexdigest()[:16]
-
-
-def _disk_path(key: bytes) -> pathlib.Path | None:
-    directory = disk_cache_directory()
-    if directory is None:
-        return None
-    digest = hashlib.sha256(_CODE_HASH.encode() + key).hexdigest()[:32]
-    return directory / f"tube-{digest}.npz"
-
-
-def _load_or_make(key, model, dt, initial_shape, input_shape, disturbance_shape, method):
-    configuration = _Configuration(model, dt, initial_shape, input_shape,
-                                   disturbance_shape, method)
-    path = _disk_path(key) if method.startswith("sdp") else None
-    if path is not None and path.exists():
-        try:
-            with np.load(path) as state:
-                configuration.restore(state)
-        except (OSError, ValueError, KeyError):
-            # Unreadable or foreign: recompute (and overwrite it when saving).
-            configuration = _Configuration(model, dt, initial_shape, input_shape,
-                                           disturbance_shape, method)
-    return configuration
-
-
-def _save(key, configuration):
-    path = _disk_path(key)
-    if path is None:
-        return
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
-        np.savez(temporary, **configuration.recursion_state())
-        os.replace(temporary, path)   # atomic: concurrent processes never see half
-    except OSError:
-        pass  # a read-only or full disk only costs the next process the SDPs
 
 
 def shape_computation_seconds() -> float:
@@ -686,13 +628,11 @@ def reach_tube(model: LinearModel, initial: Ellipsoid, inputs, dt: float, input_
                      b"-" if disturbance_shape is None else disturbance_shape.tobytes(),
                      method.encode()))
     started = _wall_clock.thread_time()
-    configuration = _configurations.get(key, lambda: _load_or_make(
-        key, model, dt, initial.shape, input_shape, disturbance_shape, method))
+    configuration = _configurations.get(key, lambda: _Configuration(
+        model, dt, initial.shape, input_shape, disturbance_shape, method))
     computed = configuration.computed_steps
     shapes, position = configuration.shapes(steps)
     if configuration.computed_steps > computed:
-        if method.startswith("sdp"):
-            _save(key, configuration)
         _shape_seconds[0] += _wall_clock.thread_time() - started
     propagation = _propagations.get(
         model._key + dt_bytes + steps.to_bytes(4, "little"),
@@ -704,18 +644,7 @@ def reach_tube(model: LinearModel, initial: Ellipsoid, inputs, dt: float, input_
                              f"offsets of shape {lag.offsets.shape}")
         centers = centers + lag.offsets
         centers.setflags(write=False)
-    # delta_k (module doc, step 4).
-    smooth = inputs @ configuration.PAB.T
-    if disturbance_center is not None:
-        smooth = smooth + configuration.PAG @ disturbance_center
-    if configuration.curved:
-        smooth = smooth + centers[:steps] @ configuration.PAA.T
-    acceleration = np.sqrt(np.einsum("ki,ki->k", smooth, smooth)) + configuration.smooth_noise
-    if lag is not None:
-        acceleration = acceleration + configuration.PAB_norm * lag.step_bounds
-    if configuration.curved:
-        acceleration = acceleration + configuration.curvature(
-            centers, inputs, disturbance_center, None if lag is None else lag.step_bounds)
-    interpolation_error = acceleration * (dt * dt / 8.0) + (0.5 * dt) * configuration.jump_noise
+    interpolation_error = configuration.interpolation_error(
+        centers, inputs, disturbance_center, None if lag is None else lag.step_bounds)
     times = start_time + dt * np.arange(steps + 1)
     return ReachTube._trusted(times, centers, shapes, dt, interpolation_error, position)

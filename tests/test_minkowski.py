@@ -100,6 +100,57 @@ def test_sdp_minimum_trace_equals_closed_form(cases):
             np.testing.assert_allclose(np.sum(info["tau"]), 1.0, rtol=1e-12)
 
 
+def test_sdp_trace_is_the_closed_form_for_any_anisotropy():
+    # The theorem of docs/reachability.md, section 3: with a positive definite
+    # weight the SDP's unique minimizer is the closed-form member, whatever the
+    # summands (random rotations, aspect ratios up to 1e3, ranks 1-4).
+    rng = np.random.default_rng(17)
+    for _ in range(6):
+        shapes = []
+        for rank in rng.integers(1, 5, size=rng.integers(2, 6)):
+            factor = rng.standard_normal((4, rank)) * np.geomspace(1e-3, 1.0, 4)[
+                rng.permutation(4)][:, None]
+            shapes.append(factor @ factor.T)
+        weight = np.diag(np.r_[1.0, 1.0, 1e-6, 1e-6])
+        closed = outer_sum_trace(shapes, weight)
+        sdp = outer_sum_sdp(shapes, "trace", weight)
+        assert np.sum(weight * sdp) >= np.sum(weight * closed) * (1 - 1e-12)
+        assert np.sum(weight * sdp) <= np.sum(weight * closed) * (1 + 1e-7)
+        np.testing.assert_allclose(sdp[:2, :2], closed[:2, :2], rtol=1e-3,
+                                   atol=1e-4 * np.max(np.abs(closed[:2, :2])))
+
+
+def _largest_projected(shape):
+    return np.linalg.eigvalsh(shape[:2, :2])[-1]
+
+
+def test_sdp_radius_is_the_closed_form_exactly_when_the_condition_holds():
+    # min lambda_max(P Q P^T): its optimum is the closed-form trace member when
+    # every summand's position block is a multiple of I (isotropic) or of one
+    # matrix (proportional); otherwise it is smaller, and the member it picks
+    # still contains the sum.
+    rng = np.random.default_rng(18)
+    projection = np.diag([1.0, 1.0, 0.0, 0.0])
+    weight = np.diag([1.0, 1.0, 1e-6, 1e-6])
+    block = np.array([[2.0, 0.6], [0.6, 0.5]])
+    for kind in ("isotropic", "proportional", "anisotropic"):
+        shapes = []
+        for scale in (1e-3, 0.1, 1.0):
+            velocity = random_shapes(rng, 2, 1)[0]
+            position = {"isotropic": np.eye(2), "proportional": block,
+                        "anisotropic": random_shapes(rng, 2, 1)[0]}[kind]
+            shapes.append(np.block([[scale * position, np.zeros((2, 2))],
+                                    [np.zeros((2, 2)), velocity]]))
+        radius = outer_sum_sdp(shapes, "radius", projection)
+        closed = outer_sum_trace(shapes, weight)
+        assert_contains_sum(radius, shapes, rng)
+        ratio = _largest_projected(radius) / _largest_projected(closed)
+        if kind == "anisotropic":
+            assert ratio < 1 - 1e-3
+        else:
+            assert ratio == pytest.approx(1.0, abs=1e-7)
+
+
 def test_sdp_minimum_volume_beats_every_closed_form_member(cases):
     rng = np.random.default_rng(15)
     for shapes in cases:
@@ -153,6 +204,7 @@ def test_minkowski_outer_on_ellipsoids():
     (lambda: outer_sum_direction([np.eye(2)], [0.0, 0.0]), "nonzero"),
     (lambda: outer_sum_sdp([np.eye(2)], "area"), "objective"),
     (lambda: outer_sum_sdp([np.eye(2)], solver="mosek"), "solver"),
+    (lambda: outer_sum_sdp([np.eye(2)], "radius", 2.0 * np.eye(2)), "projection"),
     (lambda: family_member([np.eye(2), np.eye(2)], [1.0, 0.0]), "alphas"),
     (lambda: minkowski_outer([Ellipsoid.ball([0.0], 1.0)], method="best"), "method"),
     (lambda: minkowski_outer([Ellipsoid.ball([0.0], 1.0), Ellipsoid.ball([0.0, 0.0], 1.0)]),

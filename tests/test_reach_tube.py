@@ -310,7 +310,7 @@ def test_cache_reuses_shapes_and_prefixes():
 def test_one_step_tube_and_accessors():
     model, initial, inputs, input_shape, disturbance = paper_case(1)
     tube = reach_tube(model, initial, inputs, DT, input_shape, disturbance)
-    assert DEFAULT_METHOD.startswith("sdp")
+    assert DEFAULT_METHOD == "position_trace"   # the SDP's optimum, in closed form
     assert len(tube) == 2 and tube.times.shape == (2,) and tube.centers.shape == (2, 4)
     assert tube.shapes.shape == (2, 4, 4) and tube.interpolation_error.shape == (1,)
     np.testing.assert_array_equal(tube[0].shape, initial.shape)
@@ -488,3 +488,31 @@ def test_a_general_lti_model_keeps_lemma_1_between_samples():
         tube, model, initial, inputs, input_shape, disturbance, 8, seed=33)
     assert worst <= 1.0 + 1e-9 and between <= 1.0 + 1e-9 and remainder <= 1.0
     assert depth > 0.9
+
+
+# ----- the SDP and its closed form (docs/reachability.md, section 3) -----------------------
+
+def _assert_the_closed_form_is_the_sdp(configuration):
+    from sdp_objectives import compare_methods
+
+    axes, high, low, _, _ = compare_methods(*configuration)
+    # The same optimum to solver tolerance (the objective is flat there, so the
+    # semi-axes carry the square root of that tolerance), and the closed form is
+    # the minimum: never above the SDP's member by more than the tolerance.
+    assert high <= 1e-7 and low >= -1e-9 and axes <= 1e-4, (axes, high, low)
+
+
+@pytest.mark.slow
+def test_the_closed_form_is_the_sdp_on_every_built_in_configuration():
+    from sdp_objectives import built_in_configurations
+
+    for name, *configuration in built_in_configurations():
+        _assert_the_closed_form_is_the_sdp(configuration)
+
+
+def test_the_closed_form_is_the_sdp_on_random_anisotropic_configurations():
+    from sdp_objectives import random_configuration
+
+    rng = np.random.default_rng(24)
+    for _ in range(4):
+        _assert_the_closed_form_is_the_sdp(random_configuration(rng, steps=25))
