@@ -27,9 +27,9 @@ in ``P = Q^{-1}``, ``L^T P L <= diag(tau_i I)``, with
 ``AddMaximizeLogDeterminantCost(P)``. The LMI's feasible set is exactly (F) (plus
 larger matrices), so for a positive definite weight the SDP's minimum trace is
 attained only at the closed-form member, whatever the summands
-(docs/reachability.md, section 3); "radius" and volume have no closed form. An SDP answer satisfies its
-constraints only to solver tolerance, so ``outer_sum_sdp`` does not return the
-solver's Q: it re-derives the member of (F) for the solver's multipliers tau,
+(docs/reachability.md, section 3); "radius" and volume have no closed form.
+An SDP answer satisfies its constraints only to solver tolerance, so
+``outer_sum_sdp`` does not return the solver's Q: it re-derives the member of (F) for the solver's multipliers tau,
 which contains the sum exactly (inflated by a relative rounding margin), and
 reports how far the solver's Q falls short of it (the residual by which Q itself
 would need inflating).

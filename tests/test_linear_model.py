@@ -86,7 +86,8 @@ def test_zoh_of_the_damped_model_is_exact():
     decay = np.exp(-c * dt)
     np.testing.assert_allclose(Ad[2:, 2:], np.diag(decay), rtol=1e-14)
     np.testing.assert_allclose(Ad[:2, 2:], np.diag((1 - decay) / c), rtol=1e-14)
-    # v(dt) from rest under a held u: (1 - e^{-c dt}) / c u; p(dt): (dt - (1 - e^{-c dt}) / c) / c u.
+    # From rest under a held u: v(dt) = (1 - e^{-c dt}) / c u and
+    # p(dt) = (dt - (1 - e^{-c dt}) / c) / c u.
     np.testing.assert_allclose(Bd[2:], np.diag((1 - decay) / c), rtol=1e-14)
     np.testing.assert_allclose(Bd[:2], np.diag((dt - (1 - decay) / c) / c), rtol=1e-12)
     np.testing.assert_allclose(Gd, Bd @ np.diag(c), rtol=1e-12)
