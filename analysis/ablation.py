@@ -20,8 +20,9 @@ Configurations (``BASE`` is the library's default; each other row changes one th
   the injected noise and the prediction's 25% margin.
 - ``jerk limit x2``: the planner may turn twice as hard (``mission.jerk_limit``).
 - ``no goal lead``: no check moved to a second before an intermediate goal.
-- ``closed-form bound``: the tubes' Minkowski bound in closed form instead of the
-  MathematicalProgram SDP (same answer, to solver tolerance).
+- ``SDP bound``: the tubes' Minkowski bound by the MathematicalProgram SDP
+  (``sdp_position_trace``, the definition) instead of its closed-form optimum,
+  the default (the same answer, to solver tolerance: docs/reachability.md).
 - ``known mean wind`` (oracle, not sound for an unknown wind): the tubes centred
   on the true wind with no wind uncertainty.
 - ``no lag margin`` (oracle, not kept): eta_u without the prediction's margin,
@@ -73,7 +74,7 @@ def configurations(scenario_name: str) -> dict:
         BASE: ({}, {}),
         "jerk limit x2": ({"mission.jerk_limit": 2.0 * derived}, {}),
         "no goal lead": ({}, {"timing.goal_lead_time": 0.0}),
-        "closed-form bound": ({}, {"tube.method": "position_trace"}),
+        "SDP bound": ({}, {"tube.method": "sdp_position_trace"}),
         "known mean wind (oracle)": ({}, {"tube.wind_bound": known_wind}),
         "no lag margin (oracle)": ({}, {"lag.margin": 1.0}),
     }
@@ -121,7 +122,8 @@ def summarize(records) -> dict:
 def tightness(seed: int = 0) -> list[tuple[str, str, str]]:
     """(bound, measured, what it means) rows for square's configuration."""
     from drake_reach.attitude_lag import RESIDUAL_FLOOR
-    from drake_reach.cascade import CascadeGains, lag_error_bound
+    from drake_reach.attitude_lag import lag_error_bound
+    from drake_reach.cascade import CascadeGains
     from drake_reach.ellipsoid import Ellipsoid
     from drake_reach.linear_model import LinearModel
     from drake_reach.mission import simulate
@@ -177,9 +179,11 @@ def tightness(seed: int = 0) -> list[tuple[str, str, str]]:
                  "2/sqrt(3) on one step's position; propagated velocity noise dominates "
                  "after a few steps"))
 
-    # 3. MathematicalProgram (the default, SDP per step) against the closed form.
+    # 3. MathematicalProgram (the SDP per step, the definition) against its
+    # closed-form optimum (the default).
     sdp = reach_tube(model, record.initial_set, record.plan.inputs, dt, record.input_shape,
-                     disturbance=Ellipsoid(np.zeros(2), scenario.wind_bound_shape()))
+                     disturbance=Ellipsoid(np.zeros(2), scenario.wind_bound_shape()),
+                     method="sdp_position_trace")
     closed = reach_tube(model, record.initial_set, record.plan.inputs, dt,
                         record.input_shape,
                         disturbance=Ellipsoid(np.zeros(2), scenario.wind_bound_shape()),

@@ -34,7 +34,6 @@ import os
 import pathlib
 import platform
 import sys
-import tempfile
 import time
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "bench_batch.md"
@@ -55,7 +54,6 @@ def main(argv=None) -> int:
                         help="flights per round of the one-worker measurements (default 20)")
     parser.add_argument("--out", type=pathlib.Path, default=RESULTS)
     arguments = parser.parse_args(argv)
-    os.environ["DRAKE_REACH_CACHE"] = tempfile.mkdtemp(prefix="bench_batch_cache_")
 
     import statistics
 

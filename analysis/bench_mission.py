@@ -44,8 +44,6 @@ from drake_reach.cascade_flight import fly_commands
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "bench_mission.md"
 
-# The cold path is measured cold: no SDP shapes from an earlier process's disk cache.
-os.environ["DRAKE_REACH_CACHE"] = ""
 
 
 def integration_work(result) -> tuple[int, int]:
@@ -450,12 +448,10 @@ def markdown(rows, seeds, replans, load=None, parts=None) -> str:
               + ". "
               "A process's first tube pays "
               f"{next(r for r in rows if r['mode'] == 'safety')['first_wall']:.2f} s "
-              "(the SDP shapes, cached for the rest of the process; with the disk cache, "
-              "`reach_tube.disk_cache_directory`, which this benchmark turns off, later "
-              "processes load them instead).", "",
+              "(its tube shapes, cached for the rest of the process).", "",
               "## One replan at the mission's settings", "",
               f"The mission plans with jerk limit {replans['jerk_limit']:.3f} m/s^3 "
-              "(`mission.jerk_limit`: the cascade's lag allowance's jerk), and at every "
+              "(`settings.jerk_limit`: the cascade's lag allowance's jerk), and at every "
               "check it walks the fallback ladder (planning.FALLBACK_LADDER: continuing "
               "the plan in force and afresh, and at twice the limit when those arrive "
               "late) and flies the earliest arrival. Median of 60 calls of `replan` "

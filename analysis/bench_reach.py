@@ -8,8 +8,9 @@ T = 5 s) along a curved plan, 10 disc obstacles, liveness on. Measured:
     corridor with the exact Ellipsoid methods (secular-equation distances);
 (b) the cached vectorized path: ``reach_tube`` (shapes from the cache, centers by
     one block scan) plus ``next_check``;
-(c) the per-configuration shape computation with the default MathematicalProgram
-    method (what (b) pays once), and with the closed form.
+(c) the per-configuration shape computation (what (b) pays once) with the
+    MathematicalProgram SDP ``sdp_position_trace`` (the bound's definition) and
+    with its closed-form optimum, the default.
 
 Medians over >= 50 runs; (a)/(b) measured in the same run. Writes
 analysis/results/bench_reach.md.
@@ -19,7 +20,6 @@ analysis/results/bench_reach.md.
 
 from __future__ import annotations
 
-import os
 import pathlib
 import platform
 import statistics
@@ -36,8 +36,6 @@ from drake_reach.scheduling import next_check
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "bench_reach.md"
 
-# The cold path is measured cold: no SDP shapes from an earlier process's disk cache.
-os.environ["DRAKE_REACH_CACHE"] = ""
 
 DT = 1.0 / 40.0
 STEPS = 200
@@ -178,7 +176,7 @@ def main():
     for _ in range(SDP_RUNS):
         clear_cache()
         start = time.perf_counter()
-        cached_path(w)
+        cached_path(w, method="sdp_position_trace")
         sdp.append(time.perf_counter() - start)
     closed = []
     for _ in range(RUNS):
@@ -197,9 +195,9 @@ def main():
         ("(b2) of which next_check", f"{check_only * 1e3:.3f} ms", RUNS),
         ("4-step reach_tube on the cached configuration (t_r window)",
          f"{few_steps * 1e3:.3f} ms", RUNS),
-        (f"(c) per-configuration shapes, default `{DEFAULT_METHOD}` (2N = {2 * STEPS} SDPs)",
+        (f"(c) per-configuration shapes, `sdp_position_trace` (2N = {2 * STEPS} SDPs)",
          f"{statistics.median(sdp) * 1e3:.0f} ms", SDP_RUNS),
-        ("(c') per-configuration shapes, closed form `position_trace`",
+        (f"(c') per-configuration shapes, default `{DEFAULT_METHOD}` (closed form)",
          f"{statistics.median(closed) * 1e3:.1f} ms", len(closed)),
     ]
     lines = [

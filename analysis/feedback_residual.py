@@ -8,7 +8,7 @@ slowly varying part and up to ``2 K_v r_V`` from tick to tick). The linear model
 lag ``e_lin = u - H[u]`` (``H = omega_n^2 / (s + omega_n)^2``) is integrated exactly
 from hover; the residual is ``|e_flown - e_lin|``. The tubes assume it is at most
 ``(LAG_MARGIN - 1)`` times a bound of ``|e_lin|`` on the step (plus
-``RESIDUAL_FLOOR``); the triangle bound ``cascade.lag_error_bound`` of the same
+``RESIDUAL_FLOOR``); the triangle bound ``attitude_lag.lag_error_bound`` of the same
 commands, which counts every jump, is shown for comparison.
 
     python analysis/feedback_residual.py
@@ -24,7 +24,8 @@ import numpy as np
 # `python analysis/feedback_residual.py` puts analysis/ on sys.path.
 from cascade_flight import fly_commands
 from drake_reach.attitude_lag import RESIDUAL_FLOOR
-from drake_reach.cascade import CascadeGains, lag_error_bound
+from drake_reach.attitude_lag import lag_error_bound
+from drake_reach.cascade import CascadeGains
 from drake_reach.linear_model import expm
 from drake_reach.mission import LAG_MARGIN
 

@@ -63,14 +63,13 @@ def _functions():
 
     attitude_lag = importlib.import_module("drake_reach.attitude_lag")
     scheduling = importlib.import_module("drake_reach.scheduling")
-    cascade = importlib.import_module("drake_reach.cascade")
     importlib.import_module("drake_reach.reach_tube")
     # The package binds drake_reach.reach_tube to the function; the module is here:
     tubes = sys.modules["drake_reach.reach_tube"]
     return {"reach_tube": tubes.reach_tube, "propagate_set": tubes.propagate_set,
             "predict_lag": attitude_lag.predict_lag,
             "filter_state": attitude_lag.filter_state,
-            "lag_error_bound": cascade.lag_error_bound, "next_check": scheduling.next_check}
+            "lag_error_bound": attitude_lag.lag_error_bound, "next_check": scheduling.next_check}
 
 
 def record(path):

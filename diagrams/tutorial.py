@@ -202,7 +202,7 @@ print(f"the prediction e_hat misses the measured lag by at most "
 # docs/design.md.)
 
 # %%
-from drake_reach import mission as mission_module  # noqa: E402
+from drake_reach import settings as mission_module  # noqa: E402
 
 model = LinearModel.double_integrator(drag=square.uncertainty.drag)
 print("A =\n", model.A, "\nB =\n", model.B, "\nG =\n", model.G)

@@ -76,11 +76,16 @@ _EXPORTS = {
     "ScheduleConfig": "scenario",
     "UncertaintyConfig": "scenario",
     "VehicleConfig": "scenario",
+    "ModelConfig": "scenario",
+    "LagModel": "attitude_lag",
     # Many flights.
     "Job": "experiments",
     "fly": "experiments",
     "minkowski_outer": "minkowski",
     "render_diagram": "rendering",
+    # A vehicle the project did not write, and identification from a flight log.
+    "RotorPyVehicle": "rotorpy_vehicle",
+    "identify": "identification",
 }
 
 __all__ = sorted(_EXPORTS)

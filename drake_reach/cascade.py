@@ -74,41 +74,6 @@ class CascadeGains:
             object.__setattr__(self, name, as_positive(name, getattr(self, name)))
 
 
-def lag_error_bound(commands, dt: float, attitude_frequency) -> np.ndarray:
-    """The cascade's tracking error bound for ZOH acceleration commands.
-
-    With critically damped roll/pitch loops at omega_n (``CascadeGains``), a step
-    of size ``|Delta u|`` in a_des leaves an acceleration error that decays like
-    ``g(t) = (1 + omega_n t) e^{-omega_n t}`` (analysis/cascade_error.md: the
-    nonlinear vehicle never exceeds this linear prediction by more than 1.2e-6
-    m/s^2). ``g`` decreases, so for commands held on ``[k dt, (k+1) dt)`` the bound
-    ``sup_t |e(t)| <= max_k sum_{j <= k} g((k - j) dt) |u_j - u_{j-1}|`` is
-    attained just after a tick. For another lag (``attitude_lag.LagModel``: any
-    damping, a pure delay) ``g((k - j) dt)`` becomes the largest ``|g|`` over the
-    step (``LagModel.kernel_bounds``), so the bound holds at every instant of the
-    step. This is the part of eta_u (eq. 3) that the lag contributes; see
-    docs/vehicle.md.
-
-    Args:
-        commands: (K, 2) the commands u_0 .. u_{K-1}, the first at rest from a
-            hover (or long enough of the history that earlier steps have decayed:
-            g(1 s) < 1e-7 at omega_n = 20 rad/s; ``attitude_lag.history_steps``).
-        dt: the hold step in s.
-        attitude_frequency: omega_n of the roll/pitch loops in rad/s, or an
-            ``attitude_lag.LagModel``.
-
-    Returns:
-        (K,) the bound on |e| over each hold step.
-    """
-    from drake_reach.attitude_lag import as_lag_model
-
-    commands = as_finite_array("commands", commands, shape=(-1, 2))
-    dt = as_positive("dt", dt)
-    lag = as_lag_model(attitude_frequency)
-    steps = np.linalg.norm(np.diff(commands, axis=0, prepend=commands[:1] * 0.0), axis=1)
-    return np.convolve(steps, lag.kernel_bounds(len(commands), dt))[:len(commands)]
-
-
 def hover_input_gains(parameters: QuadrotorParameters) -> dict:
     """The channel gains ``b`` of eq. 2 linearized at hover, from Drake's ``Linearize``.
 

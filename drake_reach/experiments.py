@@ -27,8 +27,8 @@ before the first flight, so a bad key or value raises ``ValueError`` naming it
 and nothing is flown.
 
 Worker processes are long-lived: each one imports the systems framework once
-(``_worker_setup``) and keeps the reach tubes' SDP shapes it loads from the disk
-cache (``reach_tube.disk_cache_directory``) in memory for all its later flights.
+(``_worker_setup``) and keeps the reach tubes' shape tables in memory for all its
+later flights.
 
 Scripts that use ``"processes"`` or a ``LocalCluster`` need the usual
 ``if __name__ == "__main__":`` guard (the workers are spawned interpreters).

@@ -3,7 +3,7 @@
 eta_u of eq. 3 covers everything that makes the delivered acceleration differ from
 the commanded one. Its largest part is the cascade's lag, which depends on the
 commands themselves, so it is certified plan by plan from the commands
-(``attitude_lag``, ``cascade.lag_error_bound``) instead of being trusted from the
+(``attitude_lag``: ``predict_lag``, ``lag_error_bound``) instead of being trusted from the
 scenario: ``certify_lag`` gives each plan's tube the U its lag needs. The lag at a
 seam depends on the commands held before it, so the policy keeps the last second
 of them (``command_history``).
@@ -15,8 +15,8 @@ import math
 
 import numpy as np
 
-from drake_reach.attitude_lag import RESIDUAL_FLOOR, predict_lag
-from drake_reach.cascade import lag_error_bound
+from drake_reach.attitude_lag import (RESIDUAL_FLOOR, history_steps, lag_error_bound,
+                                      predict_lag)
 from drake_reach.segments import active_segment
 
 
@@ -26,7 +26,7 @@ def certify_lag(lag, tube, history: np.ndarray, inputs: np.ndarray, predict: boo
 
     eta_u's radius splits into the cascade's lag and the injected actuator
     noise. The certified lag is ``lag.margin`` times the linear bound
-    (``cascade.lag_error_bound``). "bounded": if it fits its allowance, the
+    (``attitude_lag.lag_error_bound``). "bounded": if it fits its allowance, the
     scenario's U is sound; otherwise the tube uses a ball whose radius covers it
     plus the noise. "predicted": the tube's centers follow the linear prediction
     (``attitude_lag.predict_lag``), and U is a ball covering the noise,
@@ -38,16 +38,16 @@ def certify_lag(lag, tube, history: np.ndarray, inputs: np.ndarray, predict: boo
         lag: the ``settings.LagSettings``.
         tube: the ``settings.TubeSettings`` (model, dt, U, the radius rounding).
     """
-    if lag.attitude_frequency is None:
+    if lag.model is None:
         return None, tube.input_shape, None
     if lag.predicted and predict:
-        predicted = predict_lag(tube.model, tube.dt, history, inputs, lag.attitude_frequency)
+        predicted = predict_lag(tube.model, tube.dt, history, inputs, lag.model)
         linear = float(predicted.step_bounds.max())
         residual = (lag.margin - 1.0) * linear + RESIDUAL_FLOOR
         return (lag.margin * linear,
                 tube.input_ball(residual + lag.injected_noise_radius), predicted)
     commands = np.vstack([history, inputs])
-    bound = lag.margin * float(lag_error_bound(commands, tube.dt, lag.attitude_frequency)
+    bound = lag.margin * float(lag_error_bound(commands, tube.dt, lag.model)
                                [len(history):].max())
     if bound <= lag.allowance:
         return bound, tube.input_shape, None
@@ -65,15 +65,17 @@ def unpredicted_shape(record) -> np.ndarray:
 
 
 def command_history(segments, history: np.ndarray, last_start: float | None,
-                    plan_start: float, dt: float) -> np.ndarray:
-    """The last second of commands held before ``plan_start`` (40 steps at 40 Hz):
+                    plan_start: float, dt: float, lag=None) -> np.ndarray:
+    """The commands held before ``plan_start`` that the lag still remembers
+    (``attitude_lag.history_steps``: a second, 40 steps at 40 Hz, for the cascade):
     ``history`` (held before the last flown plan's start ``last_start``) and what
     ``segments`` hold from ``last_start`` up to ``plan_start``.
 
-    g(1 s) < 1e-7, so older steps do not matter (and counting the first kept
-    step from zero over-estimates, which is safe).
+    Older steps do not matter (g(1 s) < 1e-7 for the cascade; counting the first
+    kept step from zero over-estimates, which is safe). ``lag``: the
+    ``attitude_lag.LagModel`` (None: the last second).
     """
-    count = math.ceil(1.0 / dt)
+    count = math.ceil(1.0 / dt) if lag is None else history_steps(dt, lag)
     if not segments or last_start is None:
         return np.zeros((0, 2))
     steps = round((plan_start - last_start) / dt)

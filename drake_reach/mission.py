@@ -25,16 +25,16 @@ Lemma 1 (tube escapes, collisions, liveness violations, forced checks).
 
 from __future__ import annotations
 
-import math
 import time as wall_clock
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from drake_reach.evaluation import evaluate_flight
 from drake_reach.results import MissionResult
 from drake_reach.scenario import Scenario, load_scenario
-from drake_reach.settings import MODES, PolicySettings, actuator_noise_shape, policy_settings
+from drake_reach.settings import (MODES, PolicySettings, actuator_noise_shape, policy_settings,
+                                  replace_setting)
 from drake_reach.timing import ComputeClock
 
 #: Error-controlled RK3 at this accuracy (docs/vehicle.md: e(t) within 1e-5 m/s^2
@@ -211,9 +211,22 @@ def _check_wind(wind):
         raise ValueError(f"wind must have no input ports, got {wind.num_input_ports()}")
 
 
+def _mission_settings(scenario, mode, settings, cascade_gains, tracking_gains):
+    """The policy settings ``add_mission`` flies: ``settings`` or the scenario's for
+    the cascade flown, with ``tracking_gains`` if given."""
+    if settings is None:
+        settings = policy_settings(scenario, mode, cascade_gains=cascade_gains)
+    elif not isinstance(settings, PolicySettings) or settings.mode != mode:
+        raise ValueError(f"settings must be PolicySettings for mode {mode!r}, got "
+                         f"{settings!r}")
+    if tracking_gains is not None:
+        settings = replace_setting(settings, "planner.gains", tuple(tracking_gains))
+    return settings
+
+
 def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
-                wind=None, loggers: bool = True,
-                settings: PolicySettings | None = None) -> MissionParts:
+                wind=None, loggers: bool = True, settings: PolicySettings | None = None,
+                cascade_gains=None, tracking_gains=None) -> MissionParts:
     """Adds the mission of Algorithm 1 to ``builder`` and wires it (Drake's
     ``AddToBuilder`` convention); returns the blocks by name.
 
@@ -241,10 +254,22 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
             those (``settings.replace_setting``) to fly the same mission with
             another scheduler (``analysis/ablation.py`` does). Its mode must be
             ``mode``.
+        cascade_gains: the ``cascade.CascadeGains`` of the vehicle's cascade, or
+            None for the scenario's (``vehicle.attitude_frequency``). The
+            scheduler's lag model follows the cascade flown unless the scenario's
+            ``[model]`` sets it (``settings.lag_model``).
+        tracking_gains: (K_P, K_D) of the tracking law (the online simulation and
+            the closed-loop baseline), or None for ``PlannerSettings``' default.
+
+    The plant is the scenario's ``[vehicle]``; its cascade is designed for the
+    vehicle the ``[model]`` describes (mass, inertia, thrust coefficient) at the
+    ``[vehicle]``'s attitude frequency, as a flight controller is designed from
+    nominal parameters: a ``[vehicle]`` heavier or with more inertia than its
+    ``[model]`` is flown by a cascade that does not know it.
     """
     from pydrake.systems.primitives import Adder, LogVectorOutput
 
-    from drake_reach.cascade import PidCascade
+    from drake_reach.cascade import CascadeGains, PidCascade
     from drake_reach.player import OpenLoopInputPlayer
     from drake_reach.policy import make_policy
     from drake_reach.quadrotor import QuadrotorParameters, QuadrotorPlant
@@ -260,22 +285,23 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
         wind = built_in_wind
     else:
         _check_wind(wind)
-    parameters = QuadrotorParameters.hummingbird()
     u = scenario.uncertainty
     dt = scenario.dt
+    if cascade_gains is None:
+        cascade_gains = CascadeGains(attitude_frequency=scenario.vehicle.attitude_frequency)
+    elif not isinstance(cascade_gains, CascadeGains):
+        raise ValueError(f"cascade_gains must be a CascadeGains, got {cascade_gains!r}")
+    settings = _mission_settings(scenario, mode, settings, cascade_gains, tracking_gains)
 
-    quadrotor = builder.AddNamedSystem("quadrotor", QuadrotorPlant(parameters, drag=u.drag))
+    quadrotor = builder.AddNamedSystem("quadrotor", QuadrotorPlant(
+        QuadrotorParameters.from_vehicle(scenario.vehicle), drag=u.drag))
     wind = builder.AddSystem(wind)
     if not wind.get_name():
         wind.set_name("wind")
-    cascade = builder.AddNamedSystem(
-        "cascade", PidCascade(parameters, altitude=scenario.mission.altitude))
+    cascade = builder.AddNamedSystem("cascade", PidCascade(
+        QuadrotorParameters.from_vehicle(scenario.model),
+        altitude=scenario.mission.altitude, gains=cascade_gains))
     player = builder.AddNamedSystem("player", OpenLoopInputPlayer(dt=dt))
-    if settings is None:
-        settings = policy_settings(scenario, mode)
-    elif not isinstance(settings, PolicySettings) or settings.mode != mode:
-        raise ValueError(f"settings must be PolicySettings for mode {mode!r}, got "
-                         f"{settings!r}")
     # [faults] compute_overrun is the vehicle's computer running late, not
     # something the scheduler knows: it is injected into the clock it reads.
     policy = make_policy(settings, clock=ComputeClock(

@@ -144,7 +144,7 @@ def seam_acceleration(plan_in_force, start_time: float) -> np.ndarray:
     return plan_in_force.input_at(start_time - plan_in_force.dt)
 
 
-def _gain_vectors(gains):
+def gain_vectors(gains):
     try:
         return _cached_gain_vectors(tuple(float(g) for g in gains))
     except (TypeError, ValueError):
@@ -212,8 +212,7 @@ def _operator(ad_bytes, bd_bytes, gain_bytes, steps):
 def simulate_tracking(trajectory: PlannedTrajectory, initial_state, *, start_time: float,
                       horizon_steps: int, dt: float, model: LinearModel | None = None,
                       gains=DEFAULT_GAINS, feedforward: bool = True,
-                      attitude_frequency: float | None = None,
-                      lag_state=None) -> OpenLoopPlan:
+                      attitude_frequency=None, lag_state=None) -> OpenLoopPlan:
     """Runs the PD online simulation of Sec. IV-B on the nominal model.
 
     Args:
@@ -226,13 +225,13 @@ def simulate_tracking(trajectory: PlannedTrajectory, initial_state, *, start_tim
             drag-free double integrator. Its wind input is not used.
         gains: (K_P, K_D), scalars or per-axis (2,) arrays, > 0.
         feedforward: include a_tau in the law (see the module docstring).
-        attitude_frequency: with ``lag_state``, the simulated vehicle delivers
-            its commands through the cascade's lag filter
-            ``omega_n^2 / (s + omega_n)^2`` (``attitude_lag``), so the PD law
-            corrects the lag's drift as it would the vehicle's; ``states`` are then
-            the lagged model's (the tube's centers with the predicted lag).
-        lag_state: (4,) the filter's state [y; y'] at t_s
-            (``attitude_lag.filter_state``).
+        attitude_frequency: omega_n in rad/s or an ``attitude_lag.LagModel``: with
+            ``lag_state``, the simulated vehicle delivers its commands through
+            that lag filter (the cascade's ``omega_n^2 / (s + omega_n)^2`` for a
+            float), so the PD law corrects the lag's drift as it would the
+            vehicle's; ``states`` are then the lagged model's (the tube's centers
+            with the predicted lag).
+        lag_state: the filter's state at t_s (``attitude_lag.filter_state``).
     """
     if not isinstance(trajectory, PlannedTrajectory):
         raise ValueError(f"trajectory must be a PlannedTrajectory, got {trajectory!r}")
@@ -247,7 +246,7 @@ def simulate_tracking(trajectory: PlannedTrajectory, initial_state, *, start_tim
     if model.num_states != 4 or model.num_inputs != 2:
         raise ValueError(f"model must have 4 states and 2 inputs, got {model.num_states} "
                          f"and {model.num_inputs}")
-    proportional, derivative = _gain_vectors(gains)
+    proportional, derivative = gain_vectors(gains)
     if attitude_frequency is None:
         Ad, Bd, _ = model.discretize(dt)
         K, axis_wise, phi, gamma = _operator(np.ascontiguousarray(Ad).tobytes(),
@@ -299,7 +298,7 @@ def simulate_tracking_loop(trajectory: PlannedTrajectory, initial_state, *,
     state = as_finite_array("initial_state", initial_state, shape=(4,))
     steps, dt = int(horizon_steps), as_positive("dt", dt)
     model = _double_integrator((0.0, 0.0)) if model is None else model
-    proportional, derivative = _gain_vectors(gains)
+    proportional, derivative = gain_vectors(gains)
     Ad, Bd, _ = model.discretize(dt)
     position_of = trajectory.trajectory
     velocity_of = position_of.derivative(1)
@@ -333,8 +332,8 @@ def _lagged_tracking(state, drive, K, model, dt, attitude_frequency, lag_state):
     few hundred)."""
     from drake_reach.attitude_lag import lagged_discretization
 
-    lag_state = as_finite_array("lag_state", lag_state, shape=(4,))
-    Ad, Bd = lagged_discretization(model, dt, float(attitude_frequency))
+    lag_state = as_finite_array("lag_state", lag_state, ndim=1)
+    Ad, Bd = lagged_discretization(model, dt, attitude_frequency)
     steps = len(drive)
     z = np.concatenate([state, lag_state])
     states = np.empty((steps + 1, 4))
@@ -359,7 +358,7 @@ def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: in
            acceleration_limit: float = DEFAULT_ACCELERATION_LIMIT,
            jerk_limit: float = DEFAULT_JERK_LIMIT, previous=None,
            start_acceleration=None, ladder=None, attitude_frequency=None,
-           lag_state=None) -> OpenLoopPlan:
+           lag_state=None, model: LinearModel | None = None) -> OpenLoopPlan:
     """One replan (Algorithm 1, lines 13-14): plan_trajectory + simulate_tracking.
 
     Args:
@@ -386,6 +385,8 @@ def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: in
             ``planning.FULL_CLEARANCE_LADDER``; see ``plan_trajectory``. The plan's
             ``trajectory.attempt`` says which rung produced it.
         attitude_frequency, lag_state: see ``simulate_tracking``.
+        model: the planning model of the online simulation (eq. 3, e.g. with
+            velocity damping), or None for the double integrator with ``drag``.
     """
     state = as_finite_array("state", state, shape=(4,))
     drag = tuple(float(k) for k in as_finite_array("drag", drag, shape=(2,)))
@@ -397,6 +398,7 @@ def replan(state, goals, obstacles=None, *, start_time: float, horizon_steps: in
         ladder=ladder)
     return simulate_tracking(trajectory, state, start_time=start_time,
                              horizon_steps=horizon_steps, dt=dt,
-                             model=_double_integrator(drag), gains=gains,
+                             model=_double_integrator(drag) if model is None else model,
+                             gains=gains,
                              feedforward=feedforward,
                              attitude_frequency=attitude_frequency, lag_state=lag_state)

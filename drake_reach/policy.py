@@ -443,10 +443,10 @@ class SelfTriggeredPolicy(Policy):
             previous is not None and len(goals) == 1 and (previous.reason == "goal" or near))
         history = command_history(state.segments, state.history,
                                   None if previous is None else previous.plan_start_time,
-                                  r.plan_start, dt)
+                                  r.plan_start, dt, s.lag.model)
         # With the predicted lag, the online simulation flies the lagged model from
         # the filter state the commands so far leave (the vehicle's acceleration now).
-        lag_state = (filter_state(dt, history, s.lag.attitude_frequency)
+        lag_state = (filter_state(dt, history, s.lag.model)
                      if s.lag.predicted else None)
         try:
             plan = self._replanner.plan(r.initial_set.center, goals, r.plan_start,

@@ -189,11 +189,9 @@ def _check_route(scenario) -> None:
 def planned_jerk_limit(scenario) -> float:
     """The jerk limit the planner flies with: ``mission.jerk_limit``, or the one
     derived from eta_u's lag budget at the model's attitude frequency."""
-    if scenario.mission.jerk_limit is not None:
-        return scenario.mission.jerk_limit
-    from drake_reach.mission import jerk_limit
+    from drake_reach.settings import planner_jerk_limit
 
-    return jerk_limit(scenario, scenario.model.attitude_frequency)
+    return planner_jerk_limit(scenario)
 
 
 def _check_first_plan(scenario, jerk: float) -> None:

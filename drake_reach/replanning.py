@@ -44,7 +44,6 @@ class Replanner:
 
     def __init__(self, settings):
         self._settings = settings
-        self._drag = tuple(np.diag(settings.tube.model.G[2:, :]))
 
     def plan(self, state, goals, start_time: float, previous, start_acceleration,
              forecast=None, lag_state=None, whole_mission: bool = False) -> OpenLoopPlan:
@@ -106,10 +105,9 @@ class Replanner:
                       start_time=start_time, horizon_steps=s.tube.horizon_steps,
                       dt=s.tube.dt, max_speed=s.planner.max_speed,
                       clearance=s.planner.clearance, vehicle_radius=s.task.vehicle_radius,
-                      drag=self._drag, gains=s.planner.gains, previous=previous,
+                      model=s.tube.model, gains=s.planner.gains, previous=previous,
                       start_acceleration=start_acceleration, ladder=ladder,
-                      attitude_frequency=(None if lag_state is None
-                                          else s.lag.attitude_frequency),
+                      attitude_frequency=None if lag_state is None else s.lag.model,
                       lag_state=lag_state, **s.planner.jerk_limits)
 
     def plan_around_moving(self, plan, forecast, state, goals, start_time,

@@ -30,9 +30,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_reach.attitude_lag import LagModel, as_lag_model
 from drake_reach.ellipsoid import Ellipsoid
 from drake_reach.linear_model import LinearModel
-from drake_reach.online_simulation import DEFAULT_GAINS
+from drake_reach.online_simulation import DEFAULT_GAINS, gain_vectors
 from drake_reach.planning import FALLBACK_LADDER
 from drake_reach.reach_tube import DEFAULT_METHOD, METHODS
 from drake_reach.scenario import CASCADE_LAG_MODELS, MEASURED, Scenario
@@ -134,6 +135,9 @@ class PlannerSettings:
     ladder: tuple = FALLBACK_LADDER
     obstacle_sweep: float = 4.0
 
+    def __post_init__(self):
+        gain_vectors(self.gains)   # raises ValueError naming the gains
+
     @property
     def jerk_limits(self) -> dict:
         """The jerk limit as the planner's keyword (empty for its default)."""
@@ -142,35 +146,38 @@ class PlannerSettings:
 
 @dataclass(frozen=True)
 class LagSettings:
-    """How the cascade's lag behind the commands enters the tubes (attitude_lag.py).
+    """How the vehicle's lag behind the commands enters the tubes (attitude_lag.py).
 
     Args:
-        model: "predicted" (the tube's centers follow the cascade's predicted lag;
-            U's radius covers the injected noise plus ``(margin - 1)`` times the
-            lag bound) or "bounded" (U's radius keeps ``allowance`` for the whole
+        treatment: "predicted" (the tube's centers follow the predicted lag; U's
+            radius covers the injected noise plus ``(margin - 1)`` times the lag
+            bound) or "bounded" (U's radius keeps ``allowance`` for the whole
             certified lag, as a noise).
-        attitude_frequency: omega_n of the cascade's roll/pitch loops (rad/s), or
-            None to skip the certificate (U is then trusted as given).
+        model: the lag the scheduler believes (``attitude_lag.LagModel``: natural
+            frequency, damping, delay), or None to skip the certificate (U is
+            then trusted as given).
         allowance: the part of U's radius reserved for the lag, m/s^2.
         margin: factor on the linear lag prediction.
         injected_noise_radius: the rest of U's radius (the actuator noise), m/s^2.
     """
 
-    model: str = "predicted"
-    attitude_frequency: float | None = None
+    treatment: str = "predicted"
+    model: LagModel | None = None
     allowance: float = 0.0
     margin: float = LAG_MARGIN
     injected_noise_radius: float = 0.0
 
     def __post_init__(self):
-        if self.model not in CASCADE_LAG_MODELS:
-            raise ValueError(f"lag.model must be one of {', '.join(CASCADE_LAG_MODELS)}; "
-                             f"got {self.model!r}")
+        if self.treatment not in CASCADE_LAG_MODELS:
+            raise ValueError(f"lag.treatment must be one of "
+                             f"{', '.join(CASCADE_LAG_MODELS)}; got {self.treatment!r}")
+        if self.model is not None:
+            object.__setattr__(self, "model", as_lag_model(self.model, "lag.model"))
 
     @property
     def predicted(self) -> bool:
         """Whether the tubes follow the predicted lag."""
-        return self.model == "predicted" and self.attitude_frequency is not None
+        return self.treatment == "predicted" and self.model is not None
 
 
 @dataclass(frozen=True)
@@ -282,19 +289,58 @@ def actuator_noise_shape(scenario: Scenario) -> np.ndarray:
     return input_budget(scenario)[1] ** 2 * np.eye(2)
 
 
-def jerk_limit(scenario: Scenario, attitude_frequency: float) -> float:
-    """The planner's jerk limit that keeps the cascade's lag inside its allowance.
+def jerk_limit(scenario: Scenario, lag) -> float:
+    """The planner's jerk limit that keeps the lag inside its allowance.
 
     A command ramp of jerk j lags by about j * dt * sum_k g(k dt) (0.11 j at
     omega_n = 20 rad/s and dt = 1/40 s); 80% of the allowance leaves room for the
     online simulation's PD corrections on top of the trajectory's jerk.
+
+    Args:
+        lag: the ``attitude_lag.LagModel`` the tubes assume (or omega_n, rad/s).
     """
-    from drake_reach.cascade import lag_error_bound
+    from drake_reach.attitude_lag import lag_error_bound
 
     allowance, _ = input_budget(scenario)
     ramp = np.outer(np.arange(400) * scenario.dt, [1.0, 0.0])
-    lag_per_jerk = float(lag_error_bound(ramp, scenario.dt, attitude_frequency).max())
+    lag_per_jerk = float(lag_error_bound(ramp, scenario.dt, lag).max())
     return 0.8 * allowance / (LAG_MARGIN * lag_per_jerk)
+
+
+def lag_model(scenario: Scenario, cascade_gains=None) -> LagModel:
+    """The lag the scheduler believes (``[model]``): its ``attitude_frequency``,
+    ``lag_damping`` and ``lag_delay``. What the scenario's ``[model]`` leaves to
+    the vehicle follows the cascade actually flown: with ``cascade_gains`` (a
+    ``cascade.CascadeGains``, ``add_mission(cascade_gains=)``), an inherited
+    ``attitude_frequency`` and the default ``lag_damping`` of 1 are the gains'
+    ones. So a mismatch between the model and the vehicle is written down in the
+    scenario, never an accident of the call."""
+    model = scenario.model
+    frequency, damping = model.attitude_frequency, model.lag_damping
+    if cascade_gains is not None:
+        if "attitude_frequency" in model.inherited:
+            frequency = cascade_gains.attitude_frequency
+        if damping == 1.0:
+            damping = cascade_gains.attitude_damping
+    return LagModel(frequency, damping, model.lag_delay)
+
+
+def planning_model(scenario: Scenario) -> LinearModel:
+    """The planning model of eq. 3 the scheduler believes: ``uncertainty.drag`` on
+    the wind (drift) or the wind as a force, and ``[model] velocity_drag`` as
+    velocity damping."""
+    model = scenario.model
+    return LinearModel.double_integrator(drag=scenario.uncertainty.drag,
+                                         damping=tuple(model.velocity_drag),
+                                         wind=model.wind)
+
+
+def planner_jerk_limit(scenario: Scenario, lag=None) -> float:
+    """The jerk limit the planner flies with: ``mission.jerk_limit``, or the one
+    ``jerk_limit`` derives for ``lag`` (default: the scenario's ``lag_model``)."""
+    if scenario.mission.jerk_limit is not None:
+        return scenario.mission.jerk_limit
+    return jerk_limit(scenario, lag_model(scenario) if lag is None else lag)
 
 
 def obstacle_position_error(scenario: Scenario) -> float:
@@ -314,32 +360,36 @@ def _moving_settings(scenario: Scenario) -> MovingObstacleSettings | None:
         position_error=obstacle_position_error(scenario))
 
 
-def policy_settings(scenario: Scenario, mode: str) -> PolicySettings:
+def policy_settings(scenario: Scenario, mode: str, *, cascade_gains=None) -> PolicySettings:
     """The settings of Algorithm 1 for ``scenario`` flown in ``mode`` (checked
-    first by ``preflight.check_mission``)."""
-    from drake_reach.cascade import CascadeGains
+    first by ``preflight.check_mission``).
+
+    Args:
+        cascade_gains: the ``cascade.CascadeGains`` of the cascade flown, when it
+            is not the vehicle's (``add_mission(cascade_gains=)``): the lag model
+            follows it unless ``[model]`` says otherwise (``lag_model``).
+    """
     from drake_reach.preflight import check_mission
 
-    check_mission(scenario, mode)
+    lag = lag_model(scenario, cascade_gains)
+    jerk = planner_jerk_limit(scenario, lag)
+    check_mission(scenario, mode, jerk_limit=jerk)
     u, schedule, mission = scenario.uncertainty, scenario.schedule, scenario.mission
-    frequency = CascadeGains().attitude_frequency
     allowance, injected = input_budget(scenario)
     return PolicySettings(
         mode=mode,
         tube=TubeSettings(
-            model=LinearModel.double_integrator(drag=u.drag), dt=scenario.dt,
+            model=planning_model(scenario), dt=scenario.dt,
             horizon_steps=schedule.reach_sets, sensor_shape=u.sensor, input_shape=u.input,
             wind_bound=Ellipsoid(np.zeros(2), scenario.wind_bound_shape())),
         task=TaskSettings(
             goals=mission.goals, obstacles=scenario.static_obstacles,
             goal_tolerance=mission.goal_tolerance, deviation_bound=schedule.deviation,
             vehicle_radius=scenario.vehicle.radius),
-        planner=PlannerSettings(
-            max_speed=mission.max_speed, clearance=mission.clearance,
-            jerk_limit=(jerk_limit(scenario, frequency) if mission.jerk_limit is None
-                        else mission.jerk_limit)),
-        lag=LagSettings(model=schedule.cascade_lag, attitude_frequency=frequency,
-                        allowance=allowance, injected_noise_radius=injected),
+        planner=PlannerSettings(max_speed=mission.max_speed, clearance=mission.clearance,
+                                jerk_limit=jerk),
+        lag=LagSettings(treatment=schedule.cascade_lag, model=lag, allowance=allowance,
+                        injected_noise_radius=injected),
         timing=TimingSettings(
             compute_time=(None if schedule.compute_time == MEASURED
                           else float(schedule.compute_time)),

@@ -6,7 +6,8 @@ import pytest
 
 from drake_reach.cascade_flight import fly_commands
 from drake_reach.attitude_lag import RESIDUAL_FLOOR, predict_lag
-from drake_reach.cascade import CascadeGains, lag_error_bound
+from drake_reach.attitude_lag import lag_error_bound
+from drake_reach.cascade import CascadeGains
 from drake_reach.ellipsoid import Ellipsoid
 from drake_reach.linear_model import LinearModel, expm
 from drake_reach.settings import LAG_MARGIN

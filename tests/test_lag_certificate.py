@@ -1,12 +1,13 @@
 """The cascade-lag certificate the scheduler puts on every plan
-(cascade.lag_error_bound), checked against the nonlinear vehicle."""
+(attitude_lag.lag_error_bound), checked against the nonlinear vehicle."""
 
 import numpy as np
 import pytest
 
 import drake_reach
 from drake_reach.cascade_flight import fly_commands
-from drake_reach.cascade import CascadeGains, lag_error_bound
+from drake_reach.attitude_lag import lag_error_bound
+from drake_reach.cascade import CascadeGains
 from drake_reach.settings import LAG_MARGIN, input_budget, jerk_limit
 from drake_reach.scenario import load_scenario
 

@@ -116,11 +116,10 @@ def test_builtin_scenarios_are_certified_all_the_way(name, mode):
 
 
 def test_measured_compute_time_with_a_cold_shape_cache(monkeypatch, tmp_path):
-    # The first check computes the SDP shapes (about a second); that time is a
-    # per-configuration table's, not t_r's, and must not make later checks late.
+    # The first check computes the tube shapes; that time is a per-configuration
+    # table's, not t_r's, and must not make later checks late.
     import importlib
     tube_module = importlib.import_module("drake_reach.reach_tube")
-    monkeypatch.setenv("DRAKE_REACH_CACHE", "")
     tube_module.clear_cache()
     scenario = builtin_with("square", schedule={"compute_time": "measured"})
     result = simulate(scenario, "safety-liveness", 0)
