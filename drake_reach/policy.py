@@ -33,19 +33,19 @@ same calls on a state the policy object keeps for a plain loop.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from drake_reach.attitude_lag import filter_state
 from drake_reach.ellipsoid import Ellipsoid
 from drake_reach import goal_caps, monitor
-from drake_reach.lag_certificate import (certify_lag, command_history, commanded,
-                                         unpredicted_shape)
+from drake_reach.lag_certificate import certify_lag, command_history, commanded
+from drake_reach.measured_set import carried_set
 from drake_reach.planning import NoFeasibleTrajectoryError, PlanningError, remaining_goals
-from drake_reach.segments import InputSegment, active_segment
+from drake_reach.segments import InputSegment
 from drake_reach.policy_state import PolicyState, Step
-from drake_reach.reach_tube import propagate_set, reach_tube
+from drake_reach.reach_tube import reach_tube
 from drake_reach.records import CheckRecord, schedule_row
 from drake_reach.replanning import Replanner
 from drake_reach.scheduling import next_check
@@ -209,9 +209,8 @@ class Policy:
         violation = not first and monitor.contradicts_tube(state.record_in_force(time),
                                                            time, measured)
         inflation = state.inflation * (s.monitor.violation_inflation if violation else 1.0)
-        cover, initial_set = _covering_shape(
-            state.initial_cover, self._propagate(measured, state, time, plan_start,
-                                                 inflation))
+        cover, initial_set = _covering_shape(state.initial_cover, carried_set(
+            s, self._grid, state, measured, time, plan_start, inflation))
         previous = state.last_flown()
         goals = state.goals if first else remaining_goals(
             state.goals, previous.plan, plan_start, y[:2], s.task.goal_tolerance)
@@ -339,32 +338,6 @@ class Policy:
         return monitor.forecast_obstacles(s.moving, time, obstacles, previous,
                                           state.obstacle_inflation,
                                           s.monitor.violation_inflation)
-
-    def _propagate(self, measured: Ellipsoid, state, time: float, plan_start: float,
-                   inflation: float = 1.0) -> Ellipsoid:
-        """eps(y, N_x) carried from the measurement to t_{s+1} through the inputs
-        the player will hold meanwhile (those of every plan in force over
-        [time, t_{s+1}]: with a long t_r the measurement may come before the last
-        plan has even started), each with the noise bound of its own tube."""
-        s = self._settings
-        if plan_start <= time + _GRID_TOLERANCE:
-            return measured
-        sets = measured
-        wind = monitor.inflated(s.tube.wind_bound, inflation)
-        while time < plan_start - _GRID_TOLERANCE:
-            end = min(self._grid.time(self._grid.first_tick_after(time)), plan_start)
-            segment = active_segment(state.segments, time)
-            held = np.zeros(2) if segment is None else segment.input_at(time)
-            record = state.record_in_force(time)
-            if record is not None and record.input_shape is not None:
-                # A violation found at this check widens the bound at once.
-                input_shape = (inflation / record.inflation) * unpredicted_shape(record)
-            else:
-                input_shape = inflation * np.asarray(s.tube.input_shape, dtype=float)
-            sets = propagate_set(s.tube.model, sets, held, end - time, input_shape,
-                                 disturbance=wind)
-            time = end
-        return sets
 
     def _with_rows(self, old: PolicyState, new: PolicyState) -> PolicyState:
         """``new`` with the schedule rows of the records it added to ``old``."""

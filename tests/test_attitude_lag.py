@@ -13,18 +13,8 @@ from drake_reach.linear_model import LinearModel, expm
 from drake_reach.settings import LAG_MARGIN
 from drake_reach.reach_tube import reach_tube
 
-DT = 1.0 / 40.0
-OMEGA = CascadeGains().attitude_frequency
-MODEL = LinearModel.double_integrator((0.0, 0.0))
-
-
-def jerky_commands(seed, count=400, jerk=1.5, step=(0.05, -0.03)):
-    """A jerk-limited random ramp with one command step (what a replan seam can be)."""
-    rng = np.random.default_rng(seed)
-    jerks = np.repeat(rng.uniform(-jerk, jerk, size=(count // 20, 2)), 20, axis=0)
-    commands = np.cumsum(jerks * DT, axis=0)
-    commands[count // 3:] += step
-    return commands
+from helpers import DT, OMEGA, boundary, jerky_commands, lagged_flight  # noqa: E402
+from helpers import LAG_MODEL as MODEL  # noqa: E402
 
 
 def predicted_error(commands, times):
@@ -94,49 +84,6 @@ def test_a_long_held_command_has_no_lag():
     np.testing.assert_allclose(lag.step_means, 0.0, atol=1e-12)
 
 
-def _lagged_flight(commands, history, x0, noise, wind, substeps):
-    """The linear lagged model flown exactly with eta_u and d constant on each
-    of ``substeps`` pieces of a step (so they switch inside steps)."""
-    n, m = 4, 2
-    size = n + 2 * m
-    A = np.zeros((size, size))
-    A[:n, :n] = MODEL.A
-    A[:n, n:n + m] = MODEL.B
-    A[n:n + m, n + m:] = np.eye(m)
-    A[n + m:, n:n + m] = -OMEGA**2 * np.eye(m)
-    A[n + m:, n + m:] = -2 * OMEGA * np.eye(m)
-    inputs = np.zeros((size, 3 * m))
-    inputs[n + m:, :m] = OMEGA**2 * np.eye(m)     # the command, through the filter
-    inputs[:n, m:2 * m] = MODEL.B                 # eta_u, on the delivered acceleration
-    inputs[:n, 2 * m:] = MODEL.G                  # the wind
-    h = DT / substeps
-    augmented = np.zeros((size + 3 * m,) * 2)
-    augmented[:size, :size] = A * h
-    augmented[:size, size:] = inputs * h
-    exponential = expm(augmented)
-    Ad, Bd = exponential[:size, :size], exponential[:size, size:]
-    z = np.zeros(size)
-    if len(history) >= 40:
-        z[n:n + m] = history[0]
-    for command in history:
-        for _ in range(substeps):
-            z = Ad @ z + Bd @ np.concatenate([command, np.zeros(2 * m)])
-    z[:n] = x0
-    samples, between = [z[:n].copy()], []
-    for k, command in enumerate(commands):
-        for i in range(substeps):
-            z = Ad @ z + Bd @ np.concatenate([command, noise[k, i], wind[k, i]])
-            if i < substeps - 1:
-                between.append((k + (i + 1) / substeps, z[:2].copy()))
-        samples.append(z[:n].copy())
-    return np.array(samples), between
-
-
-def _boundary(rng, radius, shape):
-    directions = rng.normal(size=shape)
-    return radius * directions / np.linalg.norm(directions, axis=-1, keepdims=True)
-
-
 @pytest.mark.parametrize("seed", range(6))
 def test_the_tube_that_follows_the_prediction_contains_every_sampled_flight(seed):
     # Lemma 1 for the predicted-lag tube: initial states on the boundary of the
@@ -160,20 +107,20 @@ def test_the_tube_that_follows_the_prediction_contains_every_sampled_flight(seed
     escapes_without_lag = 0
     deepest = 0.0
     for flight in range(8):
-        x0 = initial.center + 1e-2 * _boundary(rng, 1.0, 4)
+        x0 = initial.center + 1e-2 * boundary(rng, 1.0, 4)
         if flight % 2:
             # Switching at random inside steps.
-            noise = _boundary(rng, noise_radius, (len(inputs), 4, 2))
-            wind = _boundary(rng, wind_radius, (len(inputs), 4, 2))
+            noise = boundary(rng, noise_radius, (len(inputs), 4, 2))
+            wind = boundary(rng, wind_radius, (len(inputs), 4, 2))
         else:
             # The worst case for a direction l: both held on l (the position's
             # support function in l is attained), which puts the flight on the
             # boundary of the tube.
-            aim = _boundary(rng, 1.0, 2)
+            aim = boundary(rng, 1.0, 2)
             x0 = initial.center + 1e-2 * np.concatenate([aim, aim]) / np.sqrt(2)
             noise = np.broadcast_to(noise_radius * aim, (len(inputs), 4, 2))
             wind = np.broadcast_to(wind_radius * aim, (len(inputs), 4, 2))
-        samples, between = _lagged_flight(inputs, history, x0, noise, wind, 4)
+        samples, between = lagged_flight(inputs, history, x0, noise, wind, 4)
         assert np.all(tube.shapes is not None)
         for k, state in enumerate(samples):
             assert tube[k].contains(state, tol=1e-9), (k, state)
@@ -419,10 +366,10 @@ def test_a_damped_tube_following_a_rotorpy_like_lag_holds_lemma_1(wind_reading):
     pieces = len(inputs) * SUBSTEPS
     deepest, escapes = 0.0, 0
     for flight in range(6):
-        aim = _boundary(rng, 1.0, 2)
+        aim = boundary(rng, 1.0, 2)
         if flight % 2:
-            noise = np.repeat(_boundary(rng, noise_radius, (pieces // 10, 2)), 10, axis=0)
-            wind = np.repeat(_boundary(rng, wind_radius, (pieces // 10, 2)), 10, axis=0)
+            noise = np.repeat(boundary(rng, noise_radius, (pieces // 10, 2)), 10, axis=0)
+            wind = np.repeat(boundary(rng, wind_radius, (pieces // 10, 2)), 10, axis=0)
         else:
             noise = np.tile(noise_radius * aim, (pieces, 1))
             wind = np.tile(wind_radius * aim, (pieces, 1))

@@ -21,7 +21,7 @@ import pytest
 
 from drake_reach import cli
 
-from scenario_text import MINIMAL
+from helpers import MINIMAL
 
 ALL_KEYS = set(cli.SUMMARY_KEYS)
 

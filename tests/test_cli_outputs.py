@@ -14,7 +14,7 @@ import pytest
 
 from drake_reach import cli
 
-from scenario_text import MINIMAL
+from helpers import MINIMAL
 
 
 class FakeResult:

@@ -10,7 +10,7 @@ import pytest
 
 from drake_reach.scenario import load_scenario, parse_scenario
 from drake_reach.scheduling import ObstacleForecast, next_check
-from test_scheduling import DT, random_workload, sampled_workload, translating_disc
+from helpers import DT, random_workload, sampled_workload, translating_disc
 
 
 def static_forecast(obstacles, time=0.0):
@@ -307,7 +307,7 @@ def test_lemma_one_with_a_moving_obstacle_on_sampled_trajectories():
     time of [t_s, next_time]: the obstacle starts anywhere in its measured disc
     and steers toward each vehicle trajectory with all of its bound, switching
     direction every sub-step (exact piecewise-linear motion)."""
-    from test_reach_tube import signal_classes, simulate
+    from helpers import signal_classes, simulate
 
     steps, substeps = 80, 8
     model, inputs, initial, input_shape, disturbance, tube = sampled_workload(steps)

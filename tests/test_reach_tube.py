@@ -8,7 +8,7 @@ from drake_reach.linear_model import LinearModel, expm
 from drake_reach.reach_tube import (DEFAULT_METHOD, METHODS, ReachTube, clear_cache,
                                     noise_gramian, reach_tube, step_noise_shapes)
 
-DT = 1.0 / 40.0
+from helpers import DT, signal_classes, simulate, transition
 GAUSS_NODES, GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(8)
 
 
@@ -21,91 +21,7 @@ def paper_case(steps, drag=(0.1, 0.2), wind_center=(0.1, 0.05)):
     return model, initial, inputs, 0.054**2 * np.eye(2), disturbance
 
 
-def transition(model, tau):
-    return expm(model.A * tau)
-
-
 # ----- simulation of the exact continuous system ---------------------------------------
-
-def simulate(model, initial_states, inputs, dt, substeps, input_noise, wind):
-    """Exact states on the sub-grid of ``substeps`` per step for signals that are
-    constant on each sub-interval (exact ZOH of the sub-interval, so the states at
-    every sub-grid time are those of the continuous system).
-
-    input_noise, wind: (M, N * substeps, 2). Returns (M, N * substeps + 1, 4).
-    """
-    Ad, Bd, Gd = model.discretize(dt / substeps)
-    count, total = input_noise.shape[0], inputs.shape[0] * substeps
-    states = np.empty((count, total + 1, model.num_states))
-    states[:, 0] = initial_states
-    x = initial_states
-    for j in range(total):
-        x = x @ Ad.T + (inputs[j // substeps] + input_noise[:, j]) @ Bd.T + wind[:, j] @ Gd.T
-        states[:, j + 1] = x
-    return states
-
-
-def signal_classes(rng, model, initial, inputs, dt, substeps, input_shape, disturbance,
-                   per_class, adversarial_directions=None, adversarial_steps=None):
-    """x0, eta(t) and d(t) for the Monte Carlo classes of issue 2, section 7.
-
-    The adversarial class maximizes l^T p(t_K) for random (or the given) position
-    directions l and steps K."""
-    steps = inputs.shape[0]
-    total = steps * substeps
-    U = Ellipsoid(np.zeros(2), input_shape)
-    x0s, etas, winds, labels = [], [], [], []
-
-    def add(label, x0, eta, d):
-        x0s.append(x0)
-        etas.append(eta)
-        winds.append(d)
-        labels.extend([label] * x0.shape[0])
-
-    m = per_class
-    # 1. Uniform, constant per step.
-    eta = np.repeat(U.sample(m * steps, rng).reshape(m, steps, 2), substeps, axis=1)
-    d = np.repeat(disturbance.sample(m * steps, rng).reshape(m, steps, 2), substeps, axis=1)
-    add("constant", initial.sample(m, rng), eta, d)
-    # 2. Uniform, switching within steps (a fresh value on every sub-interval).
-    add("switching", initial.sample(m, rng), U.sample(m * total, rng).reshape(m, total, 2),
-        disturbance.sample(m * total, rng).reshape(m, total, 2))
-    # 3. Bang-bang: boundary points, sign flips at random sub-intervals.
-    signs = np.where(rng.random((m, total, 1)) < 0.5, -1.0, 1.0)
-    eta = signs * U.sample(m, rng, boundary=True)[:, None, :]
-    d = disturbance.center + signs[:, ::-1] * (
-        disturbance.sample(m, rng, boundary=True) - disturbance.center)[:, None, :]
-    add("bang-bang", initial.sample(m, rng, boundary=True), eta, d)
-    # 4. Adversarial: x0, eta and d maximizing l^T x(t_K) for a random position
-    # direction l and step K (support directions), evaluated at sub-interval
-    # midpoints; after t_K, random boundary points.
-    h = dt / substeps
-    to_go = [transition(model, (i + 0.5) * h) for i in range(total)]  # Phi((i + 1/2) h)
-    targets = rng.integers(1, steps + 1, size=m)
-    angles = rng.uniform(0.0, 2.0 * np.pi, size=m)
-    L = np.stack([np.cos(angles), np.sin(angles), 0 * angles, 0 * angles], axis=1)
-    if adversarial_directions is not None:
-        L[:, :2] = adversarial_directions
-        targets = np.asarray(adversarial_steps)
-    x0 = np.empty((m, 4))
-    eta = np.repeat(U.sample(m, rng, boundary=True)[:, None, :], total, axis=1)
-    d = disturbance.center + np.repeat(
-        (disturbance.sample(m, rng, boundary=True) - disturbance.center)[:, None, :], total,
-        axis=1)
-    for row in range(m):
-        target = int(targets[row]) * substeps  # sub-grid index of t_K
-        pulled = transition(model, target * h).T @ L[row]
-        x0[row] = initial.center + initial.shape @ pulled / math.sqrt(
-            pulled @ initial.shape @ pulled)
-        for j in range(target):
-            costate = to_go[target - 1 - j].T @ L[row]  # Phi(t_K - s_j)^T l
-            b, g = model.B.T @ costate, model.G.T @ costate
-            eta[row, j] = input_shape @ b / math.sqrt(b @ input_shape @ b)
-            d[row, j] = disturbance.center + disturbance.shape @ g / math.sqrt(
-                g @ disturbance.shape @ g)
-    add("adversarial", x0, eta, d)
-    return (np.concatenate(x0s), np.concatenate(etas), np.concatenate(winds),
-            np.array(labels))
 
 
 def between_sample_gauge(tube, k, fraction, positions, directions):

@@ -10,7 +10,7 @@ import pytest
 from drake_reach.scenario import (
     DEFAULT_CLEARANCE, Scenario, builtin_scenarios, load_scenario, parse_scenario)
 
-from scenario_text import MINIMAL
+from helpers import MINIMAL
 
 
 def minimal() -> dict:

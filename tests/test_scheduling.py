@@ -9,21 +9,8 @@ from drake_reach.linear_model import LinearModel
 from drake_reach.reach_tube import reach_tube
 from drake_reach.scheduling import (CheckDecision, closest_point_2d, farthest_distance_2d,
                                     next_check)
-from test_reach_tube import signal_classes, simulate
-
-DT = 1.0 / 40.0
-
-
-def translating_disc(speed=1.0, position_radius=0.1, velocity_spread=0.0, steps=200,
-                     start_time=0.0):
-    """A tube whose position set is a disc of radius sqrt(r0^2 + sigma^2 t^2) moving at
-    ``speed`` along x (no input noise, no wind, zero input: delta_k = 0)."""
-    model = LinearModel.double_integrator(drag=(0.0, 0.0))
-    initial = Ellipsoid([0.0, 0.0, speed, 0.0], np.diag(
-        [position_radius**2, position_radius**2, velocity_spread**2, velocity_spread**2]))
-    tube = reach_tube(model, initial, np.zeros((steps, 2)), DT, 0.0, start_time=start_time)
-    assert np.all(tube.interpolation_error == 0.0)
-    return tube
+from helpers import (DT, random_workload, sampled_workload, signal_classes, simulate,
+                     translating_disc)
 
 
 # ----- analytic decisions -------------------------------------------------------------
@@ -144,23 +131,6 @@ def reference_decision(tube, plan, obstacles, deviation_bound, vehicle_radius):
     return collision, deviation
 
 
-def random_workload(rng, steps=120):
-    model = LinearModel.double_integrator(drag=(0.1, 0.2))
-    times = DT * np.arange(steps)
-    inputs = np.stack([np.sin(rng.uniform(0.5, 2) * times), np.cos(rng.uniform(0.5, 2) * times)],
-                      axis=1) * rng.uniform(0.2, 1.5)
-    factor = rng.standard_normal((4, 4)) * 0.02
-    initial = Ellipsoid([0.0, 0.0, 1.0, 0.2], factor @ factor.T + 1e-6 * np.eye(4))
-    noise = rng.standard_normal((2, 2)) * 0.08
-    disturbance = Ellipsoid([0.05, 0.0], np.diag([0.03, 0.06])**2)
-    tube = reach_tube(model, initial, inputs, DT, noise @ noise.T, disturbance, method="trace")
-    plan = tube.centers[:, :2] + 0.05 * rng.standard_normal(2) * np.sin(np.arange(steps + 1) / 9)[
-        :, None]
-    near = tube.centers[rng.integers(0, steps + 1, 12), :2] + rng.normal(0, 0.4, (12, 2))
-    obstacles = np.column_stack([near, rng.uniform(0.0, 0.15, 12)])
-    return tube, plan, obstacles, float(rng.uniform(0.08, 0.4)), 0.05
-
-
 def test_fast_path_matches_reference_and_batched_path(monkeypatch):
     rng = np.random.default_rng(30)
     outcomes = set()
@@ -203,18 +173,6 @@ def test_scalar_solvers_match_batched_solvers():
 
 
 # ----- Lemma 1 on sampled trajectories ------------------------------------------------
-
-def sampled_workload(steps):
-    """(model, inputs, initial set, U, wind set, tube) of the sampled-trajectory
-    Lemma 1 tests: a curving plan of ``steps`` steps with eta_u and wind."""
-    model = LinearModel.double_integrator(drag=(0.1, 0.1))
-    times = DT * np.arange(steps)
-    inputs = np.stack([0.3 * np.cos(times), 0.6 * np.sin(0.8 * times)], axis=1)
-    initial = Ellipsoid([0.0, 0.0, 1.0, 0.0], 0.02**2)
-    input_shape = 0.15**2 * np.eye(2)
-    disturbance = Ellipsoid([0.0, 0.0], 0.08**2 * np.eye(2))
-    tube = reach_tube(model, initial, inputs, DT, input_shape, disturbance)
-    return model, inputs, initial, input_shape, disturbance, tube
 
 
 def test_lemma_one_on_sampled_trajectories():

@@ -16,7 +16,7 @@ from drake_reach.vehicle_config import (DEFAULT_ATTITUDE_FREQUENCY, MIN_ATTITUDE
                                         PHYSICAL_KEYS, ModelConfig, VehicleConfig,
                                         attitude_authority)
 
-from scenario_text import MINIMAL
+from helpers import MINIMAL
 
 SNAPSHOT = Path(__file__).parent / "data" / "builtin_scenarios_parsed.json"
 
