@@ -1,5 +1,6 @@
 """A flown mission sampled as frames: where the vehicle is and which reach set is in
-force at each instant (for the GIF animation and the 3-D replay).
+force at each instant (for the GIF animation, the 3-D replay and the live Meshcat
+view).
 
 Between two checks the vehicle flies open loop, and the only thing that "knows"
 where it may be is the reach tube computed at the last check. At time t the tube
@@ -83,23 +84,42 @@ def tube_in_force(records, time: float):
 
 
 def frame_times(result, frames_per_second: float) -> np.ndarray:
-    """Frame instants over the flight at ``frames_per_second``, plus one at each
-    check's plan start (so that every reset is on a frame) and one at the end."""
+    """Frame instants k / frames_per_second, k = 0, 1, ..., up to the first at or
+    after the flight's end: a fixed grid, so that a player showing one frame per
+    1 / frames_per_second (a GIF, a Meshcat recording) moves through flight time
+    evenly. A reset at a check between two grid instants shows on the next frame
+    (the new tube's sample k at that instant, ``tube_in_force``)."""
     if not (isinstance(frames_per_second, (int, float)) and math.isfinite(frames_per_second)
             and frames_per_second > 0):
         raise ValueError(f"frames_per_second must be a positive number, got "
                          f"{frames_per_second!r}")
     end = float(result.times[-1])
-    times = np.arange(0.0, end + 1e-9, 1.0 / frames_per_second)
-    starts = [r.plan_start_time for r in result.records if r.tube is not None]
-    return np.unique(np.concatenate([times, np.clip(starts, 0.0, end), [end]]))
+    # k / fps, not k * (1 / fps): the grid instants are then exactly the ones a
+    # recording at frames_per_second maps back to frame k.
+    count = math.ceil(end * frames_per_second - 1e-9) + 1
+    return np.arange(count) / float(frames_per_second)
+
+
+def frame_at(records, time: float, state, planned_position=None) -> FlightFrame:
+    """The ``FlightFrame`` at ``time`` of a flight whose checks so far are
+    ``records`` and whose true state then is ``state`` (what a live view knows)."""
+    index, k = tube_in_force(records, float(time))
+    position_set = records[index].tube.position(k) if k >= 0 else None
+    made = sum(1 for record in records if record.measurement_time <= time + 1e-9)
+    if planned_position is None:
+        planned_position = np.full(2, np.nan)
+    return FlightFrame(time=float(time), state=np.asarray(state, dtype=float),
+                       planned_position=np.asarray(planned_position, dtype=float),
+                       record_index=index, checks_so_far=made, tube_sample=k,
+                       position_set=position_set)
 
 
 def flight_frames(result, frames_per_second: float = 10.0) -> list[FlightFrame]:
-    """The frames of ``result`` (a ``MissionResult``) at ``frames_per_second``.
+    """The frames of ``result`` (a ``MissionResult``) on the grid ``frame_times``.
 
-    The state and the planned position are interpolated linearly in the log;
-    ``position_set`` is the set of the tube in force (``tube_in_force``).
+    The state and the planned position are interpolated linearly in the log (and
+    held after its end); ``position_set`` is the set of the tube in force
+    (``tube_in_force``).
     """
     times = frame_times(result, frames_per_second)
     log_times = result.times
@@ -112,19 +132,10 @@ def flight_frames(result, frames_per_second: float = 10.0) -> list[FlightFrame]:
         for j in range(2):
             planned_at[:, j] = np.interp(times, log_times[valid], planned[valid, j],
                                          left=np.nan)
-    # The instants the checks were made (the user-facing check_times are the
-    # scheduled ones, up to the witness lead later).
-    check_times = np.array([record.measurement_time for record in result.records])
-    frames = []
-    for time, state, plan_point in zip(times, states, planned_at):
-        index, k = tube_in_force(result.records, float(time))
-        position_set = result.records[index].tube.position(k) if k >= 0 else None
-        frames.append(FlightFrame(
-            time=float(time), state=state, planned_position=plan_point,
-            record_index=index,
-            checks_so_far=int(np.sum(check_times <= time + 1e-9)),
-            tube_sample=k, position_set=position_set))
-    return frames
+    # Checks are counted at the instants they were made (measurement_time; the
+    # user-facing check_times are the scheduled ones, up to the witness lead later).
+    return [frame_at(result.records, time, state, plan_point)
+            for time, state, plan_point in zip(times, states, planned_at)]
 
 
 def set_area(ellipsoid: Ellipsoid | None) -> float:

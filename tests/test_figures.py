@@ -17,21 +17,27 @@ def flight():
 
 
 def _reset_frames(result, frames):
-    """Indices of the frames at the start of each tube after the first."""
-    starts = {round(r.plan_start_time, 9) for r in result.records[1:] if r.tube is not None}
-    return [n for n, frame in enumerate(frames) if round(frame.time, 9) in starts and n > 0]
+    """Indices of the first frame at or after the start of each tube after the first."""
+    starts = [r.plan_start_time for r in result.records[1:] if r.tube is not None]
+    times = np.array([frame.time for frame in frames])
+    return [int(np.flatnonzero(times >= start - 1e-9)[0]) for start in starts]
 
 
-def test_frames_show_the_set_in_force_reset_at_each_check(flight):
+def test_frames_are_on_a_fixed_grid_and_show_the_set_reset_at_each_check(flight):
     frames = flight_frames(flight, frames_per_second=4)
+    times = np.array([frame.time for frame in frames])
+    np.testing.assert_array_equal(times, np.arange(len(frames)) / 4.0)
+    assert times[-2] < flight.times[-1] <= times[-1]
     resets = _reset_frames(flight, frames)
     tubes = [r for r in flight.records[1:] if r.tube is not None]
     assert len(resets) == len(tubes) == flight.checks - 2   # not the first, nor the goal's
-    for n in resets:
+    for n, record in zip(resets, tubes):
         before, after = frames[n - 1], frames[n]
-        record = flight.records[after.record_index]
-        assert after.tube_sample == 0
-        assert np.allclose(after.position_set.center, record.tube.position(0).center)
+        # The new tube's sample at the frame's instant, within a frame of its start.
+        assert flight.records[after.record_index] is record
+        k = round((after.time - record.plan_start_time) / record.tube.dt)
+        assert after.tube_sample == k and 0 <= k <= 10
+        assert np.allclose(after.position_set.center, record.tube.position(k).center)
         assert set_area(after.position_set) < 0.2 * set_area(before.position_set)
     # Between checks the set in force is the same tube's, sample by sample.
     for frame in frames:
@@ -133,7 +139,7 @@ def test_flight_and_schedule_figures(tmp_path, mode):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_teaching_figures_script_writes_the_readme_gallery(tmp_path, monkeypatch):
+def _teaching_figures(tmp_path, monkeypatch):
     import importlib.util
     import pathlib
 
@@ -144,16 +150,40 @@ def test_teaching_figures_script_writes_the_readme_gallery(tmp_path, monkeypatch
     monkeypatch.setattr(module, "FIGURES", tmp_path / "figures")
     monkeypatch.setattr(module, "REPLAY_SHOT", tmp_path / "replay.png")
     monkeypatch.setattr(module, "OUTPUT", tmp_path / "output")
-    module.main(frames_per_second=1)
+    return module
+
+
+def test_teaching_figures_script_writes_the_readme_gallery(tmp_path, monkeypatch):
+    module = _teaching_figures(tmp_path, monkeypatch)
+    module.main(frames_per_second=1, replay=False)
     for name in ("square_safety-liveness.png", "square_safety.png", "square_schedule.png"):
         assert (tmp_path / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (tmp_path / "figures" / "square_safety-liveness.gif").read_bytes()[:6] == b"GIF89a"
-    assert (tmp_path / "replay.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # The README shows the kept copies.
-    readme = (path.parents[1] / "README.md").read_text()
+    root = module.ROOT
+    readme = (root / "README.md").read_text()
     for name in ("docs/replay.png", "docs/figures/square_safety-liveness.gif",
                  "docs/figures/square_safety-liveness.png", "docs/figures/square_schedule.png"):
-        assert name in readme and (path.parents[1] / name).is_file()
+        assert name in readme and (root / name).is_file()
+
+
+@pytest.mark.slow
+def test_teaching_figures_script_makes_the_replay_screenshot(flight, tmp_path, monkeypatch):
+    """docs/replay.png is made by the script from today's flight, and shows the set
+    in its own colour (the browser test: skipped, or failed, without Chromium)."""
+    from browser_support import require_browser, set_colour_pixels
+
+    require_browser()
+    module = _teaching_figures(tmp_path, monkeypatch)
+    written = module.replay_figure(flight)
+    assert written == [tmp_path / "output" / "replay.html", tmp_path / "replay.png"]
+    from PIL import Image
+
+    pixels = np.asarray(Image.open(tmp_path / "replay.png").convert("RGB")).astype(int)
+    assert pixels.shape == (768, 1024, 3)
+    index, k = tube_in_force(flight.records, module.REPLAY_TIME)
+    assert set_area(flight.records[index].tube.position(k)) > 0.1    # radius > 18 cm
+    assert set_colour_pixels(pixels) > 3000
 
 
 def test_moving_obstacles_are_drawn_where_they_truly_went(tmp_path):
