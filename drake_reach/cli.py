@@ -2,7 +2,7 @@
 list the built-in scenarios.
 
     drake-reach simulate SCENARIO --mode MODE [--seed N] [--json FILE] [--plot FILE]
-                         [--animate FILE.gif]
+                         [--animate FILE.gif] [--meshcat]
     drake-reach replay SCENARIO --mode MODE [--seed N] --out FILE.html
     drake-reach graph SCENARIO --out FILE [--mode MODE] [--max-depth D] [--loggers]
     drake-reach scenarios
@@ -215,7 +215,10 @@ def _simulate(arguments) -> int:
         for other, other_path, _ in outputs[i + 1:]:
             if path.resolve() == other_path.resolve():
                 raise UsageError(f"{option} and {other} name the same file")
-    result = _load_mission().simulate(scenario, arguments.mode, arguments.seed)
+    if arguments.meshcat:
+        result = _simulate_in_meshcat(scenario, arguments)
+    else:
+        result = _load_mission().simulate(scenario, arguments.mode, arguments.seed)
     summary = _summary_of(result)
     with _StagedOutputs() as staged:
         if arguments.json is not None:
@@ -235,6 +238,19 @@ def _simulate(arguments) -> int:
         print(f"{_PROGRAM}: mission {summary.get('outcome')}: {reason}", file=sys.stderr)
         return MISSION_NOT_COMPLETED
     return 0
+
+
+def _simulate_in_meshcat(scenario, arguments):
+    """Flies with a live Meshcat view (``drake_reach.add_meshcat``) at real time."""
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    from drake_reach import meshcat_view
+
+    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    print(f"meshcat: {meshcat.web_url()} (open it to watch; the flight runs at real time, "
+          "and the page is served until the command ends)", flush=True)
+    return meshcat_view.simulate_with_meshcat(scenario, arguments.mode, arguments.seed,
+                                              meshcat)
 
 
 def _replay(arguments) -> int:
@@ -383,6 +399,9 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--animate", metavar="FILE",
                           help="write a GIF: top view with the reach set in force and the "
                                "lambda_d corridor, and the schedule over time (.gif)")
+    simulate.add_argument("--meshcat", action="store_true",
+                          help="show the flight live in Drake's Meshcat (prints its "
+                               "localhost URL; flies at real time)")
     simulate.set_defaults(run=_simulate)
 
     replay = commands.add_parser(
