@@ -21,8 +21,9 @@ and leaves no output files: outputs are written to temporary files beside their
 targets and moved into place only when all of them are complete (with the
 permissions a plain ``open`` would give them, 0666 less the umask). Any other
 exception is a bug and keeps its traceback. A reader that closes standard output
-early (``drake-reach simulate ... | head -3``) ends the command quietly, as the
-Python documentation recommends for SIGPIPE: status 1, no message.
+early (``drake-reach simulate ... | head -3``) does not change the outcome: the
+rest of the output is discarded, the command finishes (its files are written)
+and exits with the status it would have had, whenever the pipe closed.
 """
 
 from __future__ import annotations
@@ -35,6 +36,8 @@ import os
 import sys
 import tempfile
 from pathlib import Path
+
+from drake_reach import cli_support
 
 #: The mission modes (issue 5, section 3) and what each one does.
 MODES = {
@@ -50,6 +53,7 @@ SUMMARY_KEYS = ("scenario", "mode", "seed", "checks", "check_times_s", "max_drif
                 "forced_checks", "goal_reached", "mission_time_s", "compute_time_s",
                 "liveness_violation_time_s", "outcome", "outcome_reason",
                 "uncertified_time_s", "assumption_violations", "failed_checks")
+
 
 PLOT_SUFFIXES = (".png", ".svg", ".pdf")
 
@@ -176,6 +180,8 @@ def format_summary(summary: dict) -> str:
         value = summary[key]
         if key == "min_clearance_m" and (value is None or not math.isfinite(value)):
             text = "none (no obstacles)"
+        elif value is None:
+            text = "n/a (no tube)" if key == "uncertified_time_s" else "n/a"
         elif key == "liveness_violations" and summary.get("liveness_violation_time_s"):
             text = f"{_format(value)} ({_format(summary['liveness_violation_time_s'])} s)"
         else:
@@ -232,6 +238,8 @@ def _simulate(arguments) -> int:
             importlib.import_module("drake_reach.plotting").animate_mission(
                 result, staged.path_for(Path(arguments.animate)))
     print(format_summary(summary))
+    for option, path, _ in outputs:
+        print(f"wrote {path}")
     if summary.get("outcome", "goal") != "goal" or summary.get("collided"):
         # A result, not an error: the outputs are written; say why in one line.
         reason = " ".join(str(summary.get("outcome_reason", "")).split())
@@ -375,9 +383,12 @@ def _seed(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``drake-reach`` (one subcommand per command)."""
+    from drake_reach import __version__
+
     parser = _Parser(prog=_PROGRAM, description=(
         "Reachability-based self-triggered scheduling and replanning of UAV "
         "operations (a Drake Diagram)."))
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     scenario_help = "a built-in scenario name (see 'drake-reach scenarios') or a TOML file"
     modes_text = "modes:\n" + "\n".join(f"  {mode:<17}{text}" for mode, text in MODES.items())
@@ -392,7 +403,7 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--seed", type=_seed, default=0, metavar="N",
                           help="noise and wind seed (default: 0)")
     simulate.add_argument("--json", metavar="FILE",
-                          help="write the summary as JSON (keys: " + ", ".join(SUMMARY_KEYS)
+                          help="write the summary as JSON (keys: " + cli_support.json_keys_text()
                           + "; non-finite numbers as null)")
     simulate.add_argument("--plot", metavar="FILE",
                           help="draw path, plan, obstacles, checks and tubes (.png, .svg, .pdf)")
@@ -432,7 +443,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="1: the mission's blocks, nested Diagrams (plant, cascade) "
                        "as one box each; 2: open those too (default: all)")
     graph.add_argument("--loggers", action="store_true",
-                       help="also draw the four VectorLogSinks the evaluation reads")
+                       help="also draw the VectorLogSinks evaluate_mission reads (five; "
+                            "six with moving obstacles)")
     graph.set_defaults(run=_graph)
 
     scenarios = commands.add_parser(
@@ -464,8 +476,10 @@ SET_SYNTAX = (
     "KEY is a scenario key in the TOML's dotted form (schedule.deviation, "
     "uncertainty.wind, mission.max_speed, ...); each value is written as in the TOML "
     "file: 0.1, 200, true, \"measured\" (a bare word is a string), and a vector or "
-    "matrix in brackets: [0.1, 0.0]. Values are separated by commas outside brackets: "
-    "--set uncertainty.wind=[0,0],[0.02,0.02] sweeps two winds.")
+    "matrix in brackets: [0.1, 0.0].")
+#: The sweep's lists of values (montecarlo takes one value per key).
+SWEEP_VALUES = ("Values are separated by commas outside brackets: "
+                "--set uncertainty.wind=[0,0],[0.02,0.02] sweeps two winds.")
 
 
 def parse_sets(options, *, single: bool) -> dict:
@@ -539,6 +553,7 @@ def _sweep(arguments) -> int:
     values = parse_sets(arguments.set, single=False)
     if not values:
         raise UsageError("sweep needs at least one --set KEY=V1,V2,...")
+    cli_support.check_set_keys(scenario, values)
     _check_batch_outputs(arguments)
     # fly checks every job's overrides before the first flight (and before any
     # worker starts): a bad key or value is one ValueError line, exit 2.
@@ -578,6 +593,7 @@ def _montecarlo(arguments) -> int:
     scenario = load_scenario(arguments.scenario)
     modes = _modes(arguments.modes)
     overrides = parse_sets(arguments.set, single=True)
+    cli_support.check_set_keys(scenario, overrides)
     _check_batch_outputs(arguments)
     jobs = experiments.monte_carlo_jobs(scenario, modes, arguments.runs,
                                         first_seed=arguments.first_seed, overrides=overrides)
@@ -637,7 +653,7 @@ def _add_batch_commands(commands, scenario_help: str, modes_text: str):
             "Fly SCENARIO for every combination of the --set values (the cartesian "
             "product) times seeds 0..N-1, and write one CSV row per flight (the job, the "
             "swept values, every key of the flight's JSON summary and its diagnostics). "
-            + SET_SYNTAX),
+            + SET_SYNTAX + " " + SWEEP_VALUES),
         epilog=modes_text, formatter_class=argparse.RawDescriptionHelpFormatter)
     sweep.add_argument("scenario", metavar="SCENARIO", help=scenario_help)
     sweep.add_argument("--mode", required=True, metavar="MODE[,MODE]",
@@ -662,7 +678,8 @@ def _add_batch_commands(commands, scenario_help: str, modes_text: str):
             "(drake_reach.experiments.random_wind_overrides), with fresh sensor and "
             "actuator noise. Prints per mode the collisions, liveness violations, tube "
             "escapes and forced checks, and writes one CSV row per flight. --set applies "
-            "before the random wind. " + SET_SYNTAX),
+            "before the random wind. " + SET_SYNTAX + " One value per key: --set "
+            "uncertainty.wind=[0.02,0.02]."),
         epilog=modes_text, formatter_class=argparse.RawDescriptionHelpFormatter)
     montecarlo.add_argument("scenario", metavar="SCENARIO", nargs="?", default="square",
                             help=scenario_help + " (default: square)")
@@ -685,6 +702,8 @@ def main(argv: list[str] | None = None) -> int:
     exit status: 0, 2 for bad input, 3 when ``simulate``'s mission ended without
     reaching its goal (its outputs are still written)."""
     parser = build_parser()
+    stdout = sys.stdout
+    sys.stdout = cli_support.ClosedPipeTolerant(stdout)
     try:
         arguments = parser.parse_args(argv)
         status = arguments.run(arguments)
@@ -692,17 +711,13 @@ def main(argv: list[str] | None = None) -> int:
         return status
     except SystemExit as exit_request:  # --help
         return exit_request.code if isinstance(exit_request.code, int) else 0
-    except BrokenPipeError:
-        # The reader stopped reading (`| head`): not an error of ours. Point stdout
-        # at devnull so that the interpreter's final flush does not fail again.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        return 1
     except (ValueError, OSError) as error:
         # tomllib.TOMLDecodeError is a ValueError; load_scenario names the file.
         message = " ".join(str(error).split()) or type(error).__name__
         print(f"{_PROGRAM}: error: {message}", file=sys.stderr)
         return 2
+    finally:
+        sys.stdout = stdout
 
 
 if __name__ == "__main__":

@@ -76,8 +76,16 @@ def render_dot(dot: str, output_format: str) -> bytes:
     return completed.stdout
 
 
+def with_rankdir(dot: str, rankdir: str) -> str:
+    """Drake DOT text laid out in direction ``rankdir`` ("LR": left to right, as
+    Drake writes it; "TB": top to bottom)."""
+    if rankdir not in ("LR", "TB", "RL", "BT"):
+        raise ValueError(f"rankdir must be LR, TB, RL or BT, got {rankdir!r}")
+    return re.sub(r"^rankdir=\w+$", f"rankdir={rankdir}", dot, count=1, flags=re.M)
+
+
 def render_diagram(diagram, path: str | os.PathLike, *, max_depth: int | None = None,
-                   readable: bool = True) -> Path:
+                   readable: bool = True, rankdir: str | None = None) -> Path:
     """Writes a picture of ``diagram`` to ``path``, in the format of its suffix:
     ``.dot``/``.gv`` (DOT text, always available), ``.svg`` or ``.png`` (with the
     ``render`` extra or a system ``dot``).
@@ -90,6 +98,10 @@ def render_diagram(diagram, path: str | os.PathLike, *, max_depth: int | None = 
             (0 would draw ``diagram`` itself as one box).
         readable: head nodes with block name and short class name
             (``readable_graphviz``); False keeps Drake's labels.
+        rankdir: the layout direction ("LR", "TB", ...); None for left to right
+            at ``max_depth=1`` and top to bottom when nested Diagrams are opened:
+            their blocks stacked in columns, the whole mission is about 770 px
+            wide instead of 3,840 px left to right.
 
     Returns:
         The path written.
@@ -101,6 +113,7 @@ def render_diagram(diagram, path: str | os.PathLike, *, max_depth: int | None = 
     dot = diagram.GetGraphvizString(max_depth=max_depth)
     if readable:
         dot = readable_graphviz(dot)
+    dot = with_rankdir(dot, rankdir or ("LR" if max_depth == 1 else "TB"))
     output_format = FORMATS[suffix]
     if output_format is None:
         path.write_text(dot, encoding="utf-8")

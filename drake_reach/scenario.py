@@ -88,12 +88,18 @@ def _text(key: str, value) -> str:
     return value
 
 
+def did_you_mean(prefix: str, name, known) -> str:
+    """``"did you mean <prefix><match>? "`` for a near miss of ``name`` among
+    ``known``, or ``""``."""
+    close = difflib.get_close_matches(str(name), tuple(known), n=1)
+    return f"did you mean {prefix}{close[0]}? " if close else ""
+
+
 def unknown_key_message(prefix: str, name, value, known) -> str:
     """``unknown key <prefix><name> = <value>``, with a "did you mean" for a near
     miss among ``known`` and the list of known keys."""
     known = tuple(known)
-    close = difflib.get_close_matches(str(name), known, n=1)
-    hint = f"did you mean {prefix}{close[0]}? " if close else ""
+    hint = did_you_mean(prefix, name, known)
     return f"unknown key {prefix}{name} = {_show(value)} ({hint}known: {', '.join(known)})"
 
 
@@ -631,8 +637,9 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
             raise ValueError(f"cannot read scenario file {source}: {error}") from None
         default_name = path.stem
     else:
-        raise ValueError(f"unknown scenario {text!r}: not a file, and the built-ins are "
-                         f"{', '.join(builtins)}")
+        hint = did_you_mean("", text, builtins)
+        raise ValueError(f"unknown scenario {text!r}: not a file ({hint}built-ins: "
+                         f"{', '.join(builtins)})")
     try:
         data = tomllib.loads(content)
     except tomllib.TOMLDecodeError as error:

@@ -278,16 +278,23 @@ def test_output_files_get_the_umask_permissions(tmp_path, fake_mission, umask, m
         assert stat.S_IMODE((tmp_path / name).stat().st_mode) == mode, name
 
 
-def test_closed_stdout_ends_quietly(tmp_path):
-    # `drake-reach ... | head -3` where head has gone before the summary is
-    # written: no "[Errno 32] Broken pipe", no traceback.
-    for argv in (["scenarios"], ["simulate", "line", "--mode", "open-loop"]):
-        process = subprocess.Popen([sys.executable, "-m", "drake_reach.cli", *argv],
-                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-        process.stdout.close()
-        stderr = process.stderr.read().decode()
-        assert process.wait(timeout=300) == 1, stderr
-        assert stderr == "", stderr
+def test_a_closed_stdout_does_not_change_the_exit_status_or_stderr():
+    # `drake-reach ... | head -3`: with the reader gone before the first byte
+    # (the read end closed before the command starts) the command ends as it does
+    # when everything is read: same status, same stderr, no "[Errno 32] Broken
+    # pipe", no traceback. (Status 3: the open-loop line ends short of its goal.)
+    for argv, expected in ((["scenarios"], 0), (["--help"], 0), (["--version"], 0),
+                           (["simulate", "line", "--mode", "open-loop"], 3)):
+        command = [sys.executable, "-m", "drake_reach.cli", *argv]
+        read_end, write_end = os.pipe()
+        os.close(read_end)
+        closed = subprocess.run(command, stdout=write_end, stderr=subprocess.PIPE,
+                                timeout=300)
+        os.close(write_end)
+        read = subprocess.run(command, capture_output=True, timeout=300)
+        assert closed.returncode == read.returncode == expected, closed.stderr
+        assert closed.stderr == read.stderr and b"Traceback" not in closed.stderr
+        assert b"Broken pipe" not in closed.stderr
 
 
 def test_summary_without_obstacles_prints_no_infinity():
@@ -330,3 +337,96 @@ def test_graphviz_pure_is_an_optional_extra_the_readme_installs():
     install = readme.split("<!-- ci:install -->")[1].split("```")[1]
     extras = install.split('".[')[1].split(']"')[0].split(",")
     assert "render" in extras and "test" in extras
+
+
+# --- papercuts (issue 24) ------------------------------------------------------
+
+def test_version_prints_the_package_version(capsys):
+    import drake_reach
+
+    assert cli.main(["--version"]) == 0
+    assert capsys.readouterr().out == f"drake-reach {drake_reach.__version__}\n"
+
+
+def test_graph_help_counts_the_loggers_the_diagram_has(capsys):
+    from drake_reach.mission import build_mission_diagram
+
+    def loggers(name):
+        diagram, _ = build_mission_diagram(name, "safety-liveness", 0, loggers=True)
+        return sum(type(system).__name__ == "VectorLogSink" for system in diagram.GetSystems())
+
+    assert cli.main(["graph", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert (loggers("square"), loggers("crossing")) == (5, 6)
+    assert "VectorLogSinks evaluate_mission reads (five; six with moving obstacles)" in text
+
+
+def test_json_help_names_every_key_a_summary_writes(capsys):
+    from drake_reach.mission import simulate
+
+    always, sometimes = cli.cli_support.summary_keys()
+    written = [set(simulate(name, "open-loop", 0).summary()) for name in ("line", "crossing")]
+    assert written[0] == set(always) and written[1] == set(always) | set(sometimes)
+    assert set(cli.SUMMARY_KEYS) <= set(always)
+    assert cli.main(["simulate", "--help"]) == 0
+    text = "".join(capsys.readouterr().out.split())     # argparse wraps anywhere
+    for key in (*always, *sometimes):
+        assert key in text, key
+
+
+def test_summary_prints_no_none_row():
+    summary = FakeResult(types.SimpleNamespace(name="line"), "open-loop", 0).summary()
+    summary["uncertified_time_s"] = None          # the open-loop mode has no tube
+    text = cli.format_summary(summary)
+    assert "None" not in text
+    assert "uncertified time (s)   n/a (no tube)" in text
+
+
+def test_simulate_says_what_it_wrote(tmp_path, capsys, fake_mission, monkeypatch):
+    plotting = types.SimpleNamespace(
+        animate_mission=lambda result, path: Path(path).write_bytes(b"GIF89a"))
+    real_import = cli.importlib.import_module
+    monkeypatch.setattr(cli.importlib, "import_module", lambda name: plotting
+                        if name == "drake_reach.plotting" else real_import(name))
+    paths = [tmp_path / name for name in ("s.json", "s.png", "s.gif")]
+    assert cli.main(["simulate", "line", "--mode", "safety", "--json", str(paths[0]),
+                     "--plot", str(paths[1]), "--animate", str(paths[2])]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[-3:] == [f"wrote {path}" for path in paths]
+    assert all(path.is_file() for path in paths)
+
+
+def test_montecarlo_help_does_not_offer_lists_of_values(capsys):
+    assert cli.main(["montecarlo", "--help"]) == 0
+    montecarlo = " ".join(capsys.readouterr().out.split())
+    assert cli.main(["sweep", "--help"]) == 0
+    sweep = " ".join(capsys.readouterr().out.split())
+    assert "sweeps two winds" in sweep and "sweeps two winds" not in montecarlo
+    assert "One value per key" in montecarlo
+
+
+@pytest.mark.parametrize("argv, hint", [
+    (["simulate", "sqaure", "--mode", "safety"], "did you mean square?"),
+    (["sweep", "square", "--mode", "safety-liveness", "--set", "schedule.deviaton=0.1,0.2",
+      "--seeds", "1", "--out", "{d}/s.csv"], "did you mean schedule.deviation?"),
+    (["montecarlo", "--runs", "1", "--set", "uncertainty.wnd=[0.02,0.02]"],
+     "did you mean uncertainty.wind?"),
+])
+def test_misspelled_names_say_did_you_mean(tmp_path, capsys, fake_mission, argv, hint):
+    assert cli.main([part.format(d=tmp_path) for part in argv]) == 2
+    assert_one_line_error(capsys, hint)
+    assert fake_mission.simulate == [] and list(tmp_path.iterdir()) == []
+
+
+def test_readme_sweep_varies_lambda_d_only_in_a_mode_that_uses_it():
+    import re
+    import shlex
+
+    from drake_reach.plotting import CORRIDOR_MODES
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = re.search(r"```sh\n(drake-reach sweep .*?)```", readme, flags=re.S)[1]
+    arguments = cli.build_parser().parse_args(shlex.split(block.replace("\\\n", " "))[1:])
+    keys = [option.partition("=")[0] for option in arguments.set]
+    assert "schedule.deviation" in keys
+    assert set(cli._modes(arguments.mode)) <= set(CORRIDOR_MODES)

@@ -89,13 +89,13 @@ def test_graph_labels_blocks_by_name_and_short_class_at_each_depth(tmp_path, dep
     assert MISSION_BLOCKS | {("mission_square_safety-liveness", "Diagram")} <= headers
     assert not headers & LOGGERS and "VectorLogSink" not in dot
     assert "drake_reach." not in dot and "name=" not in dot
-    assert "mode=safety-liveness" in dot and "witness" in dot
+    assert "mode=safety-liveness" in dot and "checks on ticks at 40 Hz" in dot
     if depth == "1":
         assert headers == MISSION_BLOCKS | {("mission_square_safety-liveness", "Diagram")}
     else:
         # The plant and the cascade opened: their insides, with their own names.
         assert INNER <= headers
-    # --loggers adds exactly the four loggers.
+    # --loggers adds exactly the five loggers.
     assert main(argv + ["--loggers"]) == 0
     assert _headers(out.read_text()) == headers | LOGGERS
 
@@ -105,8 +105,8 @@ def test_graph_shows_the_mode_and_renders_to_svg(tmp_path):
     assert main(["graph", "line", "--mode", "periodic", "--out", str(out), "--max-depth",
                  "1"]) == 0
     svg = out.read_text()
-    for text in ("scheduler", "SelfTriggeredScheduler", "mode=periodic", "checks at 40 Hz",
-                 "QuadrotorPlant"):
+    for text in ("scheduler", "SelfTriggeredScheduler", "mode=periodic",
+                 "checks on ticks at 40 Hz", "QuadrotorPlant"):
         assert text in svg
 
 
@@ -121,14 +121,33 @@ def test_json_check_times_are_the_scheduled_grid_times(tmp_path):
     times = summary["check_times_s"]
     result = simulate("square", "safety-liveness", 0)
     assert times == [round(float(t), 9) for t in result.check_times]
-    # Scheduled times on the 1/40 s grid, read as written (3.3, not 3.3000000000000003
-    # or 3.2999995 with the witness's internal lead).
+    # Times on the 1/40 s grid, read as written (3.3, not 3.3000000000000003), and
+    # the instants the sensor was read.
     for t in times:
         assert t == round(t * 40) / 40
-    fired = [r.measurement_time for r in result.records]
-    assert any(t != f for t, f in zip(times, fired))  # the lead is real, and hidden
+    assert times == [round(r.measurement_time, 9) for r in result.records]
     assert len(summary["check_reasons"]) == summary["checks"]
     assert summary["check_reasons"][-1] == "end"
     assert isinstance(summary["liveness_violations"], int)
     assert summary["liveness_violation_time_s"] == 0.0
     assert all(t is None or math.isfinite(t) for t in summary["check_collision_times_s"])
+
+
+def test_the_full_depth_graph_is_laid_out_top_to_bottom(tmp_path):
+    # Left to right, the plant's and the cascade's insides side by side made the
+    # full-depth picture 3,841 px wide (and 575 high); top to bottom it is about
+    # 770 px wide. The one-level picture stays left to right.
+    from PIL import Image
+
+    widths = {}
+    for depth in (None, 1):
+        out = tmp_path / f"mission_{depth}.png"
+        argv = ["graph", "square", "--out", str(out)]
+        assert main(argv + ([] if depth is None else ["--max-depth", str(depth)])) == 0
+        widths[depth] = Image.open(out).size
+    (full_width, full_height), (one_width, one_height) = widths[None], widths[1]
+    assert full_width < 1000 and full_height > full_width
+    assert one_width > one_height
+    dot = tmp_path / "mission.dot"
+    assert main(["graph", "square", "--out", str(dot)]) == 0
+    assert "rankdir=TB" in dot.read_text()
