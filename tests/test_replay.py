@@ -231,3 +231,28 @@ def test_moving_obstacles_are_replayed_at_their_logged_positions():
     assert b"drake_reach/obstacles/0" in scene
     # A static scenario has nothing to move.
     assert _moving_tracks(simulate("square", "safety", 0)) == {}
+
+
+def test_without_a_browser_the_tests_skip_saying_how_to_install_one(monkeypatch):
+    import browser_support
+
+    monkeypatch.setattr(browser_support, "find_chromium", lambda: None)
+    browser_support._missing.cache_clear()
+    try:
+        monkeypatch.delenv(browser_support.REQUIRE, raising=False)
+        with pytest.raises(pytest.skip.Exception, match="apt-get install chromium"):
+            browser_support.require_browser()
+        monkeypatch.setenv(browser_support.REQUIRE, "1")
+        with pytest.raises(pytest.fail.Exception, match="DRAKE_REACH_REQUIRE_BROWSER is set"):
+            browser_support.require_browser()
+    finally:
+        browser_support._missing.cache_clear()
+
+
+def test_ci_requires_the_browser():
+    import pathlib
+
+    script = (pathlib.Path(__file__).resolve().parents[1] / ".ci" / "run").read_text()
+    required = script.index("export DRAKE_REACH_REQUIRE_BROWSER=1")
+    assert script.index("apt-get install -y -qq chromium") < required
+    assert required < script.index('bash -c "$test_cmd"')
