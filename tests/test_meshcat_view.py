@@ -150,6 +150,7 @@ def test_a_recording_of_the_live_view_is_a_replay_page(meshcat):
         assert path in animation[0]
 
 
+@pytest.mark.slow
 def test_simulate_meshcat_prints_the_url_and_flies(monkeypatch, capsys):
     from drake_reach import meshcat_view
 

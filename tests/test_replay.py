@@ -12,7 +12,7 @@ import re
 import numpy as np
 import pytest
 
-from browser_support import require_browser, set_colour_pixels
+from browser_support import chromium, require_browser, set_colour_pixels  # noqa: F401
 from drake_reach import cli
 from drake_reach.flight_frames import flight_frames, tube_in_force
 from drake_reach.mission import simulate
@@ -129,7 +129,7 @@ def check_set_seen(page, flight, directory):
 
 
 @pytest.mark.slow
-def test_the_reach_set_is_seen_at_several_flight_times(page, flight, tmp_path):
+def test_the_reach_set_is_seen_at_several_flight_times(chromium, page, flight, tmp_path):
     check_set_seen(page, flight, tmp_path)
 
 
@@ -152,7 +152,7 @@ def test_the_set_check_fails_on_a_replay_without_the_set(flight, tmp_path, monke
 
 
 @pytest.mark.slow
-def test_offline_browser_draws_every_object(page, flight, tmp_path):
+def test_offline_browser_draws_every_object(chromium, page, flight, tmp_path):
     """At 2.4 s (the set near its largest), hiding each object in the page changes
     the picture: the vehicle, the obstacles, the plan in force, the flown path and
     the set are all drawn and seen."""
@@ -160,7 +160,7 @@ def test_offline_browser_draws_every_object(page, flight, tmp_path):
     from drake_reach.browser import HeadlessChromium
     from drake_reach.replay import RECORDING_LOADED, show_flight_time
 
-    with HeadlessChromium(chromium=require_browser()) as browser:
+    with HeadlessChromium(chromium=chromium) as browser:
         browser.open(page.resolve().as_uri())
         browser.wait_for(RECORDING_LOADED)
         show_flight_time(browser, 2.4)
