@@ -53,7 +53,9 @@ def check_set_keys(scenario, values: dict) -> None:
                   if dataclasses.is_dataclass(value) else [field.name])
     for key, value in values.items():
         if key not in known:
-            raise ValueError(f"--set: {unknown_key_message('', key, value, known)}")
+            # A sweep's list: shown by its first value, as the per-job check would.
+            shown = value[0] if isinstance(value, list) and value else value
+            raise ValueError(f"--set: {unknown_key_message('', key, shown, known)}")
 
 
 class ClosedPipeTolerant:

@@ -254,9 +254,14 @@ class MissionScene:
                                         index == frame.record_index, time_in_recording=t)
             self._shown["record"] = frame.record_index
         if frame.checks_so_far != self._shown["checks"]:
-            for index in self._checks:
-                meshcat.SetProperty(f"{prefix}/checks/{index}", "visible",
-                                    index < frame.checks_so_far, time_in_recording=t)
+            before = self._shown["checks"]
+            # Only the markers that appear or vanish (all of them at the first frame).
+            changed = (self._checks if before is None else
+                       range(min(before, frame.checks_so_far), max(before, frame.checks_so_far)))
+            for index in changed:
+                if index in self._checks:
+                    meshcat.SetProperty(f"{prefix}/checks/{index}", "visible",
+                                        index < frame.checks_so_far, time_in_recording=t)
             self._shown["checks"] = frame.checks_so_far
 
     def _draw_set(self, position_set, t: float) -> None:
