@@ -31,9 +31,9 @@ from pathlib import Path
 import numpy as np
 
 from drake_reach.validation import (_show, as_finite_array, as_in_range, as_positive,
-                                    as_shape_matrix, choice, is_numeric, keyword_checked,
-                                    largest_radius, number, numeric, read_only, text,
-                                    unknown_key_message)
+                                    as_shape_matrix, choice, did_you_mean, is_numeric,
+                                    keyword_checked, largest_radius, number, numeric,
+                                    read_only, text, unknown_key_message)
 from drake_reach.vehicle_config import VEHICLE_PRESETS, ModelConfig, VehicleConfig
 
 __all__ = ["VEHICLE_PRESETS", "MEASURED", "DEFAULT_CLEARANCE", "VehicleConfig", "ModelConfig",
@@ -684,8 +684,9 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         content = _read_scenario_file(path)
         default_name = path.stem
     else:
-        raise ValueError(f"unknown scenario {text!r}: not a file, and the built-ins are "
-                         f"{', '.join(builtins)}")
+        hint = did_you_mean("", text, builtins)
+        raise ValueError(f"unknown scenario {text!r}: not a file ({hint}built-ins: "
+                         f"{', '.join(builtins)})")
     try:
         data = tomllib.loads(content)
     except tomllib.TOMLDecodeError as error:

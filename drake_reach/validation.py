@@ -167,12 +167,18 @@ def choice(key: str, value, choices) -> str:
     return value
 
 
+def did_you_mean(prefix: str, name, known) -> str:
+    """``"did you mean <prefix><match>? "`` for a near miss of ``name`` among
+    ``known``, or ``""``."""
+    close = difflib.get_close_matches(str(name), tuple(known), n=1)
+    return f"did you mean {prefix}{close[0]}? " if close else ""
+
+
 def unknown_key_message(prefix: str, name, value, known) -> str:
     """``unknown key <prefix><name> = <value>``, with a "did you mean" for a near
     miss among ``known`` and the list of known keys."""
     known = tuple(known)
-    close = difflib.get_close_matches(str(name), known, n=1)
-    hint = f"did you mean {prefix}{close[0]}? " if close else ""
+    hint = did_you_mean(prefix, name, known)
     return f"unknown key {prefix}{name} = {_show(value)} ({hint}known: {', '.join(known)})"
 
 

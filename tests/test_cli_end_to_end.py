@@ -97,7 +97,7 @@ def test_graph_labels_blocks_by_name_and_short_class_at_each_depth(tmp_path, dep
     else:
         # The plant and the cascade opened: their insides, with their own names.
         assert INNER <= headers
-    # --loggers adds exactly the four loggers.
+    # --loggers adds exactly the five loggers.
     assert main(argv + ["--loggers"]) == 0
     assert _headers(out.read_text()) == headers | LOGGERS
 
@@ -107,8 +107,8 @@ def test_graph_shows_the_mode_and_renders_to_svg(tmp_path):
     assert main(["graph", "line", "--mode", "periodic", "--out", str(out), "--max-depth",
                  "1"]) == 0
     svg = out.read_text()
-    for text in ("scheduler", "SelfTriggeredScheduler", "mode=periodic", "checks on ticks at 40 Hz",
-                 "QuadrotorPlant"):
+    for text in ("scheduler", "SelfTriggeredScheduler", "mode=periodic",
+                 "checks on ticks at 40 Hz", "QuadrotorPlant"):
         assert text in svg
 
 
@@ -135,3 +135,23 @@ def test_json_check_times_are_the_scheduled_grid_times(tmp_path):
     assert isinstance(summary["liveness_violations"], int)
     assert summary["liveness_violation_time_s"] == 0.0
     assert all(t is None or math.isfinite(t) for t in summary["check_collision_times_s"])
+
+
+def test_the_full_depth_graph_is_laid_out_top_to_bottom(tmp_path):
+    # Left to right, the plant's and the cascade's insides side by side made the
+    # full-depth picture 3,841 px wide (and 575 high); top to bottom it is about
+    # 770 px wide. The one-level picture stays left to right.
+    from PIL import Image
+
+    widths = {}
+    for depth in (None, 1):
+        out = tmp_path / f"mission_{depth}.png"
+        argv = ["graph", "square", "--out", str(out)]
+        assert main(argv + ([] if depth is None else ["--max-depth", str(depth)])) == 0
+        widths[depth] = Image.open(out).size
+    (full_width, full_height), (one_width, one_height) = widths[None], widths[1]
+    assert full_width < 1000 and full_height > full_width
+    assert one_width > one_height
+    dot = tmp_path / "mission.dot"
+    assert main(["graph", "square", "--out", str(dot)]) == 0
+    assert "rankdir=TB" in dot.read_text()
