@@ -481,7 +481,7 @@ for axis, result in zip(axes.ravel(), flights.values()):
     axis.legend(fontsize=6, loc="center")
 save(figure, "07_modes.png")
 for mode, result in flights.items():
-    reasons = plotting.check_reasons(result.records)
+    reasons = result.check_reasons
     counts = {reason: reasons.count(reason) for reason in dict.fromkeys(reasons)}
     print(f"{mode:>16}: {result.checks:4d} checks {counts}, max drift "
           f"{100 * result.max_drift:.1f} cm, collided: {result.collided}")
@@ -571,7 +571,7 @@ save(figure, "08_sweep.png")
 # 4. **Make t_c come first.** Move an obstacle closer to the first leg
 #    (`square.replace(obstacles=np.array([[1.0, 0.1, 0.0], [2.1, 1.0, 0.0]]))`)
 #    and find the first check whose reason is "collision". *Hint:*
-#    `plotting.check_reasons(result.records)`.
+#    `result.check_reasons`.
 # 5. **Periodic at a lower rate.** What rate would the closed loop need to match
 #    the self-triggered drift? *Hint:* `square.replace(schedule={"rate": 10.0})`
 #    with mode "periodic"; compare `max_drift` and `checks`.

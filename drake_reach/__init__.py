@@ -83,6 +83,7 @@ _EXPORTS = {
     "fly": "experiments",
     "minkowski_outer": "minkowski",
     "render_diagram": "rendering",
+    "add_meshcat": "meshcat_view",
     # A vehicle the project did not write, and identification from a flight log.
     "RotorPyVehicle": "rotorpy_vehicle",
     "identify": "identification",

@@ -31,35 +31,21 @@ and exits with the status it would have had, whenever the pipe closed.
 from __future__ import annotations
 
 import argparse
-import contextvars
 import importlib
 import json
 import math
 import os
-import stat
 import sys
-import tempfile
 from pathlib import Path
 
 from drake_reach import cli_support
+from drake_reach.cli_batch import add_batch_commands
+from drake_reach.cli_support import (MODES, PLOT_SUFFIXES, UsageError, positive_integer,  # noqa: F401
+                                     seed_argument)
+from drake_reach.outputs import INPUT_FILES, StagedOutputs, check_output
+# The keys every ``MissionResult.summary()`` has (the ``--json`` contract).
+from drake_reach.results import SUMMARY_KEYS
 
-#: The mission modes (issue 5, section 3) and what each one does.
-MODES = {
-    "open-loop": "one initial check, no replanning (Table I, row 1)",
-    "safety": "self-triggered, t_{s+1} = t_c or T (Fig. 5(b))",
-    "safety-liveness": "self-triggered by eq. 6: min(t_c, t_d, T) (Fig. 5(c))",
-    "periodic": "closed loop, checks at schedule.rate (Fig. 5(d))",
-}
-
-#: Keys every ``MissionResult.summary()`` has (the ``--json`` contract).
-SUMMARY_KEYS = ("scenario", "mode", "seed", "checks", "check_times_s", "max_drift_m",
-                "min_clearance_m", "collided", "liveness_violations", "tube_escapes",
-                "forced_checks", "goal_reached", "mission_time_s", "compute_time_s",
-                "liveness_violation_time_s", "outcome", "outcome_reason",
-                "uncertified_time_s", "assumption_violations", "failed_checks")
-
-
-PLOT_SUFFIXES = (".png", ".svg", ".pdf")
 
 #: Exit status of ``simulate`` when the mission ended without reaching its goal
 #: (outcome "aborted" or "time_limit") or hit an obstacle on the way; 2 is bad
@@ -67,10 +53,6 @@ PLOT_SUFFIXES = (".png", ".svg", ".pdf")
 MISSION_NOT_COMPLETED = 3
 
 _PROGRAM = "drake-reach"
-
-
-class UsageError(ValueError):
-    """Bad command-line input: reported in one line, exit status 2."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -84,108 +66,6 @@ def _load_mission():
     """Imports ``drake_reach.mission`` (the systems framework) only when a command
     needs it, so ``scenarios`` and ``--help`` stay fast."""
     return importlib.import_module("drake_reach.mission")
-
-
-#: The input files of the running command (``main`` sets them from SCENARIO): no
-#: output may name one.
-_INPUTS: contextvars.ContextVar[tuple] = contextvars.ContextVar("inputs", default=())
-
-_KINDS = ((stat.S_ISLNK, "a symbolic link"), (stat.S_ISDIR, "a directory"),
-          (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
-          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
-
-
-def _not_regular(path: Path) -> str | None:
-    """What ``path`` is when it exists and is not a regular file (its last
-    component not followed), else None."""
-    try:
-        mode = os.lstat(path).st_mode
-    except (FileNotFoundError, NotADirectoryError):
-        return None     # a new path (its directory is checked on its own)
-    if stat.S_ISREG(mode):
-        return None
-    return next((kind for test, kind in _KINDS if test(mode)), "not a regular file")
-
-
-def _refuse_special(option: str, path: Path):
-    """Outputs are new files moved into place (``os.replace``), which would put a
-    regular file where a FIFO, a device or a directory was, or replace a symbolic
-    link itself: refused. A link is not followed either (docs/scenarios.md)."""
-    kind = _not_regular(path)
-    if kind is None:
-        return
-    if kind == "a symbolic link":
-        raise UsageError(f"{option} {str(path)!r} is a symbolic link (to {os.readlink(path)!r}): "
-                         "outputs replace regular files only; name the target itself")
-    raise UsageError(f"{option} {str(path)!r} is {kind}, not a regular file: outputs are "
-                     "written to a new file and moved into place, which would replace it")
-
-
-def _same_file(a: Path, b: Path) -> bool:
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return os.path.abspath(a) == os.path.abspath(b)
-
-
-def _check_output(option: str, path: Path, suffixes=None):
-    """Fails before any work if ``path`` cannot be written, so a long simulation
-    does not end in an error, or if writing it would replace something other than
-    a regular file, or an input of the command."""
-    if suffixes is not None and path.suffix.lower() not in suffixes:
-        raise UsageError(f"{option} must end in {', '.join(suffixes)}, got {str(path)!r}")
-    _refuse_special(option, path)
-    directory = path.parent
-    if not directory.is_dir():
-        raise UsageError(f"{option}: directory {str(directory)!r} does not exist")
-    if not os.access(directory, os.W_OK):
-        raise UsageError(f"{option}: directory {str(directory)!r} is not writable")
-    for source in _INPUTS.get():
-        if _same_file(path, source):
-            raise UsageError(f"{option} {str(path)!r} is the scenario file the command reads")
-
-
-class _StagedOutputs:
-    """Output files written to temporaries beside their targets (same suffix, so
-    writers that go by extension still work) and moved into place with
-    ``os.replace`` only if the whole command succeeds, and only over regular
-    files or new paths (checked again just before, for every target, so that
-    nothing is replaced if one has become a FIFO or a link meanwhile)."""
-
-    def __init__(self):
-        self._pending: list[tuple[Path, Path]] = []
-
-    def path_for(self, target: Path) -> Path:
-        descriptor, temporary = tempfile.mkstemp(
-            dir=target.parent, prefix=f".{target.name}.", suffix=target.suffix)
-        # mkstemp creates 0600 whatever the umask; the target should get what
-        # open() would give it (0644 under the usual umask 022).
-        os.fchmod(descriptor, 0o666 & ~_umask())
-        os.close(descriptor)
-        self._pending.append((Path(temporary), target))
-        return Path(temporary)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, kind, error, trace):
-        try:
-            if kind is None:
-                for _, target in self._pending:
-                    _refuse_special("output", target)
-                for temporary, target in self._pending:
-                    os.replace(temporary, target)
-        finally:
-            for temporary, _ in self._pending:
-                temporary.unlink(missing_ok=True)
-        return False
-
-
-def _umask() -> int:
-    # The only portable way to read the umask is to set it.
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
 
 
 def _json_value(value):
@@ -270,7 +150,7 @@ def _simulate(arguments) -> int:
         ("--animate", arguments.animate, (".gif",)))
         if path is not None]
     for option, path, suffixes in outputs:
-        _check_output(option, path, suffixes)
+        check_output(option, path, suffixes)
     for i, (option, path, _) in enumerate(outputs):
         for other, other_path, _ in outputs[i + 1:]:
             if path.resolve() == other_path.resolve():
@@ -280,7 +160,7 @@ def _simulate(arguments) -> int:
     else:
         result = _load_mission().simulate(scenario, arguments.mode, arguments.seed)
     summary = _summary_of(result)
-    with _StagedOutputs() as staged:
+    with StagedOutputs() as staged:
         if arguments.json is not None:
             staged.path_for(Path(arguments.json)).write_text(
                 json.dumps(_json_value(summary), indent=2, allow_nan=False) + "\n",
@@ -320,11 +200,11 @@ def _replay(arguments) -> int:
 
     scenario = load_scenario(arguments.scenario)
     out = Path(arguments.out)
-    _check_output("--out", out, (".html",))
+    check_output("--out", out, (".html",))
     result = _load_mission().simulate(scenario, arguments.mode, arguments.seed)
     from drake_reach.replay import write_replay
 
-    with _StagedOutputs() as staged:
+    with StagedOutputs() as staged:
         write_replay(result, staged.path_for(out))
     print(f"wrote {out} ({result.checks} checks; open it in a browser, no network needed)")
     return 0
@@ -336,7 +216,7 @@ def _graph(arguments) -> int:
 
     scenario = load_scenario(arguments.scenario)
     out = Path(arguments.out)
-    _check_output("--out", out, tuple(FORMATS))
+    check_output("--out", out, tuple(FORMATS))
     if arguments.max_depth is not None and arguments.max_depth < 1:
         # Drake's depth 0 draws the whole Diagram as one empty box.
         raise UsageError(f"--max-depth must be >= 1 (1: the mission's blocks, 2: also "
@@ -347,7 +227,7 @@ def _graph(arguments) -> int:
         find_renderer()  # before building anything: a missing renderer is one line
     diagram, _ = _load_mission().build_mission_diagram(
         scenario, arguments.mode, 0, loggers=arguments.loggers)
-    with _StagedOutputs() as staged:
+    with StagedOutputs() as staged:
         render_diagram(diagram, staged.path_for(out), max_depth=arguments.max_depth)
     print(f"wrote {out}")
     return 0
@@ -361,24 +241,6 @@ def _scenarios(arguments) -> int:
     for name in names:
         print(f"{name:<{width}}  {load_scenario(name).description}")
     return 0
-
-
-def _integer_at_least(text: str, minimum: int) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if value < minimum:
-        raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
-    return value
-
-
-def _positive_integer(text: str) -> int:
-    return _integer_at_least(text, 1)
-
-
-def _seed(text: str) -> int:
-    return _integer_at_least(text, 0)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -400,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("scenario", metavar="SCENARIO", help=scenario_help)
     simulate.add_argument("--mode", required=True, choices=tuple(MODES), metavar="MODE",
                           help=f"one of {', '.join(MODES)}")
-    simulate.add_argument("--seed", type=_seed, default=0, metavar="N",
+    simulate.add_argument("--seed", type=seed_argument, default=0, metavar="N",
                           help="noise and wind seed (default: 0)")
     simulate.add_argument("--json", metavar="FILE",
                           help="write the summary as JSON (keys: " + cli_support.json_keys_text()
@@ -424,7 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("scenario", metavar="SCENARIO", help=scenario_help)
     replay.add_argument("--mode", required=True, choices=tuple(MODES), metavar="MODE",
                         help=f"one of {', '.join(MODES)}")
-    replay.add_argument("--seed", type=_seed, default=0, metavar="N",
+    replay.add_argument("--seed", type=seed_argument, default=0, metavar="N",
                         help="noise and wind seed (default: 0)")
     replay.add_argument("--out", required=True, metavar="FILE",
                         help="the HTML file to write (.html)")
@@ -452,240 +314,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="List the built-in scenarios with their descriptions.")
     scenarios.set_defaults(run=_scenarios)
 
-    _add_batch_commands(commands, scenario_help, modes_text)
+    add_batch_commands(commands, scenario_help, modes_text)
     return parser
 
 
 # --- many flights: sweep and montecarlo (drake_reach.experiments) -----------------
-
-#: How ``--set`` values are written (also in the commands' help).
-SET_SYNTAX = (
-    "KEY is a scenario key in the TOML's dotted form (schedule.deviation, "
-    "uncertainty.wind, mission.max_speed, ...); each value is written as in the TOML "
-    "file: 0.1, 200, true, \"measured\" (a bare word is a string), and a vector or "
-    "matrix in brackets: [0.1, 0.0].")
-#: The sweep's lists of values (montecarlo takes one value per key).
-SWEEP_VALUES = ("Values are separated by commas outside brackets: "
-                "--set uncertainty.wind=[0,0],[0.02,0.02] sweeps two winds.")
-
-
-def parse_sets(options, *, single: bool) -> dict:
-    """``--set KEY=V1,V2`` options -> {key: [values]} (or {key: value} when
-    ``single``); the values are read by ``experiments.parse_values``."""
-    values: dict = {}
-    for option in options or ():
-        key, equals, text = option.partition("=")
-        key = key.strip()
-        if not equals or not key:
-            raise UsageError(f"--set needs KEY=VALUE, got {option!r}")
-        if key in values:
-            raise UsageError(f"--set {key} is given twice")
-        items = importlib.import_module("drake_reach.experiments").parse_values(key, text)
-        if single:
-            if len(items) != 1:
-                raise UsageError(f"--set {key}: one value per key here, got {len(items)} "
-                                 "(drake-reach sweep flies lists of values)")
-            values[key] = items[0]
-        else:
-            values[key] = items
-    return values
-
-
-def _modes(text: str) -> list[str]:
-    modes = [mode.strip() for mode in text.split(",")]
-    for mode in modes:
-        if mode not in MODES:
-            raise UsageError(f"--mode must be among {', '.join(MODES)}, got {mode!r}")
-    if len(set(modes)) != len(modes):
-        raise UsageError(f"--mode lists a mode twice: {text!r}")
-    return modes
-
-
-def _batch_executor(arguments):
-    """(executor, scheduler) from --executor / --scheduler."""
-    executor = arguments.executor
-    if arguments.scheduler is not None:
-        if executor not in (None, "dask"):
-            raise UsageError(f"--scheduler needs --executor dask, got {executor}")
-        executor = "dask"
-    return executor or "processes", arguments.scheduler
-
-
-def _fly_batch(jobs, arguments, label: str) -> list:
-    experiments = importlib.import_module("drake_reach.experiments")
-    executor, scheduler = _batch_executor(arguments)
-    return experiments.fly(jobs, executor=executor, workers=arguments.workers,
-                           scheduler=scheduler,
-                           progress=experiments.ProgressBar(len(jobs), label))
-
-
-def _check_batch_outputs(arguments) -> list:
-    outputs = [(option, Path(path), suffixes) for option, path, suffixes in (
-        ("--out", arguments.out, (".csv",)), ("--plot", getattr(arguments, "plot", None),
-                                              PLOT_SUFFIXES))
-        if path is not None]
-    for option, path, suffixes in outputs:
-        _check_output(option, path, suffixes)
-    if len(outputs) == 2 and outputs[0][1].resolve() == outputs[1][1].resolve():
-        raise UsageError("--out and --plot name the same file")
-    return outputs
-
-
-def _sweep(arguments) -> int:
-    experiments = importlib.import_module("drake_reach.experiments")
-    sweep_records = importlib.import_module("drake_reach.sweep_records")
-    from drake_reach.scenario import load_scenario
-
-    scenario = load_scenario(arguments.scenario)
-    modes = _modes(arguments.mode)
-    values = parse_sets(arguments.set, single=False)
-    if not values:
-        raise UsageError("sweep needs at least one --set KEY=V1,V2,...")
-    cli_support.check_set_keys(scenario, values)
-    _check_batch_outputs(arguments)
-    # fly checks every job's overrides before the first flight (and before any
-    # worker starts): a bad key or value is one ValueError line, exit 2.
-    jobs = experiments.sweep_jobs(scenario, modes, values, arguments.seeds)
-    records = _fly_batch(jobs, arguments, "sweep")
-    with _StagedOutputs() as staged:
-        sweep_records.write_csv(records, staged.path_for(Path(arguments.out)))
-        if arguments.plot is not None:
-            os.environ.setdefault("MPLBACKEND", "Agg")
-            sweep_records.plot_sweep(records, staged.path_for(Path(arguments.plot)),
-                                     key=next(iter(values)))
-    print(_sweep_table(records, list(values)))
-    print(f"wrote {arguments.out}" + (f" and {arguments.plot}" if arguments.plot else ""))
-    return 0
-
-
-def _sweep_table(records, keys) -> str:
-    from drake_reach.sweep_records import group_statistics
-
-    columns = ("checks", "max_drift_m", "mission_time_s", "goal_reached")
-    rows = group_statistics(records, ("mode", *keys), columns)
-    header = ["mode", *keys, "flights", "checks", "max drift (m)", "mission time (s)",
-              "goal reached"]
-    lines = [" | ".join(header)]
-    for row in rows:
-        cells = [str(row["mode"]), *(json.dumps(row[key]) for key in keys),
-                 f"{row['flights']}" + (f" ({row['failed']} failed)" if row["failed"] else ""),
-                 f"{row['checks_mean']:.1f}", f"{row['max_drift_m_mean']:.3f}",
-                 f"{row['mission_time_s_mean']:.1f}",
-                 f"{round(row['goal_reached_mean'] * row['flights'])}/{row['flights']}"]
-        lines.append(" | ".join(cells))
-    return "\n".join(lines)
-
-
-def _montecarlo(arguments) -> int:
-    experiments = importlib.import_module("drake_reach.experiments")
-    sweep_records = importlib.import_module("drake_reach.sweep_records")
-    from drake_reach.scenario import load_scenario
-
-    scenario = load_scenario(arguments.scenario)
-    modes = _modes(arguments.modes)
-    overrides = parse_sets(arguments.set, single=True)
-    cli_support.check_set_keys(scenario, overrides)
-    _check_batch_outputs(arguments)
-    jobs = experiments.monte_carlo_jobs(scenario, modes, arguments.runs,
-                                        first_seed=arguments.first_seed, overrides=overrides)
-    records = _fly_batch(jobs, arguments, "montecarlo")
-    with _StagedOutputs() as staged:
-        if arguments.out is not None:
-            sweep_records.write_csv(records, staged.path_for(Path(arguments.out)))
-    print(_montecarlo_table(records, modes))
-    if arguments.out is not None:
-        print(f"wrote {arguments.out}")
-    return 0
-
-
-def _montecarlo_table(records, modes) -> str:
-    """Per mode, the counts Lemma 1 says must be zero (liveness: in safety-liveness)."""
-    lines = ["mode | flights | collisions | liveness violations | tube escapes (flights) "
-             "| forced checks | goal reached | failed"]
-    for mode in modes:
-        mine = [r for r in records if r["mode"] == mode]
-        flown = [r for r in mine if "error" not in r]
-
-        def flights_with(key):
-            return sum(1 for r in flown if r.get(key))
-
-        lines.append(
-            f"{mode} | {len(flown)} | {flights_with('collided')} "
-            f"| {sum(1 for r in flown if (r.get('liveness_violations') or 0) > 0)} "
-            f"| {sum(int(r.get('tube_escapes') or 0) for r in flown)} "
-            f"({flights_with('tube_escapes')}) | {flights_with('forced_checks')} "
-            f"| {flights_with('goal_reached')} | {len(mine) - len(flown)}")
-    return "\n".join(lines)
-
-
-def _add_batch_arguments(command):
-    command.add_argument("--workers", type=_positive_integer, default=None, metavar="K",
-                         help="processes to fly in (default: the local cores); with "
-                              "--executor dask, the size of the LocalCluster")
-    command.add_argument("--executor", choices=("inprocess", "processes", "dask"),
-                         default=None, metavar="E",
-                         help="inprocess, processes (default: a local pool) or dask "
-                              "(pip install -e \".[dask]\")")
-    command.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                         help="a running Dask scheduler, tcp://HOST:PORT (implies "
-                              "--executor dask; default: a LocalCluster)")
-
-
-def _add_batch_commands(commands, scenario_help: str, modes_text: str):
-    import textwrap
-
-    def paragraph(text):
-        # RawDescriptionHelpFormatter (for the modes list) does not wrap.
-        return textwrap.fill(text, 79)
-
-    sweep = commands.add_parser(
-        "sweep", help="fly a scenario over a grid of its values and seeds",
-        description=paragraph(
-            "Fly SCENARIO for every combination of the --set values (the cartesian "
-            "product) times seeds 0..N-1, and write one CSV row per flight (the job, the "
-            "swept values, every key of the flight's JSON summary and its diagnostics). "
-            + SET_SYNTAX + " " + SWEEP_VALUES),
-        epilog=modes_text, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sweep.add_argument("scenario", metavar="SCENARIO", help=scenario_help)
-    sweep.add_argument("--mode", required=True, metavar="MODE[,MODE]",
-                       help="one or more of " + ", ".join(MODES) + ", comma-separated")
-    sweep.add_argument("--set", action="append", metavar="KEY=V1,V2,...",
-                       help="a scenario key and its values (repeat for more keys)")
-    sweep.add_argument("--seeds", type=_positive_integer, required=True, metavar="N",
-                       help="seeds 0..N-1 per combination")
-    sweep.add_argument("--out", required=True, metavar="FILE.csv", help="the CSV to write")
-    sweep.add_argument("--plot", metavar="FILE",
-                       help="plot checks, max drift and mission time against the first "
-                            "swept key, with the seed spread (.png, .svg, .pdf)")
-    _add_batch_arguments(sweep)
-    sweep.set_defaults(run=_sweep)
-
-    montecarlo = commands.add_parser(
-        "montecarlo", help="fly random-wind runs and count what Lemma 1 forbids",
-        description=paragraph(
-            "Fly RUNS random-wind runs of SCENARIO (default: square) in each mode: run i "
-            "(seed FIRST_SEED + i) draws a mean wind uniformly in the scenario's declared "
-            "wind bound and fills the rest of the bound with gusts "
-            "(drake_reach.experiments.random_wind_overrides), with fresh sensor and "
-            "actuator noise. Prints per mode the collisions, liveness violations, tube "
-            "escapes and forced checks, and writes one CSV row per flight. --set applies "
-            "before the random wind. " + SET_SYNTAX + " One value per key: --set "
-            "uncertainty.wind=[0.02,0.02]."),
-        epilog=modes_text, formatter_class=argparse.RawDescriptionHelpFormatter)
-    montecarlo.add_argument("scenario", metavar="SCENARIO", nargs="?", default="square",
-                            help=scenario_help + " (default: square)")
-    montecarlo.add_argument("--runs", type=_positive_integer, required=True, metavar="N",
-                            help="runs per mode")
-    montecarlo.add_argument("--modes", default="safety,safety-liveness", metavar="MODE[,MODE]",
-                            help="comma-separated (default: safety,safety-liveness)")
-    montecarlo.add_argument("--first-seed", type=_seed, default=1000, metavar="S",
-                            help="the seed of the first run (default: 1000)")
-    montecarlo.add_argument("--set", action="append", metavar="KEY=VALUE",
-                            help="override a scenario value for every run (repeatable), "
-                                 "e.g. --set faults.adversarial=true")
-    montecarlo.add_argument("--out", metavar="FILE.csv", help="write one CSV row per flight")
-    _add_batch_arguments(montecarlo)
-    montecarlo.set_defaults(run=_montecarlo)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -698,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
     sys.stdout = cli_support.ClosedPipeTolerant(stdout)
     try:
         arguments = parser.parse_args(argv)
-        inputs = _INPUTS.set(_input_files(arguments))
+        inputs = INPUT_FILES.set(_input_files(arguments))
         status = arguments.run(arguments)
         sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
         return status
@@ -712,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         sys.stdout = stdout
         if inputs is not None:
-            _INPUTS.reset(inputs)
+            INPUT_FILES.reset(inputs)
 
 
 def _input_files(arguments) -> tuple:

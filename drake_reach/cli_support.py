@@ -4,32 +4,51 @@ that outlives its reader."""
 
 from __future__ import annotations
 
+import argparse
 import os
 from pathlib import Path
+
+#: The mission modes (issue 5, section 3) and what each one does.
+MODES = {
+    "open-loop": "one initial check, no replanning (Table I, row 1)",
+    "safety": "self-triggered, t_{s+1} = t_c or T (Fig. 5(b))",
+    "safety-liveness": "self-triggered by eq. 6: min(t_c, t_d, T) (Fig. 5(c))",
+    "periodic": "closed loop, checks at schedule.rate (Fig. 5(d))",
+}
+
+#: What ``--plot`` may write.
+PLOT_SUFFIXES = (".png", ".svg", ".pdf")
+
+class UsageError(ValueError):
+    """Bad command-line input: reported in one line, exit status 2."""
+
+
+def integer_at_least(text: str, minimum: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+    return value
+
+
+def positive_integer(text: str) -> int:
+    return integer_at_least(text, 1)
+
+
+def seed_argument(text: str) -> int:
+    return integer_at_least(text, 0)
+
+
 
 
 def summary_keys() -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(keys ``MissionResult.summary()`` always writes, keys it writes only when
-    they apply), read from that method's source without importing it (``--help``
-    loads no Drake), so the ``--json`` help cannot drift from what is written."""
-    import ast
-    import importlib.util
+    they apply): ``results.SUMMARY_KEYS`` and ``CONDITIONAL_SUMMARY_KEYS``."""
+    from drake_reach.results import CONDITIONAL_SUMMARY_KEYS, SUMMARY_KEYS
 
-    for module in ("drake_reach.results", "drake_reach.mission"):
-        spec = importlib.util.find_spec(module)
-        tree = ast.parse(Path(spec.origin).read_text(encoding="utf-8"))
-        for node in ast.walk(tree):
-            if isinstance(node, ast.ClassDef) and node.name == "MissionResult":
-                (method,) = [item for item in node.body
-                             if isinstance(item, ast.FunctionDef) and item.name == "summary"]
-                conditional = {id(key) for branch in ast.walk(method)
-                               if isinstance(branch, ast.IfExp) for key in ast.walk(branch)}
-                keys = [key for dictionary in ast.walk(method)
-                        if isinstance(dictionary, ast.Dict) for key in dictionary.keys
-                        if isinstance(key, ast.Constant) and isinstance(key.value, str)]
-                return (tuple(k.value for k in keys if id(k) not in conditional),
-                        tuple(k.value for k in keys if id(k) in conditional))
-    raise RuntimeError("MissionResult.summary not found")  # a broken library, not input
+    return SUMMARY_KEYS, CONDITIONAL_SUMMARY_KEYS
 
 
 def json_keys_text() -> str:

@@ -17,7 +17,7 @@ import numpy as np
 
 from drake_reach.ellipsoid import Ellipsoid
 from drake_reach.records import (REASON_NAMES, SCHEDULE_REASON, check_reason_code,
-                                 decision_times)
+                                 check_reasons, decision_times)
 from drake_reach.results import MissionResult, _seconds  # noqa: F401
 from drake_reach.scenario import Scenario
 
@@ -405,9 +405,10 @@ def check_schedule(records, mode: str, dt: float) -> np.ndarray:
 def _schedule_fields(schedule: np.ndarray, over: np.ndarray) -> dict:
     """MissionResult's per-check schedule fields and the liveness excursion count."""
     # Columns: check time, then the SCHEDULE_* layout.
+    next_reasons = tuple(REASON_NAMES.get(int(code), f"code {int(code)}")
+                         for code in schedule[:, 1 + SCHEDULE_REASON])
     return dict(
-        check_reasons=tuple(REASON_NAMES.get(int(code), f"code {int(code)}")
-                            for code in schedule[:, 1 + SCHEDULE_REASON]),
+        check_reasons=check_reasons(next_reasons), next_check_reasons=next_reasons,
         check_collision_times=schedule[:, 2].copy(),
         check_deviation_times=schedule[:, 3].copy(),
         next_check_times=schedule[:, 1].copy(),

@@ -34,19 +34,6 @@ from drake_reach.meshcat_scene import MissionScene
 TRAIL_EVERY = 4
 
 
-def records_port(scheduler):
-    """The scheduler's ``records`` output port: the tuple of its ``CheckRecord``s so
-    far (``scheduler.records(context)``), for systems that draw or monitor the
-    checks. Declared here, on a scheduler that is in a builder but not yet built,
-    when the scheduler does not declare it itself."""
-    if scheduler.HasOutputPort("records"):
-        return scheduler.GetOutputPort("records")
-    return scheduler.DeclareAbstractOutputPort(
-        "records", lambda: AbstractValue.Make(()),
-        lambda context, output: output.set_value(tuple(scheduler.records(context))),
-        prerequisites_of_calc={scheduler.all_state_ticket()})
-
-
 class MissionMeshcatView(LeafSystem):
     """Draws a flying mission in Meshcat (``meshcat_scene.MissionScene``).
 
@@ -59,7 +46,7 @@ class MissionMeshcatView(LeafSystem):
         - obstacle_positions (only with moving obstacles)
 
     ``state`` is the plant's q (12, eq. 2), ``records`` the scheduler's check
-    records (``records_port``), ``obstacle_positions`` the moving obstacles' true
+    records (its ``records`` port), ``obstacle_positions`` the moving obstacles' true
     positions [x_0, y_0, x_1, y_1, ...] in the order of ``scenario.moving``.
     At every publish (periodic at ``period`` from t = 0, and forced) it draws the
     frame at the context's time (``flight_frames.frame_at``); a publish at a time
@@ -144,7 +131,7 @@ def add_meshcat(builder, parts, meshcat, *, prefix: str = "/drake_reach") -> Mis
     view = builder.AddNamedSystem("meshcat_view", MissionMeshcatView(
         meshcat=meshcat, scenario=parts.scenario, period=parts.player.dt, prefix=prefix))
     builder.Connect(parts.quadrotor.GetOutputPort("state"), view.GetInputPort("state"))
-    builder.Connect(records_port(parts.scheduler), view.GetInputPort("records"))
+    builder.Connect(parts.scheduler.GetOutputPort("records"), view.GetInputPort("records"))
     if view.HasInputPort("obstacle_positions"):
         builder.Connect(parts.obstacle_source.GetOutputPort("positions"),
                         view.GetInputPort("obstacle_positions"))

@@ -115,26 +115,9 @@ REASON_COLORS = {
     "horizon": "tab:green",
     "goal": "tab:olive",
     "forced": "magenta",
-    "periodic": "dimgray",
+    "deadline": "tab:brown",
+    "rate": "dimgray",
 }
-
-
-def check_reasons(records) -> list[str]:
-    """Why each check was made, one per record.
-
-    A check at t_{s+1} was scheduled by the check before it, so its reason is that
-    record's ``CheckRecord.reason``: "collision" (t_c came first, eq. 4),
-    "deviation" (t_d, eq. 5), "horizon" (T, eq. 6), "goal" (moved earlier to a goal
-    arrival) or "forced" (not even one step was certified). The first check is
-    "start"; checks with no tube before them (periodic mode) are "periodic".
-    """
-    reasons = []
-    for i in range(len(records)):
-        if i == 0:
-            reasons.append("start")
-        else:
-            reasons.append(records[i - 1].reason or "periodic")
-    return reasons
 
 
 def plan_segments(result):
@@ -217,7 +200,7 @@ def draw_tubes_in_force(axes, result, *, every: int = 20, alpha: float = 0.12) -
     """Each tube over the interval it was in force only, [t_{s+1}, next check]:
     every ``every``-th position set lightly filled, and the set at the next check
     outlined in the colour of the reason that check was made for."""
-    reasons = check_reasons(result.records)
+    reasons = result.check_reasons
     labelled = False
     for i, record in enumerate(result.records):
         if record.tube is None:
@@ -234,13 +217,13 @@ def draw_tubes_in_force(axes, result, *, every: int = 20, alpha: float = 0.12) -
 
 
 def draw_checks(axes, result, *, annotate: bool | None = None) -> None:
-    """'x' at each check, coloured by why it was made (``check_reasons``), one
+    """'x' at each check, coloured by why it was made (``result.check_reasons``), one
     legend entry per reason with its count; with ``annotate`` (default: 30 checks
     or fewer) each check is numbered."""
     checks = result.check_positions
     if not len(checks):
         return
-    reasons = np.array(check_reasons(result.records))
+    reasons = np.array(result.check_reasons)
     many = len(checks) > 30
     for reason in REASON_COLORS:
         mask = reasons == reason

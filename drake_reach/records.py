@@ -67,6 +67,17 @@ REASON_NAMES = {REASON_NONE: "none", REASON_COLLISION: "collision",
 #: Name -> code.
 REASON_CODES = {name: code for code, name in REASON_NAMES.items()}
 
+#: Why the first check was made (``check_reasons``): the mission's start.
+START = "start"
+
+
+def check_reasons(next_check_reasons) -> tuple[str, ...]:
+    """Why each check was made, from why each check scheduled the next one
+    (``next_check_reasons``, the ``REASON_NAMES`` of the schedule rows): the first
+    was the start, every later one was made when the check before it said."""
+    reasons = tuple(next_check_reasons)
+    return ((START,) + reasons[:-1]) if reasons else ()
+
 
 @dataclass(frozen=True, eq=False)
 class CheckRecord:

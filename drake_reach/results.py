@@ -15,6 +15,19 @@ import numpy as np
 from drake_reach.scenario import Scenario
 
 
+#: The keys of every ``MissionResult.summary()`` (``drake-reach simulate --json``), in order.
+SUMMARY_KEYS = (
+    "scenario", "mode", "seed", "checks", "check_times_s", "max_drift_m", "min_clearance_m",
+    "collided", "liveness_violations", "tube_escapes", "forced_checks", "goal_reached",
+    "mission_time_s", "compute_time_s", "tube_samples_checked", "saturated_samples",
+    "real_time_factor", "wall_time_s", "liveness_violation_time_s", "check_reasons",
+    "next_check_reasons", "check_collision_times_s", "check_deviation_times_s",
+    "next_check_times_s", "outcome", "outcome_reason", "uncertified_time_s",
+    "assumption_violations", "failed_checks", "input_bound_violations")
+#: Keys written when they apply (a scenario with moving obstacles).
+CONDITIONAL_SUMMARY_KEYS = ("obstacle_set_escapes", "obstacle_bound_violations")
+
+
 @dataclass(frozen=True, eq=False)
 class MissionResult:
     """One flown mission: the log, the checks and the numbers of Table I.
@@ -50,9 +63,12 @@ class MissionResult:
         compute_time: total wall time of the checks (replan + tube + decision), s.
         wall_time: wall time of ``Simulator.AdvanceTo``, s.
         saturated_samples: logged samples with a rotor at its limit.
-        check_reasons: per check, why the next check is when it is: a name of
-            ``drake_reach.scheduler.REASON_NAMES`` ("collision", "deviation",
-            "horizon", "goal", "forced", "rate", "end", "none").
+        check_reasons: per check, why it was made: "start" for the first, then
+            why the check before it scheduled it then (its ``next_check_reasons``).
+        next_check_reasons: per check, why the next check is when it is: a name of
+            ``drake_reach.records.REASON_NAMES`` ("collision", "deviation",
+            "horizon", "goal", "forced", "rate", "deadline", "aborted", "end",
+            "none").
         check_collision_times, check_deviation_times: (checks,) per check, t_c
             (eq. 4) and t_d (eq. 5) of its tube as absolute times; inf when the
             tube has none, NaN when the check made no tube.
@@ -121,6 +137,7 @@ class MissionResult:
     wall_time: float
     saturated_samples: int
     check_reasons: tuple = ()
+    next_check_reasons: tuple = ()
     check_collision_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     check_deviation_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     next_check_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -147,42 +164,35 @@ class MissionResult:
         return self.mission_time / self.wall_time if self.wall_time > 0 else math.inf
 
     def summary(self) -> dict:
-        """The JSON summary of ``drake-reach simulate --json``."""
-        return {
-            "scenario": self.scenario.name,
-            "mode": self.mode,
-            "seed": self.seed,
-            "checks": self.checks,
-            "check_times_s": _seconds(self.check_times),
-            "max_drift_m": self.max_drift,
-            "min_clearance_m": self.min_clearance,
-            "collided": self.collided,
-            "liveness_violations": self.liveness_violations,
-            "tube_escapes": self.tube_escapes,
-            "forced_checks": self.forced_checks,
-            "goal_reached": self.goal_reached,
-            "mission_time_s": self.mission_time,
+        """The JSON summary of ``drake-reach simulate --json``: ``SUMMARY_KEYS``,
+        then those of ``CONDITIONAL_SUMMARY_KEYS`` that apply (not None)."""
+        values = {
+            "scenario": self.scenario.name, "mode": self.mode, "seed": self.seed,
+            "checks": self.checks, "check_times_s": _seconds(self.check_times),
+            "max_drift_m": self.max_drift, "min_clearance_m": self.min_clearance,
+            "collided": self.collided, "liveness_violations": self.liveness_violations,
+            "tube_escapes": self.tube_escapes, "forced_checks": self.forced_checks,
+            "goal_reached": self.goal_reached, "mission_time_s": self.mission_time,
             "compute_time_s": self.compute_time,
             "tube_samples_checked": self.tube_samples_checked,
             "saturated_samples": self.saturated_samples,
-            "real_time_factor": self.real_time_factor,
-            "wall_time_s": self.wall_time,
+            "real_time_factor": self.real_time_factor, "wall_time_s": self.wall_time,
             "liveness_violation_time_s": self.liveness_violation_time,
             "check_reasons": list(self.check_reasons),
+            "next_check_reasons": list(self.next_check_reasons),
             "check_collision_times_s": _seconds(self.check_collision_times),
             "check_deviation_times_s": _seconds(self.check_deviation_times),
             "next_check_times_s": _seconds(self.next_check_times),
-            "outcome": self.outcome,
-            "outcome_reason": self.outcome_reason,
+            "outcome": self.outcome, "outcome_reason": self.outcome_reason,
             "uncertified_time_s": self.uncertified_time,
             "assumption_violations": self.assumption_violations,
             "failed_checks": self.failed_checks,
             "input_bound_violations": self.input_bound_violations,
-            **({} if self.obstacle_set_escapes is None else
-               {"obstacle_set_escapes": self.obstacle_set_escapes}),
-            **({} if self.obstacle_bound_violations is None else
-               {"obstacle_bound_violations": self.obstacle_bound_violations}),
+            "obstacle_set_escapes": self.obstacle_set_escapes,
+            "obstacle_bound_violations": self.obstacle_bound_violations,
         }
+        return {key: values[key] for key in SUMMARY_KEYS} | {
+            key: values[key] for key in CONDITIONAL_SUMMARY_KEYS if values[key] is not None}
 
     def plot(self, path) -> None:
         """Draws path, plan, obstacles, check marks and tubes to ``path``."""

@@ -37,6 +37,7 @@ class SelfTriggeredScheduler(LeafSystem):
         output_ports:
         - plan
         - schedule
+        - records
 
     At every check it hands ``measurement`` (y, 4) and, with moving obstacles,
     ``obstacle_measurement`` (their measured positions, 2m) to its policy
@@ -60,7 +61,9 @@ class SelfTriggeredScheduler(LeafSystem):
     ``schedule`` is the schedule as a vector (layout ``SCHEDULE_*``): [next check
     time, t_c, t_d, reason code, checks so far, forced so far], held in discrete
     state that every check rewrites, so ``LogVectorOutput`` records it over time
-    (a logger at t shows the value before that instant's check).
+    (a logger at t shows the value before that instant's check). ``records`` is
+    the tuple of ``CheckRecord``s so far, for systems that draw or monitor the
+    checks (``meshcat_view.add_meshcat``).
 
     Args:
         policy: the ``Policy`` whose checks this block makes
@@ -86,6 +89,10 @@ class SelfTriggeredScheduler(LeafSystem):
         self._schedule_index = self.DeclareDiscreteState(BasicVector(
             [0.0, math.nan, math.nan, REASON_NONE, 0.0, 0.0]))
         self.DeclareStateOutputPort("schedule", self._schedule_index)
+        self.DeclareAbstractOutputPort(
+            "records", lambda: AbstractValue.Make(()),
+            lambda context, output: output.set_value(self.records(context)),
+            prerequisites_of_calc={self.abstract_state_ticket(self._state_index)})
         self.DeclareInitializationUnrestrictedUpdateEvent(self._on_check)
         for period, offset in policy.event_grids():
             self.DeclarePeriodicUnrestrictedUpdateEvent(period, offset, self._on_tick)

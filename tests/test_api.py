@@ -94,16 +94,15 @@ def test_logged_schedule_shows_exactly_the_check_times(scenario, mode, seed):
         first = np.flatnonzero(counts == k)[0]
         # The first sample with k checks follows the k-th check within a step; the
         # sample before it is at or before the check (a logger at t shows the value
-        # before that instant's events; witness checks fire < 2 us before their time).
-        assert 0 < times[first] - result.check_times[k - 1] + 2e-6 <= dt + 2e-6
+        # before that instant's events).
+        assert 0 < times[first] - result.check_times[k - 1] <= dt
         # (1e-12: a periodic tick k * period and its grid time k * dt differ by an ulp)
         assert times[first - 1] <= result.check_times[k - 1] + 1e-12
-        assert values[SCHEDULE_REASON, first] == REASON_CODES[result.check_reasons[k - 1]]
-    # User-facing times carry no witness lead: they are on the controller grid
-    # (the periodic baseline's on its own, 1 / rate).
+        assert values[SCHEDULE_REASON, first] == REASON_CODES[result.next_check_reasons[k - 1]]
+    # Checks are exactly on the controller grid (the periodic baseline's on its
+    # own, 1 / rate): Drake's periodic event times k * period.
     grid = 1.0 / result.scenario.schedule.rate if mode == "periodic" else dt
-    steps = result.check_times / grid
-    np.testing.assert_allclose(steps, np.round(steps), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(result.check_times, np.round(result.check_times / grid) * grid)
 
 
 def test_schedule_holds_t_c_and_t_d_of_each_check():
@@ -113,18 +112,20 @@ def test_schedule_holds_t_c_and_t_d_of_each_check():
     seen = set()
     for mode in ("safety", "safety-liveness"):
         result = simulate("square", mode, 0)
-        seen |= set(result.check_reasons)
+        seen |= set(result.next_check_reasons)
         _check_schedule_of(result, REASON_NAMES)
     # Both of eq. 6's reasons occur (t_c in safety, t_d in safety-liveness).
     assert {"collision", "deviation"} <= seen
 
 
 def _check_schedule_of(result, REASON_NAMES):
-    assert len(result.check_reasons) == len(result.check_collision_times) == result.checks
-    assert set(result.check_reasons) <= set(REASON_NAMES.values())
-    assert result.check_reasons[-1] == "end" and math.isinf(result.next_check_times[-1])
+    assert len(result.next_check_reasons) == len(result.check_collision_times) == result.checks
+    assert set(result.next_check_reasons) <= set(REASON_NAMES.values())
+    assert result.next_check_reasons[-1] == "end" and math.isinf(result.next_check_times[-1])
+    # Why each check was made is why the check before it scheduled it.
+    assert result.check_reasons == ("start",) + result.next_check_reasons[:-1]
     for record, reason, t_c, t_d, next_time in zip(
-            result.records, result.check_reasons, result.check_collision_times,
+            result.records, result.next_check_reasons, result.check_collision_times,
             result.check_deviation_times, result.next_check_times):
         if record.decision is None:
             assert math.isnan(t_c) and math.isnan(t_d)
@@ -141,6 +142,7 @@ def _check_schedule_of(result, REASON_NAMES):
             assert next_time < min(t_c, t_d)
     summary = result.summary()
     assert summary["check_reasons"] == list(result.check_reasons)
+    assert summary["next_check_reasons"] == list(result.next_check_reasons)
     assert len(summary["check_collision_times_s"]) == result.checks
 
 
@@ -148,7 +150,9 @@ def test_periodic_schedule_is_the_rate():
     from drake_reach import simulate
 
     result = simulate("line", "periodic", 0)
-    assert set(result.check_reasons[:-1]) == {"rate"} and result.check_reasons[-1] == "end"
+    assert set(result.next_check_reasons[:-1]) == {"rate"}
+    assert result.next_check_reasons[-1] == "end"
+    assert set(result.check_reasons[1:]) == {"rate"} and result.check_reasons[0] == "start"
     np.testing.assert_array_equal(result.next_check_times[:-1], result.check_times[1:])
     assert np.all(np.isnan(result.check_collision_times[1:]))
 

@@ -367,7 +367,7 @@ def test_json_help_names_every_key_a_summary_writes(capsys):
     always, sometimes = cli.cli_support.summary_keys()
     written = [set(simulate(name, "open-loop", 0).summary()) for name in ("line", "crossing")]
     assert written[0] == set(always) and written[1] == set(always) | set(sometimes)
-    assert set(cli.SUMMARY_KEYS) <= set(always)
+    assert tuple(cli.SUMMARY_KEYS) == tuple(always)
     assert cli.main(["simulate", "--help"]) == 0
     text = "".join(capsys.readouterr().out.split())     # argparse wraps anywhere
     for key in (*always, *sometimes):

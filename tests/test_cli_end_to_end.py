@@ -131,7 +131,7 @@ def test_json_check_times_are_the_scheduled_grid_times(tmp_path):
     for record in result.records:
         assert record.measurement_time == round(record.measurement_time / dt) * dt
     assert len(summary["check_reasons"]) == summary["checks"]
-    assert summary["check_reasons"][-1] == "end"
+    assert summary["check_reasons"][0] == "start" and summary["next_check_reasons"][-1] == "end"
     assert isinstance(summary["liveness_violations"], int)
     assert summary["liveness_violation_time_s"] == 0.0
     assert all(t is None or math.isfinite(t) for t in summary["check_collision_times_s"])

@@ -90,14 +90,14 @@ def test_animate_option_writes_a_gif(tmp_path, capsys):
 
 
 def test_check_reasons_are_the_previous_decisions(flight):
-    reasons = plotting.check_reasons(flight.records)
+    reasons = flight.check_reasons
     assert reasons[0] == "start"
     for before, reason in zip(flight.records, reasons[1:]):
         assert reason == before.reason
     assert set(reasons) <= set(plotting.REASON_COLORS)
     assert "deviation" in reasons          # safety-liveness checks before lambda_d
     periodic = simulate("line", "periodic", seed=0)
-    assert set(plotting.check_reasons(periodic.records)[1:]) == {"periodic"}
+    assert set(periodic.check_reasons[1:]) == {"rate"}
 
 
 def test_corridor_is_the_points_within_lambda_d_of_the_plan(flight):

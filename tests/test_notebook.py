@@ -55,10 +55,6 @@ def test_notebook_is_valid_nbformat():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "diagrams/tutorial.py still calls drake_reach.mission.input_budget, jerk_limit and "
-    "LAG_MARGIN, now in drake_reach.settings, until the tutorial is rewritten (with "
-    "them pointed at settings the notebook ran here in 141 s)"))
 def test_notebook_runs_headless(tmp_path, monkeypatch):
     nbformat = _require("nbformat")
     nbclient = _require("nbclient")
