@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_reach.cli import UsageError, parse_sets
+from drake_reach.cli_batch import parse_sets
+from drake_reach.cli_support import UsageError
 from drake_reach.diagnostics import LATE_SAMPLE_TIME
 from drake_reach.experiments import ProgressBar
 from drake_reach.plotting import plot_histograms

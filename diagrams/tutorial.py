@@ -17,8 +17,8 @@
 #
 # You need linear algebra (matrices, eigenvalues, ellipsoids x^T Q^-1 x <= 1) and
 # basic control (a double integrator, a PD loop). The question to be able to answer
-# at the end: **why does the paper's square need only about 9 state checks, when
-# checking at 40 Hz makes 627?** (And why did it need about 14 while the
+# at the end: **why does the paper's square need only about 10 state checks, when
+# checking at 40 Hz makes 627?** (And why did it need about 12 while the
 # cascade's lag was treated as noise?)
 
 # %%
@@ -421,12 +421,12 @@ print(f"lag bounded: about {blind:.2f} s per check, {bounded_flight.mission_time
 # noise bounds, integrated twice. With the lag predicted, eta_u is 0.055 m/s^2
 # for this plan and r(t) reaches lambda_d = 25 cm after about 2.5 s (the tube
 # agrees, and so does the mission's own first check), so one check buys about
-# 2.5 s of blind flight. A 16.1 s mission then needs about 16.1 / 2.5 = 6.4 checks,
-# plus the first one and a couple the scheduler adds before the goals: about 9,
+# 2.5 s of blind flight. A 18.7 s mission then needs about 18.7 / 2.5 = 7.4 checks,
+# plus the first one and a couple the scheduler adds before the goals: about 10,
 # as flown. The periodic loop checks 40 times a second whether or not it needs to:
 # 15.7 s x 40 Hz = 627. With the lag bounded, eta_u = 0.15 m/s^2, t_d comes after
 # about 1.65 s, and the same arithmetic gives about 11 plus the first and the goal
-# checks: the bounded flight made 14, and took longer (every replan re-times the
+# checks: the bounded flight made 12, and took longer (every replan re-times the
 # plan). Predicting the lag instead of bounding it saved about a third of the
 # checks. Near an obstacle t_c can come first (here it comes later). Halve the
 # noise and r(t) reaches lambda_d later; double lambda_d and a check lasts about

@@ -186,12 +186,13 @@ def _check_route(scenario) -> None:
                          + " ".join(str(error).split())) from None
 
 
-def planned_jerk_limit(scenario) -> float:
+def planned_jerk_limit(scenario, lag=None) -> float:
     """The jerk limit the planner flies with: ``mission.jerk_limit``, or the one
-    derived from eta_u's lag budget at the model's attitude frequency."""
+    derived from eta_u's lag budget for the lag the scheduler believes (``lag``,
+    default the scenario's; ``settings.planner_jerk_limit``)."""
     from drake_reach.settings import planner_jerk_limit
 
-    return planner_jerk_limit(scenario)
+    return planner_jerk_limit(scenario, lag)
 
 
 def _check_first_plan(scenario, jerk: float) -> None:
@@ -224,7 +225,7 @@ def _check_first_plan(scenario, jerk: float) -> None:
                      f"most 1000 s) keeps the jerk under it; {advice}")
 
 
-def _check(scenario, mode: str, jerk_limit) -> None:
+def _check(scenario, mode: str, jerk_limit, lag) -> None:
     u = scenario.uncertainty
     check_schedule(scenario)
     radius = float(np.sqrt(max(np.linalg.eigvalsh(u.input)[0], 0.0)))
@@ -235,7 +236,7 @@ def _check(scenario, mode: str, jerk_limit) -> None:
             "uses 0.0225, a 0.15 m/s^2 ball)")
     _check_legs(scenario)
     _check_route(scenario)
-    _check_first_plan(scenario, planned_jerk_limit(scenario) if jerk_limit is None
+    _check_first_plan(scenario, planned_jerk_limit(scenario, lag) if jerk_limit is None
                       else jerk_limit)
     schedule = scenario.schedule
     if mode == "periodic" and schedule.rate * schedule.horizon < 1.0:
@@ -253,7 +254,8 @@ def _check(scenario, mode: str, jerk_limit) -> None:
                 "step")
 
 
-def check_mission(scenario, mode: str, *, jerk_limit: float | None = None) -> None:
+def check_mission(scenario, mode: str, *, jerk_limit: float | None = None,
+                  lag=None) -> None:
     """Raises ``ValueError`` when ``scenario`` cannot be flown in ``mode`` whatever
     the schedule does. The message starts with ``scenario.source`` (the file) when
     it has one, then names the key and the value.
@@ -262,10 +264,12 @@ def check_mission(scenario, mode: str, *, jerk_limit: float | None = None) -> No
         scenario: the ``Scenario``.
         mode: the mission mode.
         jerk_limit: the planner's jerk limit in m/s^3, or None for
-            ``planned_jerk_limit(scenario)``.
+            ``planned_jerk_limit(scenario, lag)``.
+        lag: the ``attitude_lag.LagModel`` the scheduler believes (None: the
+            scenario's ``settings.lag_model``).
     """
     try:
-        _check(scenario, mode, jerk_limit)
+        _check(scenario, mode, jerk_limit, lag)
     except ValueError as error:
         if not scenario.source:
             raise

@@ -372,8 +372,9 @@ def policy_settings(scenario: Scenario, mode: str, *, cascade_gains=None) -> Pol
     from drake_reach.preflight import check_mission
 
     lag = lag_model(scenario, cascade_gains)
+    # First the checks (their ranges keep the jerk limit's arithmetic finite).
+    check_mission(scenario, mode, lag=lag)
     jerk = planner_jerk_limit(scenario, lag)
-    check_mission(scenario, mode, jerk_limit=jerk)
     u, schedule, mission = scenario.uncertainty, scenario.schedule, scenario.mission
     allowance, injected = input_budget(scenario)
     return PolicySettings(

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_reach import cli
+from drake_reach import cli, cli_batch
 
 from helpers import MINIMAL
 
@@ -33,7 +33,7 @@ class FakeResult:
         self.plotted = []
 
     def summary(self):
-        return {
+        return dict.fromkeys(cli.SUMMARY_KEYS, 0) | {
             "scenario": self.scenario.name, "mode": self.mode, "seed": self.seed,
             "checks": 3, "check_times_s": np.array([0.0, 1.25, 2.5]),
             "max_drift_m": np.float64(0.0723), "min_clearance_m": float("inf"),
@@ -429,4 +429,4 @@ def test_readme_sweep_varies_lambda_d_only_in_a_mode_that_uses_it():
     arguments = cli.build_parser().parse_args(shlex.split(block.replace("\\\n", " "))[1:])
     keys = [option.partition("=")[0] for option in arguments.set]
     assert "schedule.deviation" in keys
-    assert set(cli._modes(arguments.mode)) <= set(CORRIDOR_MODES)
+    assert set(cli_batch._modes(arguments.mode)) <= set(CORRIDOR_MODES)

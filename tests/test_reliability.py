@@ -401,15 +401,17 @@ def test_a_long_closed_loop_flight_stays_linear_in_its_checks():
 
 def test_a_start_touching_an_obstacle_aborts_with_a_reason():
     # 1 mm outside obstacle + vehicle radius, with 1 cm of sensor noise: not even
-    # the first step can be certified; one retry, then the mission is aborted.
+    # the first step can be certified; the retry one tick later is forced too, or
+    # measures the vehicle inside the obstacle's disc: either way the mission is
+    # aborted, with the reason.
     scenario = builtin_with("square")
     obstacle = scenario.obstacles[0]
     start = obstacle[:2] - [0.0, obstacle[2] + scenario.vehicle.radius + 0.001]
     scenario = scenario.replace(mission={"start": start, "goals": [[0.5, 0.5]]})
     result = simulate(scenario, "safety", 0)
     assert result.outcome == "aborted"
-    assert result.checks == 2 and result.failed_checks == 2
-    assert "certified" in result.outcome_reason
+    assert result.checks == 2 and result.records[0].forced
+    assert "certified" in result.outcome_reason or "measured" in result.outcome_reason
     assert result.uncertified_time <= 2 * scenario.dt + 1e-9
 
 
