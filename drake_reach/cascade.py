@@ -127,6 +127,33 @@ def cascade_pid_gains(parameters: QuadrotorParameters, gains: CascadeGains) -> d
     return {"attitude": attitude, "altitude": altitude}
 
 
+def _thrust_vector(pid_gains: dict, mass: float, altitude: float):
+    """[a_des; q] -> [thrust, phi_des, theta_des, 0, 0, 0, 0]: the altitude PID and
+    the nonlinear thrust-vector maps as one SymbolicVectorSystem whose state is the
+    altitude-error integral. (A *stateless* SymbolicVectorSystem cannot sit in a
+    continuous Diagram in Drake 1.51: its DoCalcTimeDerivatives asserts it has
+    dynamics.)"""
+    kp_z, ki_z, kd_z = (float(k[0]) for k in pid_gains["altitude"])
+    command = symbolic.MakeVectorContinuousVariable(2, "a_des")
+    q = symbolic.MakeVectorContinuousVariable(12, "q")
+    error_integral = symbolic.Variable("altitude_error_integral")
+    z, phi, theta, psi, v_z = q[2], q[3], q[4], q[5], q[8]
+    thrust_change = kp_z * (altitude - z) + ki_z * error_integral - kd_z * v_z
+    c_psi, s_psi = symbolic.cos(psi), symbolic.sin(psi)
+    # a_des rotated into the yaw frame, so the tilt is right for any psi.
+    f_x = c_psi * command[0] + s_psi * command[1]
+    f_y = -s_psi * command[0] + c_psi * command[1]
+    f_z = symbolic.max(GRAVITY + thrust_change / mass, _MIN_VERTICAL_FRACTION * GRAVITY)
+    phi_desired = symbolic.atan2(-f_y, symbolic.sqrt(f_x**2 + f_z**2))
+    theta_desired = symbolic.atan2(f_x, f_z)
+    thrust = (mass * GRAVITY + thrust_change) / symbolic.max(
+        symbolic.cos(phi) * symbolic.cos(theta), _MIN_TILT_COSINE)
+    return SymbolicVectorSystem(
+        state=[error_integral], input=np.concatenate([command, q]),
+        dynamics=[altitude - z],
+        output=[thrust, phi_desired, theta_desired, 0.0, 0.0, 0.0, 0.0])
+
+
 class PidCascade(Diagram):
     """The PID cascade of Fig. 2 from a_des to omega^2 (Sec. III-C).
 
@@ -191,31 +218,9 @@ class PidCascade(Diagram):
         m = parameters.mass
         builder = DiagramBuilder()
 
-        # The altitude PID and the nonlinear thrust-vector maps are one
-        # SymbolicVectorSystem whose state is the altitude-error integral. (A
-        # *stateless* SymbolicVectorSystem cannot sit in a continuous Diagram in
-        # Drake 1.51: its DoCalcTimeDerivatives asserts it has dynamics.)
-        kp_z, ki_z, kd_z = (float(k[0]) for k in self.pid_gains["altitude"])
-        command = symbolic.MakeVectorContinuousVariable(2, "a_des")
-        q = symbolic.MakeVectorContinuousVariable(12, "q")
-        error_integral = symbolic.Variable("altitude_error_integral")
-        z, phi, theta, psi, v_z = q[2], q[3], q[4], q[5], q[8]
-        thrust_change = kp_z * (altitude - z) + ki_z * error_integral - kd_z * v_z
-        c_psi, s_psi = symbolic.cos(psi), symbolic.sin(psi)
-        # a_des rotated into the yaw frame, so the tilt is right for any psi.
-        f_x = c_psi * command[0] + s_psi * command[1]
-        f_y = -s_psi * command[0] + c_psi * command[1]
-        f_z = symbolic.max(GRAVITY + thrust_change / m, _MIN_VERTICAL_FRACTION * GRAVITY)
-        phi_desired = symbolic.atan2(-f_y, symbolic.sqrt(f_x**2 + f_z**2))
-        theta_desired = symbolic.atan2(f_x, f_z)
-        thrust = (m * GRAVITY + thrust_change) / symbolic.max(
-            symbolic.cos(phi) * symbolic.cos(theta), _MIN_TILT_COSINE)
         thrust_inputs = builder.AddNamedSystem("thrust_inputs", Multiplexer([2, 12]))
         thrust_vector = builder.AddNamedSystem("altitude_pid_and_thrust_vector",
-                                               SymbolicVectorSystem(
-            state=[error_integral], input=np.concatenate([command, q]),
-            dynamics=[altitude - z],
-            output=[thrust, phi_desired, theta_desired, 0.0, 0.0, 0.0, 0.0]))
+                                               _thrust_vector(self.pid_gains, m, altitude))
         split = builder.AddNamedSystem("thrust_and_attitude_setpoint",
                                        Demultiplexer([1, 6]))
         builder.Connect(thrust_inputs.get_output_port(), thrust_vector.get_input_port())

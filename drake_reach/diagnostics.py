@@ -122,6 +122,26 @@ def tube_margins(result) -> dict:
             "worst_state_check_time": worst_check}
 
 
+def _plan_input_diagnostics(records, scenario_shape) -> dict:
+    """The per-plan part of ``realized_input_noise``: plans whose tube used a U
+    larger than the scenario's, the largest U radii and the largest certified lag."""
+    scenario_radius = float(np.sqrt(np.linalg.eigvalsh(scenario_shape)[-1]))
+    # lambda_max of each tube's U (plans without one fly the scenario's).
+    tube_largest = [float(np.linalg.eigvalsh(np.asarray(r.input_shape))[-1])
+                    for r in records if r.input_shape is not None]
+    scenario_largest = float(np.linalg.eigvalsh(scenario_shape)[-1])
+    lags = [r.lag_bound for r in records if r.lag_bound is not None]
+    return {
+        "enlarged_input_plans": int(sum(value > scenario_largest * (1 + 1e-12)
+                                        for value in tube_largest)),
+        "largest_input_radius": float(max(
+            [scenario_radius] + [np.sqrt(value) for value in tube_largest])),
+        "largest_lag_bound": float(max(lags, default=0.0)),
+        "largest_tube_input_radius": float(max(
+            (np.sqrt(value) for value in tube_largest), default=math.nan)),
+    }
+
+
 def realized_input_noise(result) -> dict:
     """The eta_u the flight really had, against the tube's bound U (eq. 3).
 
@@ -134,7 +154,7 @@ def realized_input_noise(result) -> dict:
     U is the one the tube of the plan in force used (``CheckRecord.input_shape``):
     with the predicted cascade lag (the default) a ball for the injected noise and
     the prediction's margin, and the step mean of the predicted lag is added back
-    (the tube's input is ``u - e``: ``mission.predicted_lag_means``); with the
+    (the tube's input is ``u - e``: ``evaluation.predicted_lag_means``); with the
     bounded lag the scenario's, or a larger ball when that plan's certified lag
     exceeded the allowance. Steps are also compared with the scenario's U (without
     the prediction: the scenario's U covers the whole lag).
@@ -162,20 +182,7 @@ def realized_input_noise(result) -> dict:
     records = [r for r in getattr(result, "records", ()) if r.plan is not None]
     shapes = [scenario_shape if r.input_shape is None else np.asarray(r.input_shape)
               for r in records]
-    # lambda_max of each tube's U (plans without one fly the scenario's).
-    tube_largest = [float(np.linalg.eigvalsh(np.asarray(r.input_shape))[-1])
-                    for r in records if r.input_shape is not None]
-    scenario_largest = float(np.linalg.eigvalsh(scenario_shape)[-1])
-    lags = [r.lag_bound for r in records if r.lag_bound is not None]
-    plan_diagnostics = {
-        "enlarged_input_plans": int(sum(value > scenario_largest * (1 + 1e-12)
-                                        for value in tube_largest)),
-        "largest_input_radius": float(max(
-            [scenario_radius] + [np.sqrt(value) for value in tube_largest])),
-        "largest_lag_bound": float(max(lags, default=0.0)),
-        "largest_tube_input_radius": float(max(
-            (np.sqrt(value) for value in tube_largest), default=math.nan)),
-    }
+    plan_diagnostics = _plan_input_diagnostics(records, scenario_shape)
     grid = np.arange(0.0, times[-1] - dt + 1e-9, dt)
     if len(grid) == 0:
         return {"input_noise_peak": 0.0, "raw_input_noise_peak": 0.0,

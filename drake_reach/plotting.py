@@ -345,6 +345,73 @@ def plot_schedule(result, path) -> None:
     plt.close(figure)
 
 
+def _animation_map(axes, result) -> dict:
+    """The top view of ``animate_mission``: corridor, obstacles and goals drawn,
+    and the artists each frame updates (empty until then), by name."""
+    if result.mode in CORRIDOR_MODES:
+        draw_corridor(axes, result)
+    moving = result.obstacle_positions is not None
+    draw_obstacles(axes, result.scenario, static_only=moving)
+    # Moving obstacles: their discs where they are at each frame's time.
+    scenario = result.scenario
+    radii = (scenario.obstacles[scenario.moving, 2] + scenario.vehicle.radius
+             if moving else np.zeros(0))
+    walkers = [axes.plot([], [], "-", color="red", linewidth=1.0,
+                         label="moving obstacle" if j == 0 else None)[0]
+               for j in range(len(radii))]
+    goals = scenario.mission.goals
+    axes.plot(goals[:, 0], goals[:, 1], "s", color="green", markersize=5, fillstyle="none")
+    points = np.vstack([result.states[:, :2], goals])
+    low, high = points.min(axis=0) - 0.4, points.max(axis=0) + 0.4
+    axes.set_xlim(low[0], high[0])
+    axes.set_ylim(low[1], high[1])
+    axes.set_aspect("equal")
+    axes.grid(True, linewidth=0.3)
+    axes.set_xlabel("x (m)")
+    axes.set_ylabel("y (m)")
+    artists = dict(
+        walkers=walkers, radii=radii,
+        reach=axes.fill([], [], color="tab:orange", alpha=0.35, label="R_p in force")[0],
+        plan=axes.plot([], [], "-", color="red", linewidth=1.0, label="plan in force")[0],
+        flown=axes.plot([], [], "-", color="tab:blue", linewidth=1.2, label="actual")[0],
+        vehicle=axes.plot([], [], "o", color="tab:blue", markersize=5)[0],
+        checks=axes.plot([], [], "x", color="black", markersize=6, label="checks")[0])
+    # Beside the map, where it hides no part of the flight.
+    axes.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
+    # A full-length placeholder, so that tight_layout leaves room for the title.
+    artists["title"] = axes.set_title(f"{scenario.name}, {result.mode}: t = 00.00 s, "
+                                      "checks 00, set k = 000", fontsize=9)
+    return artists
+
+
+def _draw_animation_frame(artists, result, frame) -> None:
+    """Moves ``_animation_map``'s artists to ``frame`` (a ``flight_frames`` frame)."""
+    shown = result.times <= frame.time + 1e-9
+    artists["flown"].set_data(result.states[shown, 0], result.states[shown, 1])
+    artists["vehicle"].set_data([frame.state[0]], [frame.state[1]])
+    made = result.check_times <= frame.time + 1e-9
+    artists["checks"].set_data(result.check_positions[made, 0],
+                               result.check_positions[made, 1])
+    if frame.position_set is not None:
+        artists["reach"].set_xy(ellipse_points(frame.position_set.center,
+                                               frame.position_set.shape))
+    else:
+        artists["reach"].set_xy(np.zeros((0, 2)))
+    records = result.records
+    if frame.record_index >= 0 and records[frame.record_index].plan is not None:
+        plan = records[frame.record_index].plan.trajectory
+        times = np.linspace(records[frame.record_index].plan_start_time,
+                            max(plan.end_time, frame.time), 60)
+        artists["plan"].set_data(*plan.evaluate(times)[0].T)
+    for walker, radius, position in zip(artists["walkers"], artists["radii"],
+                                        moving_obstacle_positions(result, frame.time)):
+        walker.set_data(*ellipse_points(position, radius**2 * np.eye(2)).T)
+    artists["cursor"].set_xdata([frame.time, frame.time])
+    sample = "" if frame.tube_sample < 0 else f", set k = {frame.tube_sample}"
+    artists["title"].set_text(f"{result.scenario.name}, {result.mode}: t = "
+                              f"{frame.time:5.2f} s, checks {frame.checks_so_far}{sample}")
+
+
 def animate_mission(result, path, *, frames_per_second: float = 5.0,
                     speed: float = 2.0) -> int:
     """Writes a GIF of ``result``: the top view with the lambda_d corridor (in the
@@ -369,73 +436,15 @@ def animate_mission(result, path, *, frames_per_second: float = 5.0,
     frames = flight_frames(result, frames_per_second)
     figure, (top, strip) = plt.subplots(2, 1, figsize=(8.0, 7.2),
                                         gridspec_kw={"height_ratios": [3.2, 1.0]})
-    if result.mode in CORRIDOR_MODES:
-        draw_corridor(top, result)
-    moving = result.obstacle_positions is not None
-    draw_obstacles(top, result.scenario, static_only=moving)
-    # Moving obstacles: their discs where they are at each frame's time.
-    scenario = result.scenario
-    radii = (scenario.obstacles[scenario.moving, 2] + scenario.vehicle.radius
-             if moving else np.zeros(0))
-    walkers = [top.plot([], [], "-", color="red", linewidth=1.0,
-                        label="moving obstacle" if j == 0 else None)[0]
-               for j in range(len(radii))]
-    goals = result.scenario.mission.goals
-    top.plot(goals[:, 0], goals[:, 1], "s", color="green", markersize=5, fillstyle="none")
-    points = np.vstack([result.states[:, :2], goals])
-    low, high = points.min(axis=0) - 0.4, points.max(axis=0) + 0.4
-    top.set_xlim(low[0], high[0])
-    top.set_ylim(low[1], high[1])
-    top.set_aspect("equal")
-    top.grid(True, linewidth=0.3)
-    top.set_xlabel("x (m)")
-    top.set_ylabel("y (m)")
-    reach, = top.fill([], [], color="tab:orange", alpha=0.35, label="R_p in force")
-    plan_line, = top.plot([], [], "-", color="red", linewidth=1.0, label="plan in force")
-    flown, = top.plot([], [], "-", color="tab:blue", linewidth=1.2, label="actual")
-    vehicle, = top.plot([], [], "o", color="tab:blue", markersize=5)
-    checks_drawn, = top.plot([], [], "x", color="black", markersize=6, label="checks")
-    # Beside the map, where it hides no part of the flight.
-    top.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
-    # A full-length placeholder, so that tight_layout leaves room for the title.
-    title = top.set_title(f"{result.scenario.name}, {result.mode}: t = 00.00 s, checks 00, "
-                          f"set k = 000", fontsize=9)
-
+    artists = _animation_map(top, result)
     draw_schedule(strip, result, label=False)
     strip.set_ylabel("check")
     strip.set_xlim(0.0, float(result.times[-1]))
-    cursor = strip.axvline(0.0, color="black", linewidth=1.0)
+    artists["cursor"] = strip.axvline(0.0, color="black", linewidth=1.0)
     figure.tight_layout()
 
-    log_times, states = result.times, result.states
-    check_times, check_positions = result.check_times, result.check_positions
-    records = result.records
-
     def draw(n):
-        frame = frames[n]
-        shown = log_times <= frame.time + 1e-9
-        flown.set_data(states[shown, 0], states[shown, 1])
-        vehicle.set_data([frame.state[0]], [frame.state[1]])
-        made = check_times <= frame.time + 1e-9
-        checks_drawn.set_data(check_positions[made, 0], check_positions[made, 1])
-        if frame.position_set is not None:
-            outline = ellipse_points(frame.position_set.center, frame.position_set.shape)
-            reach.set_xy(outline)
-        else:
-            reach.set_xy(np.zeros((0, 2)))
-        if frame.record_index >= 0 and records[frame.record_index].plan is not None:
-            plan = records[frame.record_index].plan.trajectory
-            times = np.linspace(records[frame.record_index].plan_start_time,
-                                max(plan.end_time, frame.time), 60)
-            positions = plan.evaluate(times)[0]
-            plan_line.set_data(positions[:, 0], positions[:, 1])
-        for walker, radius, position in zip(walkers, radii,
-                                            moving_obstacle_positions(result, frame.time)):
-            walker.set_data(*ellipse_points(position, radius**2 * np.eye(2)).T)
-        cursor.set_xdata([frame.time, frame.time])
-        sample = "" if frame.tube_sample < 0 else f", set k = {frame.tube_sample}"
-        title.set_text(f"{result.scenario.name}, {result.mode}: t = {frame.time:5.2f} s, "
-                       f"checks {frame.checks_so_far}{sample}")
+        _draw_animation_frame(artists, result, frames[n])
 
     # The writer driven frame by frame: FuncAnimation.save would also redraw the
     # canvas once more per frame, for a screen there is none of.
