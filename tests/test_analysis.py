@@ -209,6 +209,7 @@ def test_monte_carlo_markdown_counts_and_names_broken_promises():
 # --- diagnostics on real and synthetic flights --------------------------------------
 
 
+@pytest.mark.slow
 def test_tube_margins_measure_how_deep_inside_the_flight_stayed():
     result = simulate("square", "safety-liveness", 3)
     margins = tube_margins(result)
@@ -346,6 +347,7 @@ def test_replan_delays_counts_late_replans_near_the_next_goal():
 # --- the scripts, on tiny settings -----------------------------------------------------
 
 
+@pytest.mark.slow
 def test_table1_script_writes_the_table(tmp_path):
     out = tmp_path / "table1.md"
     assert load_script("table1").main(["--seeds", "1", "--workers", "1", "--out", str(out)]) == 0
@@ -362,6 +364,7 @@ def test_table1_script_writes_the_table(tmp_path):
     assert f"| {int(flight.collided)} / 1 |" in row
 
 
+@pytest.mark.slow
 def test_figures_script_draws_every_figure(tmp_path):
     figures = load_script("figures")
     assert figures.main(["all", "--out-dir", str(tmp_path)]) == 0
@@ -374,6 +377,7 @@ def test_figures_script_draws_every_figure(tmp_path):
         figures.main(["fig4", "--out-dir", str(tmp_path)])
 
 
+@pytest.mark.slow
 def test_montecarlo_script_writes_report_and_histogram(tmp_path):
     script = load_script("montecarlo")
     assert script.main(["--runs", "1", "--workers", "1", "--out-dir", str(tmp_path)]) == 0
@@ -386,6 +390,7 @@ def test_montecarlo_script_writes_report_and_histogram(tmp_path):
     assert (tmp_path / "montecarlo_hist.png").read_bytes().startswith(PNG_MAGIC)
 
 
+@pytest.mark.slow
 def test_reliability_script_writes_both_tables(tmp_path):
     script = load_script("reliability")
     out = tmp_path / "reliability.md"
@@ -410,6 +415,7 @@ def test_reliability_script_writes_both_tables(tmp_path):
     assert int(row.group(1)) >= 1 and int(row.group(2)) > 0
 
 
+@pytest.mark.slow
 def test_ablation_script_writes_every_row_with_its_counters(tmp_path):
     script = load_script("ablation")
     out = tmp_path / "ablation.md"
@@ -437,6 +443,7 @@ def test_ablation_script_writes_every_row_with_its_counters(tmp_path):
     assert "1.000000x" in text          # the exact-support ratio of the tightness table
 
 
+@pytest.mark.slow
 def test_bench_mission_decomposition_adds_cost_not_physics():
     # The decomposition's Diagrams must differ in what they cost, not in what they
     # fly: every block after the sources leaves the flight identical to the bit.

@@ -46,6 +46,7 @@ def _fly_own_diagram(scenario, mode, seed, *, own_wind):
             schedule_log.FindLog(context))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario, mode, seed", [
     ("square", "safety-liveness", 0), ("line", "open-loop", 2), ("line", "periodic", 1)])
 def test_own_diagram_gives_what_simulate_gives(scenario, mode, seed):
@@ -69,6 +70,7 @@ def test_own_diagram_gives_what_simulate_gives(scenario, mode, seed):
         assert reference.goal_reached
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario, mode, seed", SCHEDULE_CASES)
 def test_logged_schedule_shows_exactly_the_check_times(scenario, mode, seed):
     from drake_reach.scheduler import (REASON_CODES, SCHEDULE_CHECKS, SCHEDULE_NEXT_CHECK,
@@ -105,6 +107,7 @@ def test_logged_schedule_shows_exactly_the_check_times(scenario, mode, seed):
     np.testing.assert_array_equal(result.check_times, np.round(result.check_times / grid) * grid)
 
 
+@pytest.mark.slow
 def test_schedule_holds_t_c_and_t_d_of_each_check():
     from drake_reach import simulate
     from drake_reach.scheduler import REASON_NAMES
@@ -174,6 +177,7 @@ def test_add_mission_rejects_a_bad_wind_and_evaluate_needs_loggers():
         evaluate_mission(parts, diagram.CreateDefaultContext())
 
 
+@pytest.mark.slow
 def test_liveness_violations_count_excursions():
     from drake_reach import load_scenario, simulate
     from drake_reach.evaluation import excursions as _excursions

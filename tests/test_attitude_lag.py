@@ -28,6 +28,7 @@ def predicted_error(commands, times):
     return error
 
 
+@pytest.mark.slow
 def test_the_prediction_follows_the_nonlinear_cascade_within_its_margin():
     commands = jerky_commands(3)
     flight = fly_commands(commands, DT, log_period=1.0 / 1024.0)
@@ -45,6 +46,7 @@ def test_the_prediction_follows_the_nonlinear_cascade_within_its_margin():
     assert np.all(residual <= (LAG_MARGIN - 1.0) * bound + RESIDUAL_FLOOR)
 
 
+@pytest.mark.slow
 def test_offsets_are_the_flown_states_minus_the_double_integrator():
     commands = jerky_commands(5)
     flight = fly_commands(commands, DT)
@@ -66,6 +68,7 @@ def test_offsets_are_the_flown_states_minus_the_double_integrator():
     assert max(predicted) < 0.01 * max(plain)
 
 
+@pytest.mark.slow
 def test_step_means_and_bounds_follow_the_definition():
     commands = jerky_commands(7, count=120)
     history, inputs = commands[:30], commands[30:]      # under a second: from rest
@@ -84,6 +87,7 @@ def test_a_long_held_command_has_no_lag():
     np.testing.assert_allclose(lag.step_means, 0.0, atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(6))
 def test_the_tube_that_follows_the_prediction_contains_every_sampled_flight(seed):
     # Lemma 1 for the predicted-lag tube: initial states on the boundary of the
@@ -174,6 +178,7 @@ def test_the_online_simulation_corrects_the_lag_it_predicts():
     assert drift > 0.05
 
 
+@pytest.mark.slow
 def test_mission_tubes_are_centred_on_the_lagged_nominal():
     # The scheduler's two uses of the prediction agree: the online simulation's
     # lagged states are the tube's centers (eq. 3 plus the predicted lag's
@@ -303,6 +308,7 @@ def test_a_float_frequency_is_the_cascade_bit_for_bit():
     np.testing.assert_allclose(near, LagModel(OMEGA).kernel_bounds(60, DT), atol=1e-8)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damping", [0.3, 0.7, 1.0, 1.0 + 1e-9, 1.5, 4.0])
 def test_step_error_and_its_step_maxima_follow_the_filter(damping):
     lag = LagModel(15.0, damping, 0.013)

@@ -278,6 +278,7 @@ def test_output_files_get_the_umask_permissions(tmp_path, fake_mission, umask, m
         assert stat.S_IMODE((tmp_path / name).stat().st_mode) == mode, name
 
 
+@pytest.mark.slow
 def test_a_closed_stdout_does_not_change_the_exit_status_or_stderr():
     # `drake-reach ... | head -3`: with the reader gone before the first byte
     # (the read end closed before the command starts) the command ends as it does

@@ -16,6 +16,7 @@ JSON_KEYS = ("scenario", "mode", "seed", "checks", "check_times_s", "max_drift_m
              "forced_checks", "goal_reached", "mission_time_s", "compute_time_s")
 
 
+@pytest.mark.slow
 def test_simulate_writes_summary_json_and_plot(tmp_path, capsys):
     summary_path, plot_path = tmp_path / "square.json", tmp_path / "square.png"
     status = main(["simulate", "square", "--mode", "safety-liveness", "--seed", "1",
@@ -112,6 +113,7 @@ def test_graph_shows_the_mode_and_renders_to_svg(tmp_path):
         assert text in svg
 
 
+@pytest.mark.slow
 def test_json_check_times_are_the_scheduled_grid_times(tmp_path):
     import math
 

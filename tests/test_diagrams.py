@@ -16,6 +16,7 @@ def _load(name):
     return module
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, outputs", [
     ("mission", ("mission.svg", "mission.png")),
     ("cascade_step", ("cascade_step.svg", "cascade_step.png")),
@@ -33,6 +34,7 @@ def test_script_writes_graph_and_plot(tmp_path, monkeypatch, name, outputs):
             assert block in text
 
 
+@pytest.mark.slow
 def test_other_scenarios_do_not_overwrite_the_tracked_pictures(tmp_path, monkeypatch, capsys):
     module = _load("mission")
     monkeypatch.setattr(module, "OUTPUT", tmp_path)
@@ -43,6 +45,7 @@ def test_other_scenarios_do_not_overwrite_the_tracked_pictures(tmp_path, monkeyp
     assert "inf" not in out and "no obstacles" in out
 
 
+@pytest.mark.slow
 def test_custom_wind_flies_a_users_gust_and_logs_the_schedule(tmp_path, monkeypatch):
     from drake_reach.scheduler import SCHEDULE_NEXT_CHECK
 

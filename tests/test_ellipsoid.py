@@ -155,6 +155,7 @@ def test_distance_analytic_and_degenerate():
     assert point.max_distance([4.0, 5.0]) == pytest.approx(5.0)
 
 
+@pytest.mark.slow
 def test_distances_match_dense_boundary_in_2d():
     rng = np.random.default_rng(2)
     worst = 0.0

@@ -146,6 +146,7 @@ def inprocess_records():
     return fly(tiny_jobs(), executor="inprocess")
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_records(inprocess_records):
     # The "dask" extra (CI installs it: README's ci:install line); a real
     # LocalCluster of two worker processes, no mocks.
@@ -175,6 +176,7 @@ def test_local_cluster_workers_do_not_sample_the_flights_stacks():
         cluster.close()
 
 
+@pytest.mark.slow
 def test_every_executor_gives_the_same_records(inprocess_records):
     records = {"inprocess": inprocess_records,
                "processes": fly(tiny_jobs(), executor="processes", workers=2)}
@@ -297,6 +299,7 @@ def test_plot_sweep_draws_checks_drift_and_time(tmp_path):
 # --- drake-reach sweep and montecarlo ----------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_cli_sweep_writes_one_row_per_flight_and_a_plot(tmp_path, capsys):
     out, plot = tmp_path / "s.csv", tmp_path / "s.png"
     assert cli.main(["sweep", "square", "--mode", "open-loop",

@@ -49,6 +49,7 @@ def test_frames_are_on_a_fixed_grid_and_show_the_set_reset_at_each_check(flight)
     assert frames[-1].position_set is None and frames[-1].checks_so_far == flight.checks
 
 
+@pytest.mark.slow
 def test_gif_frames_show_the_reset(flight, tmp_path):
     from PIL import Image
 
@@ -82,6 +83,7 @@ def test_gif_frames_show_the_reset(flight, tmp_path):
     assert large >= 5
 
 
+@pytest.mark.slow
 def test_animate_option_writes_a_gif(tmp_path, capsys):
     out = tmp_path / "experiment.gif"
     assert cli.main(["simulate", "experiment", "--mode", "safety", "--animate", str(out)]) == 0
@@ -130,6 +132,7 @@ def test_schedule_rows_are_eq_6(flight):
             assert row["next_time"] == pytest.approx(row["horizon_end"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["safety-liveness", "safety", "periodic", "open-loop"])
 def test_flight_and_schedule_figures(tmp_path, mode):
     result = simulate("line", mode, seed=0)
@@ -153,6 +156,7 @@ def _teaching_figures(tmp_path, monkeypatch):
     return module
 
 
+@pytest.mark.slow
 def test_teaching_figures_script_writes_the_readme_gallery(tmp_path, monkeypatch):
     module = _teaching_figures(tmp_path, monkeypatch)
     module.main(frames_per_second=1, replay=False)
@@ -186,6 +190,7 @@ def test_teaching_figures_script_makes_the_replay_screenshot(flight, tmp_path, m
     assert set_colour_pixels(pixels) > 3000
 
 
+@pytest.mark.slow
 def test_moving_obstacles_are_drawn_where_they_truly_went(tmp_path):
     # A moving obstacle is drawn on its logged true path and where it came closest
     # to the vehicle, not as a static dot at its start; the GIF moves it.

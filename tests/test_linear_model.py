@@ -22,6 +22,7 @@ def test_zoh_of_double_integrator_is_exact():
         atol=1e-15)
 
 
+@pytest.mark.slow
 def test_zoh_for_non_nilpotent_a_matches_fine_integration():
     # A damped oscillator: A is not nilpotent, so a truncated series would be wrong.
     model = LinearModel(A=[[0.0, 1.0], [-4.0, -0.3]], B=[[0.0], [1.0]], G=[[0.0], [0.5]],

@@ -101,6 +101,7 @@ def test_the_carried_set_is_far_smaller_than_the_whole_lag_as_noise():
     assert radius(carried) < 0.7 * radius(whole)
 
 
+@pytest.mark.slow
 def test_a_long_compute_time_flies_the_square_certified():
     # t_r = 0.5 s: with the whole lag as noise over t_r the carried sets grew to
     # 8.5 cm and 0.21-0.39 m/s near the obstacle at (2.1, 1.0), no step of the next

@@ -54,6 +54,7 @@ def test_every_closed_form_bound_contains_the_sum(cases):
             assert_contains_sum(family_member(shapes, rng.random(len(shapes)) + 0.01), shapes, rng)
 
 
+@pytest.mark.slow
 def test_every_sdp_bound_contains_the_sum(cases):
     rng = np.random.default_rng(12)
     for shapes in cases:

@@ -106,6 +106,7 @@ def test_player_switches_exactly_when_the_new_plan_starts(flights):
     assert switches >= 2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["safety", "safety-liveness"])
 def test_lemma_1_holds_over_seeds(flights, mode):
     worst_drift = 0.0
@@ -145,6 +146,7 @@ def test_compute_time_is_handled_soundly(square):
     assert result.tube_escapes == 0 and not result.collided and result.goal_reached
 
 
+@pytest.mark.slow
 def test_measured_compute_time_rounds_up_to_steps(square):
     scenario = square.replace(schedule={"compute_time": "measured"})
     result = simulate(scenario, "safety", seed=2)

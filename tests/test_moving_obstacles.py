@@ -115,6 +115,7 @@ def test_moving_obstacle_source_stays_within_its_velocity_bound():
 
 # ----- t_c against the obstacle's set (eq. 4) -------------------------------------
 
+@pytest.mark.slow
 def test_static_obstacle_as_moving_gives_exactly_the_static_decision():
     rng = np.random.default_rng(140)
     reasons = set()
@@ -238,6 +239,7 @@ def test_static_mission_diagram_has_no_obstacle_systems():
     assert moving.obstacle_source is not None and moving.obstacle_log is not None
 
 
+@pytest.mark.slow
 def test_crossing_safety_liveness_reaches_the_goal_and_open_loop_collides():
     from drake_reach.mission import simulate
 
@@ -257,6 +259,7 @@ def test_crossing_safety_liveness_reaches_the_goal_and_open_loop_collides():
     assert blind.collided and blind.min_clearance < 0
 
 
+@pytest.mark.slow
 def test_crossing_script_writes_report_and_figure(tmp_path):
     import importlib.util
     from pathlib import Path
@@ -302,6 +305,7 @@ def test_adversarial_obstacle_steers_toward_the_vehicle_with_all_its_bound():
     np.testing.assert_allclose(moved / 0.05, [0.0, 0.8] + 0.2 * toward, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_lemma_one_with_a_moving_obstacle_on_sampled_trajectories():
     """No sampled vehicle trajectory meets a pursuing obstacle at any sub-sample
     time of [t_s, next_time]: the obstacle starts anywhere in its measured disc
@@ -375,6 +379,7 @@ def test_monitor_flags_a_measurement_just_beyond_what_the_bound_allows():
         forecast.contradicted_by(2.0, [[0.0, 0.0]], 0.01)
 
 
+@pytest.mark.slow
 def test_monitor_never_flags_an_obstacle_that_keeps_its_bound():
     # No false alarm: the source within its bound (random deviations and the
     # adversarial one, on the bound and aimed at the vehicle), measured with
@@ -393,6 +398,7 @@ def test_monitor_never_flags_an_obstacle_that_keeps_its_bound():
             assert result.obstacle_set_escapes == 0 and result.outcome == "goal"
 
 
+@pytest.mark.slow
 def test_an_obstacle_beyond_its_bound_is_seen_answered_and_reported():
     # [faults] obstacle_speed_scale = 3: the obstacle steers at the vehicle at
     # three times its declared bound. The check that sees it enlarges that

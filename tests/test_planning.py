@@ -696,6 +696,7 @@ class TestFallbackLadder:
                 return min(found)[1]
         return None
 
+    @pytest.mark.slow
     @pytest.mark.parametrize("case", CASES)
     def test_the_walk_reports_the_first_tier_that_plans(self, case):
         x = self.CASES[case]

@@ -171,3 +171,93 @@ def test_grid_ticks_are_drakes_event_times():
     assert grid.phase(0.03) == pytest.approx(0.02)
     assert grid.measurement_time(40, 0.03) == pytest.approx(1.0 - 0.03, abs=1e-15)
     assert grid.measurement_time(40, 0.05) == 38 * (1 / 40)
+
+
+# ----- the Drake block: exact check times, whatever else is in the Diagram -------------
+
+def _flown_with(scenario, mode, seed, *extra):
+    """Check times and measurements of a mission flown with ``extra(builder, parts)``
+    adding blocks that only read ports."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    builder = DiagramBuilder()
+    parts = drake_reach.add_mission(builder, scenario, mode, seed=seed)
+    for add in extra:
+        add(builder, parts)
+    simulator = Simulator(builder.Build())
+    drake_reach.configure_simulator(simulator, parts)
+    simulator.Initialize()
+    simulator.AdvanceTo(parts.time_limit(simulator.get_context()))
+    records = parts.scheduler.records(parts.scheduler.GetMyContextFromRoot(
+        simulator.get_context()))
+    return (np.array([r.measurement_time for r in records]),
+            np.array([r.measurement for r in records]))
+
+
+def _logger(period):
+    def add(builder, parts):
+        from pydrake.systems.primitives import LogVectorOutput
+
+        LogVectorOutput(parts.quadrotor.GetOutputPort("state"), builder, period)
+    return add
+
+
+def _reader(builder, parts):
+    # A LeafSystem that only reads ports, on its own periodic publish.
+    from pydrake.systems.framework import LeafSystem
+
+    class Reader(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.port = self.DeclareVectorInputPort("state", 12)
+            self.DeclarePeriodicPublishEvent(1.0 / 7.0, 0.0, self._publish)
+
+        def _publish(self, context):
+            self.port.Eval(context)
+
+    reader = builder.AddSystem(Reader())
+    builder.Connect(parts.quadrotor.GetOutputPort("state"), reader.get_input_port())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_passive_blocks_do_not_move_a_check(seed):
+    # Loggers at 1/30 s and 1/100 s (periods that are not the controller's) and a
+    # reader at 1/7 s change the integrator's steps; the checks are still exactly
+    # at their ticks, and the same ones.
+    scenario = drake_reach.load_scenario("square")
+    times, measurements = _flown_with(scenario, "safety-liveness", seed)
+    for extra in ([_logger(1 / 30)], [_logger(1 / 100)], [_reader]):
+        other_times, other_measurements = _flown_with(scenario, "safety-liveness", seed,
+                                                      *extra)
+        np.testing.assert_array_equal(other_times, times)
+        # The states agree to the integrator's accuracy (its steps differ).
+        np.testing.assert_allclose(other_measurements, measurements, atol=1e-6)
+    grid = ControllerGrid(scenario.dt)
+    assert all(grid.tick_of(t) is not None for t in times)
+
+
+@pytest.mark.slow
+def test_a_compute_time_off_the_grid_measures_on_its_own_grid():
+    # t_r = 0.03 s with dt = 1/40 s: each measurement at t_{s+1} - 0.03, exactly the
+    # time of the scheduler's second periodic event (offset 0.02 s, period dt);
+    # every plan still starts on the controller grid.
+    scenario = drake_reach.load_scenario("square").replace(schedule={"compute_time": 0.03})
+    result = drake_reach.simulate(scenario, "safety-liveness", 0)
+    assert result.outcome == "goal" and result.uncertified_time == 0.0
+    assert result.tube_escapes == 0 and result.forced_checks == 0
+    grid = ControllerGrid(scenario.dt)
+    phase = grid.phase(0.03)
+    assert phase == pytest.approx(0.02)
+    for record in result.records[1:]:
+        start = grid.tick_of(record.plan_start_time)
+        assert start is not None
+        assert record.measurement_time == grid.measurement_time(start, 0.03)
+        assert record.measurement_time == pytest.approx(record.plan_start_time - 0.03,
+                                                        abs=1e-12)
+    from drake_reach.mission import build_mission_diagram
+
+    _, parts = build_mission_diagram(scenario, "safety-liveness", 0)
+    assert parts.scheduler.policy.event_grids() == [(scenario.dt, 0.0),
+                                                    (scenario.dt, phase)]

@@ -36,6 +36,7 @@ def between_sample_gauge(tube, k, fraction, positions, directions):
     return np.max(((positions - c) @ directions.T) / reach[None, :], axis=1)
 
 
+@pytest.mark.slow
 def test_monte_carlo_soundness_at_and_between_samples():
     """>= 5,000 exact continuous-time trajectories stay in the default tube at every
     sample and every sub-sample time (report: worst normalized values)."""
@@ -171,6 +172,7 @@ def test_interpolation_error_formula():
                                rtol=1e-14)
 
 
+@pytest.mark.slow
 def test_all_methods_sound_and_sdp_matches_closed_form():
     steps = 60
     model, initial, inputs, input_shape, disturbance = paper_case(steps)
@@ -426,6 +428,7 @@ def test_the_closed_form_is_the_sdp_on_every_built_in_configuration():
         _assert_the_closed_form_is_the_sdp(configuration)
 
 
+@pytest.mark.slow
 def test_the_closed_form_is_the_sdp_on_random_anisotropic_configurations():
     from sdp_objectives import random_configuration
 

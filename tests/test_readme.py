@@ -13,6 +13,7 @@ def test_readme_has_examples():
     assert len(EXAMPLES) >= 2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("index", range(len(EXAMPLES)))
 def test_example_runs(index, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
@@ -31,6 +32,7 @@ def test_command_line_block_lists_every_command():
         assert re.search(rf"^drake-reach {command}( |$)", block, flags=re.M), command
 
 
+@pytest.mark.slow
 def test_mission_example_prints_the_block_names(tmp_path, monkeypatch, capsys):
     (example,) = [e for e in EXAMPLES if "build_mission_diagram(" in e]
     monkeypatch.chdir(tmp_path)

@@ -82,6 +82,7 @@ def test_compute_time_longer_than_the_first_interval_ends_in_an_outcome(mode, se
         assert "certified" in result.outcome_reason
 
 
+@pytest.mark.slow
 def test_every_check_is_scheduled_in_the_future():
     # With t_r = 0.5 s every later measurement comes before the plan it replaces
     # has started (pipelined), never before the check that scheduled it. A schedule
@@ -153,6 +154,7 @@ def test_uncertified_time_counts_the_plan_in_force_only():
     assert uncertified_time(records, 7.0) == pytest.approx(1.5)
 
 
+@pytest.mark.slow
 def test_wind_beyond_the_bound_is_reported_not_hidden():
     # Four times the declared wind: the flight must end in an outcome, and any
     # tube escape must come with a reported reason to distrust it.
@@ -187,6 +189,7 @@ def test_compute_overrun_misses_deadlines_and_aborts():
     assert 0.1 < result.uncertified_time <= 2 * (0.1 + dt) + 1e-6
 
 
+@pytest.mark.slow
 def test_adversarial_disturbances_keep_the_guarantee():
     scenario = builtin_with("square", faults={"adversarial": True})
     for mode in TUBE_MODES:
@@ -237,6 +240,7 @@ def test_propagate_set_is_one_trace_step_of_the_tube():
     np.testing.assert_allclose(step.shape, tube.shapes[1], rtol=1e-10, atol=1e-16)
 
 
+@pytest.mark.slow
 def test_separated_from_agrees_with_sampling():
     rng = np.random.default_rng(0)
     for _ in range(200):
@@ -278,6 +282,7 @@ def test_a_goal_no_route_reaches_is_rejected():
         simulate(parse_scenario(data), "safety", 0)
 
 
+@pytest.mark.slow
 def test_no_progress_is_an_outcome_not_a_silent_time_limit():
     # A 0.08 m/s cross wind that the planner does not know pins the vehicle
     # next to the obstacle at (0.3, 0.2) (t_r = 0): the mission must say so.
@@ -365,6 +370,7 @@ def test_between_sample_escapes_prefilter_changes_no_count():
     assert _between_sample_escapes(tube, steps, points) == reference
 
 
+@pytest.mark.slow
 def test_realized_input_noise_beyond_U_is_counted():
     # Ten times the actuator noise share (0.3 m/s^2 against U's 0.15): steps whose
     # mean eta_u left U are counted from the log; with the declared noise, none.
@@ -415,6 +421,7 @@ def test_a_start_touching_an_obstacle_aborts_with_a_reason():
     assert result.uncertified_time <= 2 * scenario.dt + 1e-9
 
 
+@pytest.mark.slow
 def test_a_collision_in_open_loop_is_said_and_exits_3(tmp_path):
     # Open loop has no tube: the collision is found in the log, named in the
     # outcome reason, and the command line does not report success.

@@ -48,6 +48,7 @@ def page(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_page_is_one_self_contained_file(page, flight):
     text = page.read_text(encoding="utf-8")
     assert text.lstrip().lower().startswith("<!doctype html") or "<html" in text[:500]
@@ -215,6 +216,7 @@ def test_failed_replay_leaves_no_file(tmp_path, capsys, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_moving_obstacles_are_replayed_at_their_logged_positions():
     from drake_reach.mission import simulate
     from drake_reach.replay import _moving_tracks, replay_html

@@ -131,6 +131,7 @@ def reference_decision(tube, plan, obstacles, deviation_bound, vehicle_radius):
     return collision, deviation
 
 
+@pytest.mark.slow
 def test_fast_path_matches_reference_and_batched_path(monkeypatch):
     rng = np.random.default_rng(30)
     outcomes = set()
@@ -175,6 +176,7 @@ def test_scalar_solvers_match_batched_solvers():
 # ----- Lemma 1 on sampled trajectories ------------------------------------------------
 
 
+@pytest.mark.slow
 def test_lemma_one_on_sampled_trajectories():
     """No sampled trajectory hits an obstacle or leaves the corridor at any
     sub-sample time of [t_s, next_time] (exact continuous simulation)."""

@@ -1,3 +1,4 @@
+import pytest
 """diagrams/tutorial.py runs as a plain script and writes every figure that
 docs/tutorial.md shows; docs/tutorial.md is its current rendering."""
 
@@ -25,6 +26,7 @@ def _figures_named(markdown: str) -> list[str]:
     return re.findall(r"!\[[^\]]*\]\(tutorial/([^)]+)\)", markdown)
 
 
+@pytest.mark.slow
 def test_tutorial_runs_and_writes_every_figure_the_markdown_shows(tmp_path):
     environment = dict(os.environ, MPLBACKEND="Agg",
                        DRAKE_REACH_TUTORIAL_FIGURES=str(tmp_path),

@@ -150,6 +150,7 @@ def _flights(rng, result, inputs, initial, count):
                    np.broadcast_to(-SENSOR_RADIUS * aim, (steps, 2)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(4))
 def test_the_closed_loop_tube_contains_every_boundary_flight(seed):
     # Lemma 1's premise for two-rate sensing: every sample in tube[k] and its
