@@ -17,19 +17,17 @@ import numpy as np
 
 from drake_reach.ellipsoid import Ellipsoid
 from drake_reach.records import (REASON_NAMES, SCHEDULE_REASON, check_reason_code,
-                                 check_reasons, decision_times)
+                                 check_reasons, decision_times, flown_plans)
 from drake_reach.results import MissionResult, _seconds  # noqa: F401
 from drake_reach.scenario import Scenario
 
 
-def _plan_in_force(records, times):
-    """Index into ``records`` of the plan flown at each time (-1 before any)."""
-    starts = np.array([r.plan_start_time if r.plan is not None else math.inf
-                       for r in records])
+def _plan_in_force(flown, times):
+    """Index into ``flown`` (``records.flown_plans``) of the plan flown at each time
+    (-1 before any)."""
     index = np.full(len(times), -1)
-    for i, start in enumerate(starts):
-        if math.isfinite(start):
-            index[times >= start - 1e-9] = i
+    for i, record in enumerate(flown):
+        index[times >= record.plan_start_time - 1e-9] = i
     return index
 
 
@@ -50,11 +48,12 @@ def evaluate_flight(scenario: Scenario, mode: str, seed: int, records, times, st
     """
     positions = states[:, :2]
     planar = states[:, [0, 1, 6, 7]]
-    in_force = _plan_in_force(records, times)
+    flown = flown_plans(records)
+    in_force = _plan_in_force(flown, times)
     planned = np.full((len(times), 2), np.nan)
     for i in np.unique(in_force[in_force >= 0]):
         mask = in_force == i
-        planned[mask] = records[i].plan.trajectory.evaluate(times[mask])[0]
+        planned[mask] = flown[i].plan.trajectory.evaluate(times[mask])[0]
     drift = np.linalg.norm(positions - planned, axis=1)
     drift = np.where(np.isnan(drift), 0.0, drift)
 
@@ -171,7 +170,7 @@ def predicted_lag_means(records, grid, dt: float) -> np.ndarray:
     that plan predicted none (the "bounded" lag model, past its tube's horizon)."""
     grid = np.asarray(grid, dtype=float)
     means = np.zeros((len(grid), 2))
-    flown = [r for r in records if r.plan is not None]
+    flown = flown_plans(records)
     if not flown:
         return means
     starts = np.array([r.plan_start_time for r in flown])
@@ -243,8 +242,7 @@ def uncertified_time(records, mission_time: float) -> float:
     older tube that would still cover the time does not count: its inputs are no
     longer the ones flown.)
     """
-    flown = sorted((r.plan_start_time, r.certified_until) for r in records
-                   if r.plan is not None)
+    flown = [(r.plan_start_time, r.certified_until) for r in flown_plans(records)]
     covered = 0.0
     for i, (start, certified) in enumerate(flown):
         in_force_until = flown[i + 1][0] if i + 1 < len(flown) else mission_time
@@ -257,8 +255,9 @@ def uncertified_time(records, mission_time: float) -> float:
 
 def certified_windows(records):
     """(record, start, end) for every flown tube: the interval on which its plan is
-    in force and its tube certifies Lemma 1."""
-    flown = [r for r in records if r.plan is not None]
+    in force and its tube certifies Lemma 1 (the checks' plans and the stops they
+    handed over to, ``records.flown_plans``)."""
+    flown = flown_plans(records)
     windows = []
     for i, record in enumerate(flown):
         tube = record.tube

@@ -24,7 +24,7 @@ import numpy as np
 
 
 def cap_at_goal_arrival(steps: int, plan, goal_count: int, plan_start: float, dt: float,
-                        goal_lead_time: float) -> int:
+                        goal_lead_time: float, spacing: int = 1) -> int:
     """``steps`` moved earlier (never later) near a goal.
 
     With one goal left (``goal_count == 1``) the check is at the plan's arrival
@@ -34,7 +34,10 @@ def cap_at_goal_arrival(steps: int, plan, goal_count: int, plan_start: float, dt
     within the jerk limit, and turns slowly or overshoots. It does not move a
     check to less than ``goal_lead_time / 2`` after the plan's start: the plan
     made at the moved check would again arrive within the lead, and moving checks
-    again and again can hold a vehicle short of a corner.
+    again and again can hold a vehicle short of a corner. Nor does it move a check
+    to less than ``spacing`` steps after the plan's start: near the final goal a
+    plan's arrival can be a tick away, and a check at every tick that cannot yet
+    confirm the goal is a storm of checks (eq. 6 alone may still ask for one).
     """
     arrival = plan.trajectory.goal_times[0]
     next_time = plan_start + steps * dt
@@ -45,21 +48,23 @@ def cap_at_goal_arrival(steps: int, plan, goal_count: int, plan_start: float, dt
         target = arrival - goal_lead_time
     else:
         return steps
-    capped = max(1, math.floor((target - plan_start) / dt + 1e-9) if goal_count > 1
+    capped = max(spacing, math.floor((target - plan_start) / dt + 1e-9) if goal_count > 1
                  else math.ceil((target - plan_start) / dt - 1e-9))
     return min(steps, capped)
 
 
-def cap_for_confirmation(steps: int, tube, sensor_shape, goal_tolerance: float) -> int:
+def cap_for_confirmation(steps: int, tube, sensor_shape, goal_tolerance: float,
+                         spacing: int = 1) -> int:
     """``steps`` capped at the last sample whose position set still has a radius
     below lambda_g less the sensor's: a measurement there is within lambda_g of
-    the goal if the plan is (only moves checks earlier)."""
+    the goal if the plan is (only moves checks earlier; not to less than
+    ``spacing`` steps after the plan's start)."""
     sensor = math.sqrt(max(float(np.linalg.eigvalsh(sensor_shape[:2, :2])[-1]), 0.0))
     radii = np.sqrt(np.maximum(np.linalg.eigvalsh(tube.shapes[:, :2, :2])[:, -1], 0.0))
     too_wide = np.flatnonzero(radii >= goal_tolerance - sensor)
     if len(too_wide) == 0:
         return steps
-    return min(steps, max(1, int(too_wide[0]) - 1))
+    return min(steps, max(spacing, int(too_wide[0]) - 1))
 
 
 def progress(mark, time: float, goals, position, stall_time: float,

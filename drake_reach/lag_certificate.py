@@ -90,6 +90,5 @@ def commanded(segments, plan_start: float, dt: float) -> np.ndarray:
     The new plan starts from it, so the command has no step at the seam: the
     cascade's lag turns any step into tracking error that eta_u must cover.
     """
-    if not segments:
-        return np.zeros(2)
-    return segments[-1].input_at(plan_start - dt)
+    segment = active_segment(segments, plan_start - dt)
+    return np.zeros(2) if segment is None else segment.input_at(plan_start - dt)

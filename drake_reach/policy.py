@@ -46,7 +46,9 @@ from drake_reach.planning import NoFeasibleTrajectoryError, PlanningError, remai
 from drake_reach.segments import InputSegment
 from drake_reach.policy_state import PolicyState, Step
 from drake_reach.reach_tube import reach_tube
-from drake_reach.records import CheckRecord, schedule_row
+from drake_reach.contingency import (better_stop, certified_to_rest, contingency_stop,
+                                     fresh_stop, stop_segment)
+from drake_reach.records import DEADLINE_FAILURE, CheckRecord, schedule_row
 from drake_reach.replanning import Replanner
 from drake_reach.scheduling import next_check
 from drake_reach.timing import ComputeClock, ControllerGrid, measured_budget
@@ -249,18 +251,21 @@ class Policy:
                 "can certify"), names_broken_bound=True), None
         hit = monitor.obstacle_at(r.initial_set.center, s.task.obstacles,
                                   s.task.vehicle_radius)
-        where = f"({y[0]:.3f}, {y[1]:.3f}) m"
+        # What the sensor says, not what happened: the truth is the flight's to
+        # tell (evaluation.evaluate_flight decides `collided`).
+        where = (f"the measurement put the vehicle at ({y[0]:.3f}, {y[1]:.3f}) m, "
+                 f"within the sensor's error of {_sensor_radius(s):.3f} m")
         if hit is not None:
             return self._abort(state, r.record(), r, (
-                f"the vehicle was measured at {where}, inside obstacle {hit} "
-                "(a collision)")), None
+                f"{where}, inside obstacle {hit}'s disc grown by the vehicle radius "
+                "(a measured contact)")), None
         if r.forecast is not None:
             hit = monitor.obstacle_at(r.initial_set.center, np.column_stack(
                 [r.forecast.positions, r.forecast.radii]), s.task.vehicle_radius)
             if hit is not None:
                 return self._abort(state, r.record(), r, (
-                    f"the vehicle was measured at {where}, inside moving obstacle "
-                    f"{hit} (a collision)")), None
+                    f"{where}, inside moving obstacle {hit}'s measured disc grown by the "
+                    "vehicle radius (a measured contact)")), None
         progress, stalled = goal_caps.progress(state.progress, r.time, goals, y,
                                                s.timing.stall_time,
                                                s.timing.progress_distance)
@@ -273,15 +278,18 @@ class Policy:
 
     def _abort(self, state, last_record, reading, reason, real=None,
                names_broken_bound: bool = False) -> PolicyState:
-        """Ends the mission: the plan in force is flown to the end of its certified
-        interval (or until this check's computation is over, if later), then the
-        mission ends with outcome "aborted". Unless ``reason`` already
+        """Ends the mission: the vehicle brakes to rest on the better of the stop of
+        the plan in force (its contingency, ``drake_reach.contingency``) and one
+        planned from this check's measurement, and the mission ends at rest with
+        outcome "aborted" (at the first check at once, the vehicle still at its
+        start; without a stop, when the plan in force's certified interval or this
+        check's computation is over). Unless ``reason`` already
         ``names_broken_bound``, it is told when a moving obstacle broke its bound."""
         r, grid = reading, self._grid
-        flown = state.last_flown()
-        certified = None if flown is None else flown.certified_until
+        stops, stop, state = ((), None, state) if r.first else self._take_stops(
+            state, r, self._stop_branch(r, real))
         last_record = replace(last_record, plan=None, tube=None, next_time=math.inf,
-                              certified_until=None, aborted=True)
+                              certified_until=None, aborted=True, stops=stops)
         broken = [(record.measurement_time, j)
                   for record in state.records + (last_record,)
                   for j in record.obstacle_violations]
@@ -291,16 +299,69 @@ class Policy:
             time, j = broken[0]
             reason += (f"; moving obstacle {j} had broken its velocity bound (its "
                        f"measurement at t = {time:.2f} s contradicted its forecast)")
+        if stop is not None:
+            reason += _stop_sentence(stop)
         new = replace(state, records=state.records + (last_record,), outcome="aborted",
                       outcome_reason=reason)
-        end = None if r.first else self._abort_end(r, certified, real)
+        if r.first:
+            end = None
+        elif stop is not None:
+            end = round(stop.tube.times[-1] / grid.dt)   # at rest
+        else:
+            flown = state.last_flown()
+            end = self._abort_end(r, None if flown is None else flown.certified_until, real)
         if end is None or grid.time(end) <= r.time:
             return replace(new, next_measurement_time=math.inf, done=True)
         return replace(new, next_measurement_time=grid.time(end), ending=True)
 
+    def _stop_branch(self, reading, real) -> int:
+        """Where a stop planned at this check can start: its plan's start, or the
+        first tick after its computation is over when that is later."""
+        r, grid = reading, self._grid
+        if real is None or real <= r.budget + _GRID_TOLERANCE:
+            return r.plan_tick
+        return max(r.plan_tick, grid.first_tick_at_or_after(r.time + real))
+
+    def _take_stops(self, state, reading, branch_tick: int):
+        """``(stops, stop, state)`` when no new plan takes over: the stops handed over
+        to (the plan in force's contingency, flown from its branch, and one planned
+        from this measurement from ``branch_tick`` if it is better), the one that
+        ends the flight (None without any), and the state with it in the player's
+        segments, marked as flown."""
+        pending = None if state.contingency_used else state.contingency
+        fresh = self._fresh_stop(state, reading, branch_tick)
+        stop = better_stop(state.contingency, fresh)
+        stops = ()
+        if pending is not None and (stop is pending or (
+                fresh is not None and fresh.plan_start_time > pending.plan_start_time)):
+            stops += (pending,)
+        segments = state.segments
+        if stop is not None and stop is fresh:
+            stops += (fresh,)
+            segments = segments + (stop_segment(fresh, self._settings.dt),)
+        return stops, stop, replace(state, segments=segments, contingency=stop,
+                                    contingency_used=stop is not None)
+
+    def _fresh_stop(self, state, reading, branch_tick: int):
+        """A stop from this check's measurement, carried to ``branch_tick``."""
+        s, r, grid = self._settings, reading, self._grid
+        branch = grid.time(branch_tick)
+        initial = r.initial_set if branch == r.plan_start else carried_set(
+            s, grid, state, Ellipsoid(r.y, s.tube.sensor_shape), r.time, branch,
+            r.inflation)
+        previous = state.last_flown()
+        history = command_history(state.segments, state.history,
+                                  None if previous is None else previous.plan_start_time,
+                                  branch, s.dt, s.lag.model)
+        return fresh_stop(s, self._replanner, r.record(plan_start_time=branch,
+                                                       initial_set=initial), history,
+                          None if previous is None else previous.plan.trajectory,
+                          commanded(state.segments, branch, s.dt))
+
     def _abort_end(self, reading, certified, real) -> int:
-        """The tick at which an aborted mission ends: when this check's computation
-        is over, or the end of the certified interval in force if later."""
+        """The tick at which an aborted mission without a stop ends: when this
+        check's computation is over, or the end of the certified interval in force
+        if later."""
         r, grid = reading, self._grid
         tick, steps = grid.tick_of(r.time), grid.whole_steps(r.budget)
         if (real is None or real <= r.budget) and tick is not None and steps is not None:
@@ -438,7 +499,8 @@ class SelfTriggeredPolicy(Policy):
         return self._schedule(state, r, plan, certificate, history, progress, missed)
 
     def _certify(self, reading, plan, history, goals, reapproach: bool) -> dict:
-        """The plan's tube, decision and the steps to t_{s+1} (capped near goals)."""
+        """The plan's tube, decision and the steps to t_{s+1} (capped near goals);
+        ``forced`` when not even its first step is certified."""
         s, r = self._settings, reading
         dt = s.tube.dt
         lag_bound, input_shape, predicted = certify_lag(s.lag, s.tube, history, plan.inputs)
@@ -453,46 +515,58 @@ class SelfTriggeredPolicy(Policy):
                               moving_obstacles=r.forecast)
         # Lemma 1 holds on [t_{s+1}, decision.next_time], a tube sample.
         steps = round((decision.next_time - r.plan_start) / dt)
-        forced, failure = False, None
+        certificate = dict(tube=tube, decision=decision, steps=steps, forced=steps <= 0,
+                           lag_bound=lag_bound, input_shape=input_shape,
+                           predicted_lag=predicted,
+                           certified_until=max(decision.next_time, r.plan_start))
         if steps <= 0:
-            # Not even [t_{s+1}, t_{s+1} + dt] is certified.
-            forced, steps = True, 1
-            failure = ("not one step of the new reach tube could be certified "
-                       f"({decision.reason} at once)")
+            return certificate
+        spacing = max(1, math.ceil(s.timing.goal_check_spacing / dt - 1e-9))
         steps = goal_caps.cap_at_goal_arrival(steps, plan, len(goals), r.plan_start, dt,
-                                              s.timing.goal_lead_time)
+                                              s.timing.goal_lead_time, spacing)
         if reapproach:
             steps = goal_caps.cap_for_confirmation(steps, tube, s.tube.sensor_shape,
-                                                   s.task.goal_tolerance)
-        return dict(tube=tube, decision=decision, steps=steps, forced=forced,
-                    failure=failure, lag_bound=lag_bound, input_shape=input_shape,
-                    predicted_lag=predicted,
-                    certified_until=max(decision.next_time, r.plan_start))
+                                                   s.task.goal_tolerance, spacing)
+        certificate["steps"] = steps
+        return certificate
 
     def _schedule(self, state, reading, plan, certificate, history, progress,
                   missed) -> PolicyState:
-        """t_r and the deadline: when the next check reads the sensor."""
+        """t_r and the deadline: when the next check reads the sensor. The plan's
+        stop (``contingency_stop``, branching at t_{s+1}) is part of the check's
+        computation, and of its compute time."""
         s, r, grid = self._settings, reading, self._grid
+        stop = None if certificate["forced"] else contingency_stop(
+            s, self._replanner, r.record(plan=plan), history,
+            r.plan_tick + certificate["steps"], grid)
         elapsed = r.clock.wall()
         real = r.clock.real()
         recent = (state.recent_compute + (real,))[-s.timing.budget_history:]
         if not r.first and real > r.budget + _GRID_TOLERANCE:
-            # The plan is not ready when it should start: the one in force goes on
-            # past its certified end, and this plan (from a state that will not be)
-            # is dropped. Measure again as soon as the computation is over.
-            failure = (f"the check took {real:.3f} s, more than the {r.budget:.3f} s "
-                       "it was scheduled with (missed deadline)")
-            return self._failed(state, r, failure, real, recent)
+            # The plan is not ready when it should start: this plan (from a state
+            # that will not be) is dropped, the stop of the plan in force takes over,
+            # and the sensor is read again as soon as the computation is over.
+            failure = (f"{DEADLINE_FAILURE}: the check took {real:.3f} s, more than the "
+                       f"{r.budget:.3f} s it was scheduled with")
+            return self._hand_over(state, r, r.record(failure=failure), real, recent,
+                                   grid.first_tick_after(r.time + real))
+        if certificate["forced"]:
+            failure = ("not one step of the new reach tube could be certified "
+                       f"({certificate['decision'].reason} at once)")
+            return self._hand_over(state, r, r.record(
+                decision=certificate["decision"], forced=True, failure=failure), real,
+                recent, grid.first_tick_after(r.time))
         budget = self._budget(recent)
         next_tick = r.plan_tick + certificate["steps"]
         next_measurement = grid.measurement_time(next_tick, budget)
         earliest = grid.first_tick_after(r.time)
-        forced, failure = certificate["forced"], certificate["failure"]
+        forced, failure = False, None
         record_next = grid.time(next_tick)
         if next_measurement < grid.time(earliest) - _GRID_TOLERANCE:
-            failure = failure or (
-                f"t_r = {budget:.3f} s does not fit in the certified interval "
-                f"[{r.plan_start:.3f}, {record_next:.3f}] s")
+            # The next plan cannot start by t_{s+1}: this plan's stop takes over at
+            # the end of its certified interval until it does.
+            failure = (f"t_r = {budget:.3f} s does not fit in the certified interval "
+                       f"[{r.plan_start:.3f}, {record_next:.3f}] s")
             forced, next_measurement = True, grid.time(earliest)
             next_tick = self._plan_tick_after(earliest, budget)
         record = r.record(plan=plan, tube=certificate["tube"],
@@ -501,38 +575,53 @@ class SelfTriggeredPolicy(Policy):
                           lag_bound=certificate["lag_bound"],
                           input_shape=certificate["input_shape"],
                           predicted_lag=certificate["predicted_lag"],
-                          certified_until=certificate["certified_until"], failure=failure)
+                          certified_until=certificate["certified_until"], failure=failure,
+                          stops=self._superseded_stop(state, r.plan_start))
         failures = state.failures + 1 if failure else 0
         if failures >= s.timing.max_failed_checks:
             return self._abort(state, record, r, (
                 f"{failures} checks in a row could not be certified (last: {failure})"),
                 real=real)
-        segment = InputSegment(r.plan_start, s.tube.dt, plan.inputs, hold_last=False)
         segments = tuple(seg for seg in state.segments
-                         if seg.end_time > r.time + _GRID_TOLERANCE) + (segment,)
+                         if seg.end_time > r.time + _GRID_TOLERANCE) + (
+            InputSegment(r.plan_start, s.tube.dt, plan.inputs, hold_last=False),) + (
+            () if stop is None else (stop_segment(stop, s.tube.dt),))
         return replace(state, next_measurement_time=next_measurement,
                        next_plan_tick=next_tick, next_plan_start=grid.time(next_tick),
                        segments=segments, goals=r.goals, records=state.records + (record,),
                        history=history, compute_time=state.compute_time + elapsed,
                        budget=budget, recent_compute=recent, failures=failures,
                        inflation=r.inflation, obstacle_inflation=r.obstacle_inflation,
-                       progress=progress, missed_arrivals=missed, initial_cover=r.cover)
+                       progress=progress, missed_arrivals=missed, initial_cover=r.cover,
+                       contingency=stop, contingency_used=False)
 
-    def _failed(self, state, reading, failure, real, recent) -> PolicyState:
-        """A check whose plan is not flown (missed deadline): retry once, then abort."""
+    @staticmethod
+    def _superseded_stop(state, plan_start: float) -> tuple:
+        """The contingency in force, if the new plan starts after its branch (it
+        was flown meanwhile) and it is not recorded yet."""
+        stop = state.contingency
+        if stop is None or state.contingency_used:
+            return ()
+        return (stop,) if plan_start > stop.plan_start_time + _GRID_TOLERANCE else ()
+
+    def _hand_over(self, state, reading, record, real, recent, retry) -> PolicyState:
+        """A check whose plan is not flown (a missed deadline, not one step
+        certified): a stop takes over (``_take_stops``), and the sensor is read
+        again at the tick ``retry``; the second such check in a row aborts."""
         r, grid = reading, self._grid
-        retry = grid.first_tick_after(r.time + real)
-        record = r.record(failure=failure, next_time=grid.time(retry))
+        record = replace(record, next_time=grid.time(retry))
         failures = state.failures + 1
         if failures >= self._settings.timing.max_failed_checks:
             return self._abort(state, record, r, (
-                f"{failures} checks in a row could not be certified (last: {failure})"),
-                real=real)
+                f"{failures} checks in a row could not be certified (last: "
+                f"{record.failure})"), real=real)
+        stops, _, state = self._take_stops(state, r, self._stop_branch(r, real))
         # The goals stay those of the plan in force (this check's plan is dropped).
         budget = self._budget(recent)
         tick = self._plan_tick_after(retry, budget)
         return replace(state, next_measurement_time=grid.time(retry), next_plan_tick=tick,
-                       next_plan_start=grid.time(tick), records=state.records + (record,),
+                       next_plan_start=grid.time(tick),
+                       records=state.records + (replace(record, stops=stops),),
                        budget=budget, recent_compute=recent, failures=failures,
                        inflation=r.inflation, obstacle_inflation=r.obstacle_inflation,
                        initial_cover=r.cover)
@@ -547,6 +636,23 @@ def make_policy(settings, clock: ComputeClock | None = None) -> Policy:
     kinds = {"open-loop": OpenLoopPolicy, "periodic": PeriodicPolicy}
     kind = kinds.get(getattr(settings, "mode", None), SelfTriggeredPolicy)
     return kind(settings=settings, clock=clock)
+
+
+def _sensor_radius(settings) -> float:
+    """The largest position error of the sensor (the radius of N_x's position block)."""
+    block = np.asarray(settings.tube.sensor_shape)[:2, :2]
+    return float(np.sqrt(max(np.linalg.eigvalsh(block)[-1], 0.0)))
+
+
+def _stop_sentence(stop) -> str:
+    """What an aborted mission's reason adds about its stop."""
+    x, y = stop.plan.planned_positions[-1]
+    sentence = (f"; the vehicle brakes to rest at ({x:.2f}, {y:.2f}) m from "
+                f"t = {stop.plan_start_time:.2f} s")
+    if certified_to_rest(stop):
+        return sentence + ", its stop certified clear of the obstacles all the way"
+    return sentence + (f", but no certified stop existed: its tube is certified only "
+                       f"until t = {stop.certified_until:.2f} s")
 
 
 def _settings_for(scenario, mode, settings):

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drake_reach.segments import active_segment
-from drake_reach.records import CheckRecord
+from drake_reach.records import CheckRecord, flown_plans
 
 # Plan start times live on the controller grid; a plan in force at a time that
 # agrees with its start up to round-off has started.
@@ -84,6 +84,9 @@ class PolicyState:
         initial_cover: the shape that covers the tubes' initial sets
             (``_covering_shape``).
         compute_time: total wall time of the checks, s.
+        contingency: the certified stop of the plan in force (``drake_reach.
+            contingency``), in the player's segments from its branch on, or None.
+        contingency_used: it was handed over to (the vehicle flies it).
     """
 
     next_measurement_time: float = 0.0
@@ -107,6 +110,8 @@ class PolicyState:
     missed_arrivals: int = 0
     initial_cover: np.ndarray | None = None
     compute_time: float = 0.0
+    contingency: CheckRecord | None = None
+    contingency_used: bool = False
 
     def __deepcopy__(self, memo):
         # Drake deep-copies abstract state whenever it clones a context; this value
@@ -122,9 +127,16 @@ class PolicyState:
         return None
 
     def record_in_force(self, time: float) -> CheckRecord | None:
-        """The check whose plan is flown at ``time``."""
-        for record in reversed(self.records):
-            if record.plan is not None and record.plan_start_time <= time + _GRID_TOLERANCE:
+        """The plan flown at ``time``: a check's, or the stop one handed over to
+        (``records.flown_plans``)."""
+        pending = self.contingency
+        if (pending is not None and not self.contingency_used
+                and pending.plan_start_time < time - _GRID_TOLERANCE):
+            # Past its branch no new plan took over (or the check deciding it is
+            # being made): the stop is flown.
+            return pending
+        for record in reversed(flown_plans(self.records)):
+            if record.plan_start_time <= time + _GRID_TOLERANCE:
                 return record
         return None
 

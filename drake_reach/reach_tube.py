@@ -181,6 +181,12 @@ class ReachTube:
         k = self._index(k)
         return Ellipsoid._trusted(self.centers[k, 2:4], self.shapes[k, 2:4, 2:4])
 
+    def from_step(self, k: int) -> "ReachTube":
+        """The tube from sample ``k`` on (the same sets at the same times)."""
+        k = self._index(k)
+        return ReachTube._trusted(self.times[k:], self.centers[k:], self.shapes[k:], self.dt,
+                                  self.interpolation_error[k:], self._position.suffix(k))
+
     def __repr__(self):
         return (f"ReachTube({len(self)} sets, t=[{self.times[0]:g}, {self.times[-1]:g}], "
                 f"dt={self.dt:g})")
@@ -209,6 +215,12 @@ class _PositionData:
         result = _PositionData.__new__(_PositionData)
         for name in _PositionData.__slots__:
             setattr(result, name, getattr(self, name)[:count])
+        return result
+
+    def suffix(self, start):
+        result = _PositionData.__new__(_PositionData)
+        for name in _PositionData.__slots__:
+            setattr(result, name, getattr(self, name)[start:])
         return result
 
 

@@ -127,6 +127,15 @@ class CheckRecord:
             in this check's forecast, or None without moving obstacles.
         obstacle_forecast: the moving obstacles' reach sets from this check's
             measurement of them (``ObstacleForecast``), or None.
+        stops: the stops this check handed the vehicle over to, in the order
+            they take over (``CheckRecord``s with ``contingency`` set, each flown
+            from its ``plan_start_time``; ``drake_reach.contingency``): the stop
+            of the plan in force, flown when no new plan took over at its branch
+            (this check aborted, missed its deadline or could not certify a step,
+            or its plan starts later), and a stop planned from this check's own
+            measurement where that one is better.
+        contingency: this record is a stop, not a check: ``plan`` brakes the
+            vehicle to rest from the branch point of the plan it was made for.
     """
 
     measurement_time: float
@@ -152,6 +161,8 @@ class CheckRecord:
     obstacle_violations: tuple = ()
     obstacle_inflation: tuple | None = None
     obstacle_forecast: ObstacleForecast | None = None
+    stops: tuple = ()
+    contingency: bool = False
 
     @property
     def plan_attempt(self):
@@ -169,7 +180,7 @@ class CheckRecord:
         tube (open loop, closed loop, the mission's end)."""
         if self.aborted:
             return "aborted"
-        if self.plan is None and self.failure is not None:
+        if self.failure is not None and self.failure.startswith(DEADLINE_FAILURE):
             return "deadline"
         if self.decision is None:
             return None
@@ -178,6 +189,22 @@ class CheckRecord:
         if self.next_time < self.decision.next_time - 1e-9:
             return "goal"
         return self.decision.reason
+
+
+#: How a missed deadline's ``CheckRecord.failure`` begins.
+DEADLINE_FAILURE = "missed deadline"
+
+
+def flown_plans(records) -> list:
+    """Every plan the vehicle flew, in the order they took over: the checks' plans
+    and the stops they handed over to (``CheckRecord.stops``), as ``CheckRecord``s
+    (a plan is in force from its ``plan_start_time`` until the next one's)."""
+    flown = []
+    for record in records:
+        flown.extend(record.stops)
+        if record.plan is not None and not record.contingency:
+            flown.append(record)
+    return flown
 
 
 def check_reason_code(record: CheckRecord, mode: str) -> int:

@@ -20,10 +20,27 @@ import math
 import numpy as np
 
 from drake_reach.online_simulation import OpenLoopPlan, replan, simulate_tracking
-from drake_reach.planning import NoFeasibleTrajectoryError, plan_trajectory, swept_discs
+from drake_reach.planning import (DEFAULT_JERK_LIMIT, FULL_CLEARANCE_LADDER,
+                                  NoFeasibleTrajectoryError, plan_trajectory, swept_discs)
 
 # Plan start times and tube samples lie on the controller grid (round-off only).
 _GRID_TOLERANCE = 1e-9
+
+
+def _stopping_point(state, distance: float, start_time: float, path) -> np.ndarray:
+    """The point ``distance`` ahead of ``state``: along ``path`` (a
+    ``PlannedTrajectory``, sampled from ``start_time`` by arc length; its end if it
+    is shorter), or along the velocity without one."""
+    position = state[:2]
+    if distance <= 0.0:
+        return position.copy()
+    if path is None:
+        return position + distance * state[2:] / np.linalg.norm(state[2:])
+    times = np.linspace(start_time, max(path.end_time, start_time), 400)
+    points = np.vstack([position, path.evaluate(times)[0]])
+    walked = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0),
+                                                             axis=1))])
+    return points[min(int(np.searchsorted(walked, distance)), len(points) - 1)]
 
 
 def rungs_by_clearance(ladder) -> list[tuple]:
@@ -93,6 +110,37 @@ class Replanner:
         return simulate_tracking(trajectory, state, start_time=start_time,
                                  horizon_steps=steps + round(1.0 / dt), dt=dt,
                                  model=s.tube.model, gains=s.planner.gains)
+
+    def stop(self, state, start_time: float, start_acceleration, jerk_scale: float = 1.0,
+             lag_state=None, path=None) -> OpenLoopPlan:
+        """A plan that brings the vehicle from ``state`` ([x, y, v_x, v_y] at
+        ``start_time``, commanding ``start_acceleration``) to rest: the planner's
+        trajectory to a stopping point 1.5 times the distance a jerk-limited stop
+        needs ahead (``|v| T / 2`` with ``T = 2 sqrt(|v| / j)``; nearer points make
+        the spline overshoot and come back), along ``path`` (the plan it branches
+        from, whose route keeps clear of the obstacles) or straight ahead, at
+        ``jerk_scale`` times the planner's jerk limit, flown by the online
+        simulation until half a second after the arrival at rest. At rest it is a
+        hover in place. Raises ``PlanningError`` / ``NoFeasibleTrajectoryError`` when
+        no such trajectory exists (the stopping point inside an obstacle)."""
+        s = self._settings
+        state = np.asarray(state, dtype=float)
+        jerk = jerk_scale * (s.planner.jerk_limit or DEFAULT_JERK_LIMIT)
+        speed = float(np.linalg.norm(state[2:]))
+        distance = 1.5 * speed * math.sqrt(speed / jerk)
+        trajectory = plan_trajectory(
+            state[:2], state[2:], [_stopping_point(state, distance, start_time, path)],
+            s.task.obstacles, max_speed=max(s.planner.max_speed, speed), clearance=0.0,
+            vehicle_radius=s.task.vehicle_radius, start_time=start_time,
+            start_acceleration=start_acceleration, ladder=FULL_CLEARANCE_LADDER,
+            jerk_limit=jerk)
+        dt = s.tube.dt
+        steps = math.ceil((trajectory.end_time - start_time) / dt - 1e-9) + round(0.5 / dt)
+        return simulate_tracking(trajectory, state, start_time=start_time,
+                                 horizon_steps=max(steps, 1), dt=dt, model=s.tube.model,
+                                 gains=s.planner.gains,
+                                 attitude_frequency=None if lag_state is None else s.lag.model,
+                                 lag_state=lag_state)
 
     def _horizon_plan(self, state, goals, start_time, previous, start_acceleration,
                       ladder, obstacles=None, lag_state=None) -> OpenLoopPlan:

@@ -195,6 +195,10 @@ class TimingSettings:
             before the mission is aborted; the first is retried at the earliest tick.
         goal_lead_time: how long before the plan passes an intermediate goal the
             last check ahead of it may come (s); 0 disables the rule.
+        goal_check_spacing: the checks a goal rule moves earlier come at least
+            this long after their plan's start (s): a stated minimum between checks
+            near a goal, so the final approach cannot check at every tick (eq. 6
+            itself may still call for earlier ones).
         stall_time: the mission is aborted when the vehicle has come no closer
             (by ``progress_distance``) to the goal it heads for, nor passed a goal,
             for this long (s).
@@ -207,6 +211,7 @@ class TimingSettings:
     budget_history: int = 4
     max_failed_checks: int = 2
     goal_lead_time: float = 1.0
+    goal_check_spacing: float = 0.25
     stall_time: float = 10.0
     progress_distance: float = 0.1
     rate: float = 40.0

@@ -1,0 +1,139 @@
+"""The certified stop of every plan: a contingency the vehicle can always fall back to.
+
+As in runtime-assurance designs, every plan the scheduler hands the vehicle comes
+with a stop: a braking plan that branches off it at t_{s+1} (where the next plan
+should take over, or the end of the plan's certified interval if that is earlier),
+brings the vehicle to rest, and has its own reach tube checked against the
+obstacles (eqs. 3-4) all the way to rest. It is made at the check that makes the
+plan, before the plan's certificate runs out, and it sits in the player's segments
+behind the plan, so when no new plan takes over at t_{s+1} (a check that aborts,
+misses its deadline or cannot certify a step) the vehicle flies the stop without
+any further computation, and the mission ends at rest.
+
+The stop's tube is the plan's own tube continued: the same initial set, the plan's
+inputs up to the branch, then the stop's (the tube's shapes do not depend on the
+inputs, so the continuation costs only its centres), with the lag predicted over
+the whole sequence and a U that covers both (``lag_certificate.certify_lag``). A
+stop whose tube reaches an obstacle before rest is not certified: the shorter,
+harder stops are tried, and if none is certified the best one is kept and says so
+(``certified_until`` before its end: that flight time counts as uncertified).
+While stopping, the promise is safety (no collision), not the lambda_d corridor of
+the mission's plans.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from drake_reach.attitude_lag import PredictedLag, filter_state
+from drake_reach.lag_certificate import certify_lag
+from drake_reach.monitor import inflated
+from drake_reach.planning import NoFeasibleTrajectoryError, PlanningError
+from drake_reach.reach_tube import reach_tube
+from drake_reach.scheduling import next_check
+from drake_reach.segments import InputSegment
+
+#: Jerk scales tried for a stop, first to last: a hard stop is short (its tube
+#: grows less before rest, but its lag is larger), the planner's own jerk is gentle.
+STOP_JERK_SCALES = (4.0, 1.0)
+
+
+def contingency_stop(settings, replanner, record, history, branch_tick: int, grid):
+    """The stop of ``record``'s plan, branching at the tick ``branch_tick``, as a
+    ``CheckRecord`` with ``contingency`` set (its ``plan_start_time`` is the
+    branch, ``certified_until`` the end of what its tube certifies: its last sample
+    when the whole stop is certified), or None when no stop can be planned there.
+
+    Args:
+        settings: the ``settings.PolicySettings``.
+        replanner: the ``replanning.Replanner``.
+        record: the check's ``CheckRecord`` (its plan, tube's initial set and U).
+        history: the commands held before the plan (``lag_certificate.command_history``).
+        grid: the ``timing.ControllerGrid``.
+    """
+    plan = record.plan
+    k = branch_tick - grid.tick_of(record.plan_start_time)
+    if not 0 <= k <= len(plan.inputs):
+        return None
+    seam = plan.inputs[k - 1] if k > 0 else (history[-1] if len(history) else np.zeros(2))
+    return _best_stop(settings, replanner, record, history, plan.inputs[:k],
+                      plan.states[k], seam, grid.time(branch_tick), plan.trajectory)
+
+
+def fresh_stop(settings, replanner, record, history, path, seam):
+    """A stop planned from a check's own measurement: ``record``'s initial set
+    (the measured set carried to its ``plan_start_time``, the branch) and
+    ``history`` (the commands held before it), along ``path`` (the trajectory
+    in force), starting from the command ``seam``; like ``contingency_stop``."""
+    return _best_stop(settings, replanner, record, history, np.zeros((0, 2)),
+                      record.initial_set.center, seam, record.plan_start_time, path)
+
+
+def better_stop(first, second):
+    """The stop to fly of two (either may be None): one certified to rest over one
+    that is not, then the one certified longer (``first`` on a tie)."""
+    if first is None or second is None:
+        return first if second is None else second
+    rank = lambda stop: (certified_to_rest(stop), stop.certified_until)
+    return second if rank(second) > rank(first) else first
+
+
+def _best_stop(settings, replanner, record, history, flown, start, seam, branch, path):
+    # The stop of each jerk scale from ``start`` at ``branch`` after the inputs
+    # ``flown`` since ``record``'s initial set; the first certified to rest, or the
+    # one certified longest.
+    lag_state = (filter_state(settings.dt, np.vstack([history, flown]), settings.lag.model)
+                 if settings.lag.predicted else None)
+    best = None
+    for scale in STOP_JERK_SCALES:
+        try:
+            stop = replanner.stop(start, branch, seam, scale, lag_state, path=path)
+        except (NoFeasibleTrajectoryError, PlanningError):
+            continue
+        best = better_stop(best, _certified(settings, record, history, flown, stop, branch))
+        if certified_to_rest(best):
+            break
+    return best
+
+
+def _certified(settings, record, history, flown, stop, branch: float):
+    # ``record``'s tube continued with the inputs ``flown`` then the stop's, from
+    # the branch on (sample ``k``).
+    s = settings
+    k = len(flown)
+    inputs = np.vstack([flown, stop.inputs])
+    lag_bound, input_shape, predicted = certify_lag(s.lag, s.tube, history, inputs)
+    input_shape = record.inflation * np.asarray(input_shape, dtype=float)
+    tube = reach_tube(s.tube.model, record.initial_set, inputs, s.dt, input_shape,
+                      disturbance=inflated(s.tube.wind_bound, record.inflation),
+                      method=s.tube.method, start_time=record.plan_start_time,
+                      lag=predicted).from_step(k)
+    decision = next_check(tube, stop.planned_positions, s.task.obstacles,
+                          s.task.deviation_bound, vehicle_radius=s.task.vehicle_radius,
+                          liveness=False, plan_acceleration_bound=stop.plan_acceleration_bound,
+                          moving_obstacles=record.obstacle_forecast)
+    return replace(record, plan_start_time=branch, plan=stop, tube=tube, decision=decision,
+                   next_time=math.inf, forced=False, lag_bound=lag_bound,
+                   input_shape=input_shape,
+                   predicted_lag=None if predicted is None else _from_step(predicted, k),
+                   certified_until=max(decision.next_time, branch), failure=None,
+                   goal_reached=False, aborted=False, stops=(), contingency=True)
+
+
+def _from_step(lag: PredictedLag, k: int) -> PredictedLag:
+    """``lag`` from step ``k`` on (its offsets stay those of the whole sequence)."""
+    return PredictedLag(offsets=lag.offsets[k:], step_means=lag.step_means[k:],
+                        step_bounds=lag.step_bounds[k:])
+
+
+def stop_segment(stop, dt: float) -> InputSegment:
+    """The stop's inputs for the player, from its branch (then zero: hover)."""
+    return InputSegment(stop.plan_start_time, dt, stop.plan.inputs, hold_last=False)
+
+
+def certified_to_rest(stop) -> bool:
+    """Whether ``stop``'s tube certifies it all the way to rest."""
+    return stop.certified_until >= stop.tube.times[-1] - 1e-9

@@ -1,0 +1,154 @@
+"""The certified stop of every plan (drake_reach.contingency): what an aborted
+mission flies, and the checks near a goal."""
+
+import numpy as np
+import pytest
+
+import drake_reach
+from drake_reach.contingency import certified_to_rest
+from drake_reach.ellipsoid import Ellipsoid
+from drake_reach.goal_caps import cap_at_goal_arrival, cap_for_confirmation
+from drake_reach.reach_tube import reach_tube
+from drake_reach.settings import policy_settings
+
+from helpers import boundary, lagged_flight
+
+DISC = (2.2, 0.42, 0.25)
+
+
+def disc_leg():
+    """A 4 m leg past a disc beside the path, with every check after the first
+    over its compute budget (t_r = 0.05 s, 0.03 s over): the second check misses
+    its deadline, its retry too, and the mission is aborted at speed beside the disc."""
+    return drake_reach.load_scenario("square").replace(
+        mission={"start": [0.0, 0.0], "goals": [[4.0, 0.0]]}, obstacles=[list(DISC)],
+        schedule={"compute_time": 0.05}, faults={"compute_overrun": 0.03})
+
+
+@pytest.mark.slow
+def test_an_abort_at_speed_beside_a_disc_stops_short_of_it():
+    scenario = disc_leg()
+    result = drake_reach.simulate(scenario, "safety-liveness", 0)
+    assert result.outcome == "aborted" and "deadline" in result.outcome_reason
+    assert "brakes to rest" in result.outcome_reason and "certified clear" in result.outcome_reason
+    stops = [stop for record in result.records for stop in record.stops]
+    assert stops and all(stop.contingency for stop in stops)
+    last = stops[-1]
+    speed = np.linalg.norm(result.states[:, 6:8], axis=1)
+    branch = np.searchsorted(result.times, last.plan_start_time)
+    assert speed[branch] > 0.4                       # it was flying, not hovering
+    assert speed[-1] < 0.05                          # and it ends at rest
+    assert result.mission_time == pytest.approx(last.tube.times[-1])
+    # No collision along the stop, every second of it certified, the tube held.
+    distance = (np.linalg.norm(result.states[branch:, :2] - DISC[:2], axis=1)
+                - DISC[2] - scenario.vehicle.radius)
+    assert distance.min() > 0.0 and not result.collided
+    assert result.uncertified_time == 0.0 and result.tube_escapes == 0
+    assert certified_to_rest(last)
+
+
+def test_every_plan_carries_a_stop_in_the_players_segments():
+    policy = drake_reach.SelfTriggeredPolicy("line", "safety-liveness")
+    state = policy.advance(policy.initial_state(), 0.0, np.zeros(4))
+    stop = state.contingency
+    assert stop is not None and stop.contingency and not state.contingency_used
+    assert stop.plan_start_time == state.next_plan_start          # branches at t_{s+1}
+    assert stop.tube.times[0] == stop.plan_start_time
+    segment = state.segments[-1]
+    assert segment.start_time == stop.plan_start_time
+    np.testing.assert_array_equal(segment.inputs, stop.plan.inputs)
+    # Past the branch, with no new plan, the player flies the stop.
+    np.testing.assert_array_equal(state.step.command(stop.plan_start_time + 1e-3),
+                                  stop.plan.inputs[0])
+    # The stop ends at rest: the nominal speed at its last sample is (near) zero.
+    assert np.linalg.norm(stop.plan.states[-1, 2:]) < 1e-2
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_the_stops_tube_holds_the_flights_that_keep_the_bounds(seed):
+    # The stop's tube is the plan's tube continued with the stop's inputs: flights
+    # of the lagged model through the plan and then the stop, eta_u and the wind on
+    # their boundaries (switching inside steps, or held along one direction), stay
+    # in it from the branch to rest; without the lag's offsets they leave it.
+    settings = policy_settings(drake_reach.load_scenario("square"), "safety-liveness")
+    policy = drake_reach.SelfTriggeredPolicy(settings=settings)
+    state = policy.advance(policy.initial_state(), 0.0, np.zeros(4))
+    record, stop = state.records[-1], state.contingency
+    k = policy.grid.tick_of(stop.plan_start_time)
+    inputs = np.vstack([record.plan.inputs[:k], stop.plan.inputs])
+    u_radius = np.sqrt(stop.input_shape[0, 0])
+    wind_radius = np.sqrt(settings.tube.wind_bound.shape[0, 0])
+    plain = reach_tube(settings.tube.model, record.initial_set, inputs, settings.dt,
+                       stop.input_shape, disturbance=settings.tube.wind_bound).from_step(k)
+    rng = np.random.default_rng(seed)
+    escapes_without_lag, deepest = 0, 0.0
+    for flight in range(8):
+        if flight % 2:
+            noise = boundary(rng, u_radius, (len(inputs), 4, 2))
+            wind = boundary(rng, wind_radius, (len(inputs), 4, 2))
+            x0 = record.initial_set.center + 0.01 * boundary(rng, 1.0, 4)
+        else:
+            aim = boundary(rng, 1.0, 2)
+            noise = np.broadcast_to(u_radius * aim, (len(inputs), 4, 2))
+            wind = np.broadcast_to(wind_radius * aim, (len(inputs), 4, 2))
+            x0 = record.initial_set.center + 0.01 * np.concatenate([aim, aim]) / np.sqrt(2)
+        samples, _ = lagged_flight(inputs, np.zeros((0, 2)), x0, noise, wind, 4,
+                                   model=settings.tube.model, dt=settings.dt)
+        for j, state_j in enumerate(samples[k:]):
+            assert stop.tube[j].contains(state_j, tol=1e-9), (flight, j)
+            escapes_without_lag += not plain[j].contains(state_j)
+            offset = state_j[:2] - stop.tube.centers[j, :2]
+            deepest = max(deepest, float(offset @ np.linalg.solve(stop.tube.shapes[j, :2, :2],
+                                                                   offset)))
+    assert deepest > 0.8 and escapes_without_lag > 0
+
+
+def test_a_goal_check_comes_no_sooner_than_the_stated_spacing():
+    # A plan whose arrival at the final goal is one tick away: the arrival rule
+    # would check at the next tick, and at every tick after, while the goal cannot
+    # be confirmed; the spacing keeps the checks apart (never later than eq. 6).
+    class Trajectory:
+        goal_times = [1.0 + 1.0 / 40.0]
+
+    class Plan:
+        trajectory = Trajectory()
+
+    dt = 1.0 / 40.0
+    assert cap_at_goal_arrival(200, Plan(), 1, 1.0, dt, 1.0) == 1
+    assert cap_at_goal_arrival(200, Plan(), 1, 1.0, dt, 1.0, spacing=10) == 10
+    assert cap_at_goal_arrival(4, Plan(), 1, 1.0, dt, 1.0, spacing=10) == 4   # eq. 6 first
+    tube = reach_tube(drake_reach.LinearModel.double_integrator((0.0, 0.0)),
+                      Ellipsoid(np.zeros(4), 0.04**2 * np.eye(4)), np.zeros((40, 2)), dt,
+                      0.05**2 * np.eye(2))
+    assert cap_for_confirmation(40, tube, 1e-4 * np.eye(4), 0.05) == 1
+    assert cap_for_confirmation(40, tube, 1e-4 * np.eye(4), 0.05, spacing=10) == 10
+
+
+@pytest.mark.slow
+def test_a_corridor_in_a_cross_wind_has_no_storm_of_goal_checks():
+    # Safety mode, a straight 8 m leg between two rows of posts, a 5 cm/s cross
+    # wind: the final approach's checks stay at least the stated spacing apart.
+    posts = [[x, y, 0.05] for x in np.arange(1.0, 8.0, 1.0) for y in (-1.0, 1.0)]
+    scenario = drake_reach.load_scenario("square").replace(
+        mission={"start": [0.0, 0.0], "goals": [[8.0, 0.0]]}, obstacles=posts,
+        uncertainty={"wind": [0.0, 0.05], "gust": 0.0})
+    spacing = policy_settings(scenario, "safety").timing.goal_check_spacing
+    for seed in (0, 1):
+        result = drake_reach.simulate(scenario, "safety", seed)
+        assert result.outcome == "goal" and not result.collided
+        assert result.checks <= 15
+        goal_gaps = [gap for gap, why in zip(np.diff(result.check_times),
+                                              result.check_reasons[1:]) if why == "goal"]
+        assert all(gap >= spacing - 1e-9 for gap in goal_gaps)
+
+
+def test_an_abort_at_the_first_check_ends_at_once_at_the_start():
+    scenario = drake_reach.load_scenario("square")
+    obstacle = scenario.obstacles[0]
+    # Measured inside the obstacle's disc at t = 0: nothing flies.
+    scenario = scenario.replace(mission={"start": obstacle[:2] - [0.0, 0.06],
+                                         "goals": [[0.5, 0.5]]})
+    policy = drake_reach.SelfTriggeredPolicy(scenario, "safety")
+    step = policy.start([*(obstacle[:2] - [0.0, 0.04]), 0.0, 0.0])
+    assert step.done and step.outcome == "aborted" and "measured" in step.outcome_reason
+    assert step.record.stops == () and policy.state.contingency is None
