@@ -63,6 +63,35 @@ def contingency_stop(settings, replanner, record, history, branch_tick: int, gri
                       plan.states[k], seam, grid.time(branch_tick), plan.trajectory)
 
 
+def reserved_stop(make, steps: int, reserve: bool):
+    """``(stop, steps, moved)``: the plan's stop branching ``steps`` ticks after its
+    start (``make(k)`` plans and certifies the one branching after ``k`` ticks)
+    and, with ``reserve``, t_{s+1} moved earlier to the latest tick whose stop is
+    certified to rest when that one is not (``moved``: it was). No tick with a
+    certified stop keeps ``steps`` and the stop certified longest there.
+
+    The search is a bisection over [1, steps]: a stop branching earlier starts
+    from a smaller set, further from what it could hit, so certification is
+    (almost always) monotone in the branch; where it is not, a certified branch
+    found is still certified (each candidate is checked), only maybe not the
+    latest.
+    """
+    stop = make(steps)
+    if not reserve or stop is None or certified_to_rest(stop):
+        return stop, steps, False
+    low, high, best = 0, steps, None          # ``high``: not certified to rest
+    while high - low > 1:
+        middle = (low + high) // 2
+        candidate = make(middle)
+        if candidate is not None and certified_to_rest(candidate):
+            low, best = middle, candidate
+        else:
+            high = middle
+    if best is None:
+        return stop, steps, False
+    return best, low, True
+
+
 def fresh_stop(settings, replanner, record, history, path, seam):
     """A stop planned from a check's own measurement: ``record``'s initial set
     (the measured set carried to its ``plan_start_time``, the branch) and
@@ -132,6 +161,17 @@ def _from_step(lag: PredictedLag, k: int) -> PredictedLag:
 def stop_segment(stop, dt: float) -> InputSegment:
     """The stop's inputs for the player, from its branch (then zero: hover)."""
     return InputSegment(stop.plan_start_time, dt, stop.plan.inputs, hold_last=False)
+
+
+def stop_sentence(stop) -> str:
+    """What an aborted mission's reason adds about its stop."""
+    x, y = stop.plan.planned_positions[-1]
+    sentence = (f"; the vehicle brakes to rest at ({x:.2f}, {y:.2f}) m from "
+                f"t = {stop.plan_start_time:.2f} s")
+    if certified_to_rest(stop):
+        return sentence + ", its stop certified clear of the obstacles all the way"
+    return sentence + (f", but no certified stop existed: its tube is certified only "
+                       f"until t = {stop.certified_until:.2f} s")
 
 
 def certified_to_rest(stop) -> bool:

@@ -440,14 +440,22 @@ def evaluate_mission(parts: MissionParts, context, *, wall_time: float = 0.0) ->
 
 
 def _time_limit(records, scenario: Scenario, mode: str) -> float:
-    plan = records[0].plan
-    if plan is None:
+    first = records[0]
+    if first.aborted:
         return 0.0      # the initial check aborted the mission before take-off
-    if mode == "open-loop":
-        return plan.times[-1]
+    if first.plan is not None and mode == "open-loop":
+        return first.plan.times[-1]
+    if first.plan is not None:
+        arrival = first.plan.trajectory.end_time
+    else:
+        # Not one step of the first plan was certified: the check is retried
+        # (the first plan's stop holds the vehicle); the route at full speed.
+        mission = scenario.mission
+        route = np.vstack([mission.start, mission.goals])
+        arrival = float(np.sum(np.linalg.norm(np.diff(route, axis=0), axis=1))) / mission.max_speed
     # Replans can delay the arrival (a jerk-limited correction near a corner):
     # a generous limit, so that a mission that does not end is reported, not hung.
-    return 5.0 * plan.trajectory.end_time + 4.0 * scenario.schedule.horizon
+    return 5.0 * arrival + 4.0 * scenario.schedule.horizon
 
 
 def simulate(scenario: Scenario | str, mode: str, seed: int = 0, *,

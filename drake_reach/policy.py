@@ -47,7 +47,7 @@ from drake_reach.segments import InputSegment
 from drake_reach.policy_state import PolicyState, Step
 from drake_reach.reach_tube import reach_tube
 from drake_reach.contingency import (better_stop, certified_to_rest, contingency_stop,
-                                     fresh_stop, stop_segment)
+                                     fresh_stop, reserved_stop, stop_segment, stop_sentence)
 from drake_reach.records import DEADLINE_FAILURE, CheckRecord, schedule_row
 from drake_reach.replanning import Replanner
 from drake_reach.scheduling import next_check
@@ -214,7 +214,8 @@ class Policy:
         cover, initial_set = _covering_shape(state.initial_cover, carried_set(
             s, self._grid, state, measured, time, plan_start, inflation))
         previous = state.last_flown()
-        goals = state.goals if first else remaining_goals(
+        # (No plan flown yet: the first check's plan was not certified, its stop holds.)
+        goals = state.goals if previous is None else remaining_goals(
             state.goals, previous.plan, plan_start, y[:2], s.task.goal_tolerance)
         return _Reading(time=time, y=y, first=first, budget=budget, plan_tick=plan_tick,
                         plan_start=plan_start, violation=violation, inflation=inflation,
@@ -300,7 +301,7 @@ class Policy:
             reason += (f"; moving obstacle {j} had broken its velocity bound (its "
                        f"measurement at t = {time:.2f} s contradicted its forecast)")
         if stop is not None:
-            reason += _stop_sentence(stop)
+            reason += stop_sentence(stop)
         new = replace(state, records=state.records + (last_record,), outcome="aborted",
                       outcome_reason=reason)
         if r.first:
@@ -536,9 +537,12 @@ class SelfTriggeredPolicy(Policy):
         stop (``contingency_stop``, branching at t_{s+1}) is part of the check's
         computation, and of its compute time."""
         s, r, grid = self._settings, reading, self._grid
-        stop = None if certificate["forced"] else contingency_stop(
-            s, self._replanner, r.record(plan=plan), history,
-            r.plan_tick + certificate["steps"], grid)
+        stop, reserved = None, False
+        if not certificate["forced"]:
+            stop, certificate["steps"], reserved = reserved_stop(
+                lambda k: contingency_stop(s, self._replanner, r.record(plan=plan), history,
+                                           r.plan_tick + k, grid),
+                certificate["steps"], s.timing.stop_reserve)
         elapsed = r.clock.wall()
         real = r.clock.real()
         recent = (state.recent_compute + (real,))[-s.timing.budget_history:]
@@ -553,6 +557,12 @@ class SelfTriggeredPolicy(Policy):
         if certificate["forced"]:
             failure = ("not one step of the new reach tube could be certified "
                        f"({certificate['decision'].reason} at once)")
+            return self._hand_over(state, r, r.record(
+                decision=certificate["decision"], forced=True, failure=failure), real,
+                recent, grid.first_tick_after(r.time))
+        if self._keeps_certified_stop(state, stop):
+            failure = ("the new plan's stop could not be certified to rest from any "
+                       "tick (the stop in force is)")
             return self._hand_over(state, r, r.record(
                 decision=certificate["decision"], forced=True, failure=failure), real,
                 recent, grid.first_tick_after(r.time))
@@ -576,7 +586,8 @@ class SelfTriggeredPolicy(Policy):
                           input_shape=certificate["input_shape"],
                           predicted_lag=certificate["predicted_lag"],
                           certified_until=certificate["certified_until"], failure=failure,
-                          stops=self._superseded_stop(state, r.plan_start))
+                          stops=self._superseded_stop(state, r.plan_start),
+                          stop_reserved=reserved)
         failures = state.failures + 1 if failure else 0
         if failures >= s.timing.max_failed_checks:
             return self._abort(state, record, r, (
@@ -594,6 +605,16 @@ class SelfTriggeredPolicy(Policy):
                        inflation=r.inflation, obstacle_inflation=r.obstacle_inflation,
                        progress=progress, missed_arrivals=missed, initial_cover=r.cover,
                        contingency=stop, contingency_used=False)
+
+    def _keeps_certified_stop(self, state, stop) -> bool:
+        """With ``stop_reserve``: whether a new plan is refused because its stop is
+        not certified to rest while the stop in force (the contingency of the plan
+        in force, branching where the new plan would start) is, so the vehicle
+        never trades a certified stop for none."""
+        pending = None if state.contingency_used else state.contingency
+        return (self._settings.timing.stop_reserve and pending is not None
+                and certified_to_rest(pending)
+                and (stop is None or not certified_to_rest(stop)))
 
     @staticmethod
     def _superseded_stop(state, plan_start: float) -> tuple:
@@ -642,17 +663,6 @@ def _sensor_radius(settings) -> float:
     """The largest position error of the sensor (the radius of N_x's position block)."""
     block = np.asarray(settings.tube.sensor_shape)[:2, :2]
     return float(np.sqrt(max(np.linalg.eigvalsh(block)[-1], 0.0)))
-
-
-def _stop_sentence(stop) -> str:
-    """What an aborted mission's reason adds about its stop."""
-    x, y = stop.plan.planned_positions[-1]
-    sentence = (f"; the vehicle brakes to rest at ({x:.2f}, {y:.2f}) m from "
-                f"t = {stop.plan_start_time:.2f} s")
-    if certified_to_rest(stop):
-        return sentence + ", its stop certified clear of the obstacles all the way"
-    return sentence + (f", but no certified stop existed: its tube is certified only "
-                       f"until t = {stop.certified_until:.2f} s")
 
 
 def _settings_for(scenario, mode, settings):

@@ -56,14 +56,16 @@ REASON_ABORTED = 8
 #: deadline: this check overran the compute time it was scheduled with; its plan
 #: was dropped and the next check comes as soon as the computation is over.
 REASON_DEADLINE = 9
-# Codes 10 and up are free for new reasons; add them to REASON_NAMES too.
+#: stop: moved earlier so that the plan's stop from there is certified to rest.
+REASON_STOP = 11
+# Codes 10 and 12 up are free for new reasons; add them to REASON_NAMES too.
 
 #: Code -> name.
 REASON_NAMES = {REASON_NONE: "none", REASON_COLLISION: "collision",
                 REASON_DEVIATION: "deviation", REASON_HORIZON: "horizon",
                 REASON_GOAL: "goal", REASON_FORCED: "forced", REASON_RATE: "rate",
                 REASON_END: "end", REASON_ABORTED: "aborted",
-                REASON_DEADLINE: "deadline"}
+                REASON_DEADLINE: "deadline", REASON_STOP: "stop"}
 #: Name -> code.
 REASON_CODES = {name: code for code, name in REASON_NAMES.items()}
 
@@ -163,6 +165,7 @@ class CheckRecord:
     obstacle_forecast: ObstacleForecast | None = None
     stops: tuple = ()
     contingency: bool = False
+    stop_reserved: bool = False
 
     @property
     def plan_attempt(self):
@@ -174,7 +177,8 @@ class CheckRecord:
     def reason(self) -> str | None:
         """Why the next check is at ``next_time``: eq. 6's "collision", "deviation"
         or "horizon"; "goal" when it was moved earlier to the plan's arrival at a
-        goal; "forced" when not even one step could be certified (or t_r did not
+        goal; "stop" when it was moved earlier so that the plan's stop branching
+        there is certified to rest (``TimingSettings.stop_reserve``); "forced" when not even one step could be certified (or t_r did not
         fit); "deadline" when the check overran its compute budget and its plan
         was dropped; "aborted" when it ended the mission; None when there is no
         tube (open loop, closed loop, the mission's end)."""
@@ -186,6 +190,8 @@ class CheckRecord:
             return None
         if self.forced:
             return "forced"
+        if self.stop_reserved:
+            return "stop"
         if self.next_time < self.decision.next_time - 1e-9:
             return "goal"
         return self.decision.reason

@@ -256,6 +256,9 @@ class ScheduleConfig:
             predicted lag behind the commands, and eta_u covers the injected noise
             and the prediction's margin) or ``"bounded"`` (eta_u covers the whole
             lag, as a noise; docs/vehicle.md).
+        stop_reserve: ``true`` moves a check earlier when the stop of the plan
+            branching at it would not be certified to rest (docs/reliability.md):
+            every abort then has a certified stop, at the price of more checks.
     """
 
     horizon: float
@@ -265,6 +268,7 @@ class ScheduleConfig:
     rate: float = 40.0
     monitor: str = "respond"
     cascade_lag: str = "predicted"
+    stop_reserve: bool = False
 
     def __post_init__(self):
         reach_sets = self.reach_sets
@@ -296,6 +300,10 @@ class ScheduleConfig:
             why="every periodic check replans"))
         choice("schedule.monitor", self.monitor, MONITOR_RESPONSES)
         choice("schedule.cascade_lag", self.cascade_lag, CASCADE_LAG_MODELS)
+        if not isinstance(self.stop_reserve, (bool, np.bool_)):
+            raise ValueError(f"schedule.stop_reserve must be true or false, got "
+                             f"{_show(self.stop_reserve)}")
+        object.__setattr__(self, "stop_reserve", bool(self.stop_reserve))
 
     @property
     def dt(self) -> float:
@@ -556,7 +564,7 @@ _TABLES = {
                 ("clearance", "jerk_limit")),
     "uncertainty": (UncertaintyConfig, ("sensor", "input", "wind"), ("gust", "drag")),
     "schedule": (ScheduleConfig, ("horizon", "reach_sets", "deviation"),
-                 ("compute_time", "rate", "monitor", "cascade_lag")),
+                 ("compute_time", "rate", "monitor", "cascade_lag", "stop_reserve")),
     "faults": (FaultsConfig, (), ("wind_scale", "input_noise_scale", "compute_overrun",
                                   "adversarial", "obstacle_speed_scale")),
 }

@@ -199,6 +199,10 @@ class TimingSettings:
             this long after their plan's start (s): a stated minimum between checks
             near a goal, so the final approach cannot check at every tick (eq. 6
             itself may still call for earlier ones).
+        stop_reserve: whether t_{s+1} is moved earlier, when the plan's stop
+            branching there is not certified to rest, to the latest tick whose
+            stop is (``contingency.reserved_stop``): then every abort has a
+            certified stop, at the price of more checks.
         stall_time: the mission is aborted when the vehicle has come no closer
             (by ``progress_distance``) to the goal it heads for, nor passed a goal,
             for this long (s).
@@ -212,6 +216,7 @@ class TimingSettings:
     max_failed_checks: int = 2
     goal_lead_time: float = 1.0
     goal_check_spacing: float = 0.25
+    stop_reserve: bool = False
     stall_time: float = 10.0
     progress_distance: float = 0.1
     rate: float = 40.0
@@ -399,7 +404,7 @@ def policy_settings(scenario: Scenario, mode: str, *, cascade_gains=None) -> Pol
         timing=TimingSettings(
             compute_time=(None if schedule.compute_time == MEASURED
                           else float(schedule.compute_time)),
-            rate=schedule.rate,
+            rate=schedule.rate, stop_reserve=schedule.stop_reserve,
             stall_time=max(TimingSettings.stall_time, 2.0 * schedule.horizon)),
         monitor=(MonitorSettings() if schedule.monitor == "respond"
                  else MonitorSettings(violation_inflation=1.0)),

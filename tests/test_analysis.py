@@ -270,7 +270,7 @@ def test_realized_input_noise_uses_the_u_of_the_plan_in_force():
 
     def record(start, shape, lag):
         return types.SimpleNamespace(plan=object(), plan_start_time=start, input_shape=shape,
-                                     lag_bound=lag)
+                                     lag_bound=lag, stops=(), contingency=False)
 
     larger = (2.0 * radius) ** 2 * np.eye(2)
     fake = types.SimpleNamespace(
@@ -311,7 +311,8 @@ def test_realized_input_noise_adds_back_the_predicted_lag():
 
     def fake(prediction):
         record = types.SimpleNamespace(plan=object(), plan_start_time=0.0, input_shape=shape,
-                                       lag_bound=0.16, predicted_lag=prediction)
+                                       lag_bound=0.16, predicted_lag=prediction,
+                                       stops=(), contingency=False)
         return types.SimpleNamespace(
             scenario=square, times=times, states=states, player_times=times,
             player_commands=np.tile(command, (len(times), 1)), records=[record])

@@ -16,6 +16,7 @@ import pytest
 from drake_reach import Ellipsoid, LinearModel, load_scenario, reach_tube
 from drake_reach.evaluation import uncertified_time
 from drake_reach.mission import simulate
+from drake_reach.records import flown_plans
 from drake_reach.reach_tube import propagate_set
 from drake_reach.scenario import parse_scenario
 
@@ -71,15 +72,39 @@ def builtin_with(name, **tables):
 @pytest.mark.parametrize("mode", TUBE_MODES)
 @pytest.mark.parametrize("seed", range(5))
 def test_compute_time_longer_than_the_first_interval_ends_in_an_outcome(mode, seed):
+    # No continuation can be certified: by the time a plan computed for 1.5 s can
+    # start, the vehicle's set reaches the post. The mission ends at rest on the
+    # first plan's stop, which branches where the first plan's certificate ends,
+    # at the post's edge, so it is not certified: the reason says so, and the
+    # stops are the uncertified time, all of it.
     result = simulate(scenario_from(COMPUTE_TIME_REPRODUCER), mode, seed)
     assert result.checks >= 2                      # the checks fire
-    assert result.outcome in ("goal", "aborted")
-    assert result.outcome_reason
-    assert result.uncertified_time <= 1.0
-    assert not result.collided
-    # The abort is about compute time: no certified continuation existed.
-    if result.outcome == "aborted":
-        assert "certified" in result.outcome_reason
+    assert result.outcome == "aborted"
+    assert "could not be certified" in result.outcome_reason
+    assert "no certified stop existed" in result.outcome_reason
+    flown = flown_plans(result.records)
+    first_stop = next(i for i, plan in enumerate(flown) if plan.contingency)
+    assert flown[first_stop].plan_start_time < 1.75
+    for plan, after in zip(flown[:first_stop], flown[1:first_stop + 1]):
+        assert plan.certified_until >= after.plan_start_time - 1e-9
+    assert result.mission_time == pytest.approx(flown[-1].tube.times[-1])   # at rest
+    assert 0 < result.uncertified_time <= (
+        result.mission_time - flown[first_stop].plan_start_time + 1e-9)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_stop_reserve_certifies_the_stop_of_an_impossible_mission(seed):
+    # With schedule.stop_reserve the first check comes early enough that its
+    # plan's stop is certified to rest: the same mission ends stopped short of the
+    # post, with no uncertified time and no collision.
+    scenario = scenario_from(COMPUTE_TIME_REPRODUCER, schedule={"stop_reserve": True})
+    result = simulate(scenario, "safety-liveness", seed)
+    assert result.outcome == "aborted"
+    assert "its stop certified clear of the obstacles all the way" in result.outcome_reason
+    assert result.uncertified_time == 0.0
+    assert not result.collided and result.min_clearance > 0.2
+    assert result.tube_escapes == 0
+    assert result.records[0].stop_reserved
 
 
 @pytest.mark.slow
@@ -145,6 +170,7 @@ def test_uncertified_time_counts_the_plan_in_force_only():
     class Record:
         def __init__(self, start, certified):
             self.plan_start_time, self.certified_until, self.plan = start, certified, object()
+            self.stops, self.contingency = (), False
 
     # Plan A certified [0, 5] but replaced at 3 by B, certified only [3, 3.5];
     # C takes over at 4: [3.5, 4] is flown under B and uncertified, although A's
@@ -183,10 +209,16 @@ def test_compute_overrun_misses_deadlines_and_aborts():
     assert result.outcome == "aborted"
     assert "deadline" in result.outcome_reason
     assert result.failed_checks >= 2
-    # The gap flown past the last certified end is counted: the missed check and
-    # its retry each ran 0.1 s over, the retry starting at the next tick (dt).
-    dt = scenario.dt
-    assert 0.1 < result.uncertified_time <= 2 * (0.1 + dt) + 1e-6
+    # The missed check and its retry each ran 0.1 s over; the stops take over
+    # without a computation (the plan in force's, then one from the retry's
+    # measurement, branching when its computation was over): certified to rest,
+    # so no flight time is uncertified (before the stops, the retry tick was).
+    flown = flown_plans(result.records)
+    assert [plan.contingency for plan in flown[-2:]] == [True, True]
+    assert "its stop certified clear of the obstacles all the way" in result.outcome_reason
+    assert flown[-1].plan_start_time >= result.records[-1].measurement_time + 0.1
+    assert result.uncertified_time == 0.0
+    assert result.mission_time == pytest.approx(flown[-1].tube.times[-1])
 
 
 @pytest.mark.slow
@@ -309,7 +341,8 @@ def test_cli_writes_json_and_exits_3_when_the_mission_is_aborted(tmp_path):
     assert len(lines) == 1 and "aborted" in lines[0]
     summary = json.loads(out.read_text())
     assert summary["outcome"] == "aborted"
-    assert summary["uncertified_time_s"] <= 1.0
+    assert summary["uncertified_time_s"] > 0          # the stop that had no certificate
+    assert "no certified stop existed" in summary["outcome_reason"]
     assert summary["checks"] >= 2
 
 
@@ -418,7 +451,13 @@ def test_a_start_touching_an_obstacle_aborts_with_a_reason():
     assert result.outcome == "aborted"
     assert result.checks == 2 and result.records[0].forced
     assert "certified" in result.outcome_reason or "measured" in result.outcome_reason
-    assert result.uncertified_time <= 2 * scenario.dt + 1e-9
+    # Nothing was ever certified: the vehicle holds its start on the first plan's
+    # stop (a hover held half a second past rest) while the check is retried; all
+    # of that flight is uncertified, and said to be.
+    assert "no certified stop existed" in result.outcome_reason
+    assert result.uncertified_time == pytest.approx(result.mission_time)
+    assert result.mission_time <= 1.0              # 0.625 s measured
+    assert np.max(np.linalg.norm(result.states[:, :2] - start, axis=1)) < 0.05
 
 
 @pytest.mark.slow
