@@ -37,8 +37,12 @@ from drake_reach.scheduling import next_check
 from drake_reach.segments import InputSegment
 
 #: Jerk scales tried for a stop, first to last: a hard stop is short (its tube
-#: grows less before rest, but its lag is larger), the planner's own jerk is gentle.
-STOP_JERK_SCALES = (4.0, 1.0)
+#: grows less before rest, but its lag is larger, and so its U: a new shape
+#: table), the planner's own jerk is gentle (its U is usually the plan's, whose
+#: table is cached). Measured on square, experiment, crossing and line, seeds
+#: 0-2 (63 plans): (2, 1) certifies 38 stops to rest in 2.6 s of computation,
+#: (4, 1) 40 in 4.1 s, (1,) 30 in 3.1 s.
+STOP_JERK_SCALES = (2.0, 1.0)
 
 
 def contingency_stop(settings, replanner, record, history, branch_tick: int, grid):
@@ -135,7 +139,8 @@ def _certified(settings, record, history, flown, stop, branch: float):
     k = len(flown)
     inputs = np.vstack([flown, stop.inputs])
     lag_bound, input_shape, predicted = certify_lag(s.lag, s.tube, history, inputs)
-    input_shape = record.inflation * np.asarray(input_shape, dtype=float)
+    input_shape = _reused_shape(record.input_shape,
+                                record.inflation * np.asarray(input_shape, dtype=float))
     tube = reach_tube(s.tube.model, record.initial_set, inputs, s.dt, input_shape,
                       disturbance=inflated(s.tube.wind_bound, record.inflation),
                       method=s.tube.method, start_time=record.plan_start_time,
@@ -150,6 +155,16 @@ def _certified(settings, record, history, flown, stop, branch: float):
                    predicted_lag=None if predicted is None else _from_step(predicted, k),
                    certified_until=max(decision.next_time, branch), failure=None,
                    goal_reached=False, aborted=False, stops=(), contingency=True)
+
+
+def _reused_shape(plan_shape, needed):
+    """The plan's U when it contains the U the stop needs (a larger U is sound, and
+    the plan's tube shapes are then the stop's, cached: ``reach_tube``'s shape
+    table is per initial shape and U), else the stop's own."""
+    plan_shape = np.asarray(plan_shape, dtype=float)
+    if plan_shape.shape == needed.shape and np.linalg.eigvalsh(plan_shape - needed)[0] >= 0.0:
+        return plan_shape
+    return needed
 
 
 def _from_step(lag: PredictedLag, k: int) -> PredictedLag:

@@ -538,9 +538,10 @@ class SelfTriggeredPolicy(Policy):
         computation, and of its compute time."""
         s, r, grid = self._settings, reading, self._grid
         stop, reserved = None, False
+        planned = r.record(plan=plan, input_shape=certificate["input_shape"])
         if not certificate["forced"]:
             stop, certificate["steps"], reserved = reserved_stop(
-                lambda k: contingency_stop(s, self._replanner, r.record(plan=plan), history,
+                lambda k: contingency_stop(s, self._replanner, planned, history,
                                            r.plan_tick + k, grid),
                 certificate["steps"], s.timing.stop_reserve)
         elapsed = r.clock.wall()
