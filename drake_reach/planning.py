@@ -100,7 +100,7 @@ docs/planning.md has the ladder as a table.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -263,6 +263,43 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
         NoFeasibleTrajectoryError: no rung of ``ladder`` gave an obstacle-free
             route and spline.
     """
+    request = _checked_request(
+        start_position, start_velocity, goals, obstacles, start_acceleration,
+        max_speed=max_speed, clearance=clearance, vehicle_radius=vehicle_radius,
+        start_time=start_time, detour_margin=detour_margin,
+        acceleration_limit=acceleration_limit, jerk_limit=jerk_limit)
+    return _walk_ladder(request, ladder_tiers(FULL_CLEARANCE_LADDER if ladder is None
+                                              else ladder), previous)
+
+
+@dataclass(frozen=True)
+class _Request:
+    """``plan_trajectory``'s arguments, checked, and the first segment's caps."""
+
+    start: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray | None
+    goals: np.ndarray
+    discs: np.ndarray
+    body: np.ndarray
+    speed_limit: float
+    clearance: float
+    vehicle_radius: float
+    start_time: float
+    detour_margin: float
+    acceleration_limit: float
+    jerk_limit: float
+    first_speed_cap: float
+    first_acceleration_cap: float
+
+    def caps(self, jerk_limit: float) -> tuple:
+        return (self.speed_limit, self.first_speed_cap, self.acceleration_limit,
+                self.first_acceleration_cap, jerk_limit)
+
+
+def _checked_request(start_position, start_velocity, goals, obstacles, start_acceleration,
+                     *, max_speed, clearance, vehicle_radius, start_time, detour_margin,
+                     acceleration_limit, jerk_limit) -> _Request:
     start = as_finite_array("start_position", start_position, shape=(2,))
     velocity = as_finite_array("start_velocity", start_velocity, shape=(2,))
     acceleration = None if start_acceleration is None else as_finite_array(
@@ -282,7 +319,6 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     acceleration_limit = as_positive("acceleration_limit", acceleration_limit)
     jerk_limit = np.inf if jerk_limit is None else as_positive("jerk_limit", jerk_limit)
     discs = as_obstacles(obstacles)
-    tiers = ladder_tiers(FULL_CLEARANCE_LADDER if ladder is None else ladder)
     body = discs[:, 2] + vehicle_radius
     check_outside("start_position", start[None, :], discs, body, "radius + vehicle_radius")
 
@@ -298,11 +334,18 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     start_norm = 0.0 if acceleration is None else float(np.linalg.norm(acceleration))
     first_acceleration_cap = (acceleration_limit if start_norm <= acceleration_limit
                               else 1.02 * start_norm)
+    return _Request(start, velocity, acceleration, goals, discs, body, speed_limit,
+                    clearance, vehicle_radius, start_time, detour_margin,
+                    acceleration_limit, jerk_limit, first_speed_cap,
+                    first_acceleration_cap)
 
-    # The fallback ladder (module docstring): tier by tier, the first with a
-    # feasible plan gives the earliest arrival among its rungs. Tiers that come to
-    # the same clearance and jerk limit (e.g. every jerk scale without a limit) are
-    # tried once; routes are made once per clearance.
+
+def _walk_ladder(request: _Request, tiers, previous) -> PlannedTrajectory:
+    """The fallback ladder (module docstring): tier by tier, the first with a
+    feasible plan gives the earliest arrival among its rungs. Tiers that come to
+    the same clearance and jerk limit (e.g. every jerk scale without a limit) are
+    tried once; routes are made once per clearance."""
+    r = request
     required_by_clearance, routes = {}, {}
     tried = set()
     error, message = None, "the fallback ladder made no attempt"
@@ -313,66 +356,19 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
             break
         if catch_up and not _late(None if best is None else best[0], previous):
             continue
-        margin = clearance * clearance_scale
-        limit = jerk_limit * jerk_scale
+        margin = r.clearance * clearance_scale
+        limit = r.jerk_limit * jerk_scale
         if (margin, limit) in tried:
             continue
         tried.add((margin, limit))
         if margin not in required_by_clearance:
-            required_by_clearance[margin] = _required_distances(start, goals, discs, body,
-                                                                margin)
-        required = required_by_clearance[margin]
-        caps = (speed_limit, first_speed_cap, acceleration_limit, first_acceleration_cap,
-                limit)
-        candidates = []
-        for rung, attempt in tier:
-            if attempt.warm:
-                continued = _continued_route(previous, start, velocity, acceleration,
-                                             start_time, goals, discs, required,
-                                             detour_margin, limit)
-                if continued is None:
-                    continue    # nothing to continue: the tier's fresh rung plans
-                points, goal_index, durations, kept = continued
-                try:
-                    candidates.append((_ramped(
-                        lambda ramp, repairs: _plan_route(
-                            points, goal_index, durations, ramp, velocity, acceleration,
-                            caps, start_time, goals, discs, required, shrink=False,
-                            repairs=repairs, **_second_try(repairs)),
-                        kept, acceleration, points, previous, fresh=False), rung, attempt))
-                except NoFeasibleTrajectoryError as failure:
-                    error = failure
-                    message = ("the continued plan's stretch-only timing or clearance "
-                               "repair failed")
-                continue
-            try:
-                if margin not in routes:
-                    try:
-                        routes[margin] = route(start, velocity, goals, discs, required,
-                                                detour_margin)
-                    except NoFeasibleTrajectoryError as failure:
-                        routes[margin] = failure
-                if isinstance(routes[margin], NoFeasibleTrajectoryError):
-                    raise routes[margin]
-                points, goal_index = routes[margin]
-                candidates.append((_ramped(
-                    lambda ramp, repairs: _plan_route(
-                        points, goal_index, None, ramp, velocity, acceleration, caps,
-                        start_time, goals, discs, required, shrink=True, repairs=repairs,
-                        **_second_try(repairs)),
-                    (None, None), acceleration, points, previous, fresh=True), rung, attempt))
-            except _ClearanceNotKept as failure:
-                error = failure
-                certified, repair, knots = failure.args
-                message = (
-                    f"could not keep the clearance R = radius + {vehicle_radius:g} + "
-                    f"{margin:g} m from every obstacle (certified margin {certified:.3g} m "
-                    f"after {repair} repairs, {knots} knots; a start close to an "
-                    f"obstacle and moving toward it may have no room to turn at "
-                    f"acceleration_limit {acceleration_limit:g} m/s^2); obstacles "
-                    f"{discs.tolist()}")
-            except NoFeasibleTrajectoryError as failure:
-                error, message = failure, str(failure)
+            required_by_clearance[margin] = _required_distances(r.start, r.goals, r.discs,
+                                                                r.body, margin)
+        candidates, failure = _tier_candidates(r, tier, margin, limit,
+                                               required_by_clearance[margin], routes,
+                                               previous)
+        if failure is not None:
+            error, message = failure
         if candidates:
             # The earliest arrival at the final goal; min keeps the first on a tie.
             earliest = min(candidates, key=lambda c: c[0].end_time)
@@ -385,6 +381,61 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
     raise NoFeasibleTrajectoryError(
         f"no rung of the fallback ladder gave a plan ({len(tried)} tiers tried); last: "
         f"{message}") from error
+
+
+def _tier_candidates(r: _Request, tier, margin, limit, required, routes, previous):
+    """(candidates, last failure): the plans of one tier's rungs, as (trajectory,
+    rung, attempt), and (error, message) of the last rung that failed, or None.
+    ``routes`` caches the fresh route per clearance margin."""
+    caps = r.caps(limit)
+    candidates, failure = [], None
+    for rung, attempt in tier:
+        if attempt.warm:
+            continued = _continued_route(previous, r.start, r.velocity, r.acceleration,
+                                         r.start_time, r.goals, r.discs, required,
+                                         r.detour_margin, limit)
+            if continued is None:
+                continue    # nothing to continue: the tier's fresh rung plans
+            points, goal_index, durations, kept = continued
+            try:
+                candidates.append((_ramped(
+                    lambda ramp, repairs: _plan_route(
+                        points, goal_index, durations, ramp, r.velocity, r.acceleration,
+                        caps, r.start_time, r.goals, r.discs, required, shrink=False,
+                        repairs=repairs, **_second_try(repairs)),
+                    kept, r.acceleration, points, previous, fresh=False), rung, attempt))
+            except NoFeasibleTrajectoryError as error:
+                failure = (error, "the continued plan's stretch-only timing or clearance "
+                                  "repair failed")
+            continue
+        try:
+            if margin not in routes:
+                try:
+                    routes[margin] = route(r.start, r.velocity, r.goals, r.discs, required,
+                                           r.detour_margin)
+                except NoFeasibleTrajectoryError as error:
+                    routes[margin] = error
+            if isinstance(routes[margin], NoFeasibleTrajectoryError):
+                raise routes[margin]
+            points, goal_index = routes[margin]
+            candidates.append((_ramped(
+                lambda ramp, repairs: _plan_route(
+                    points, goal_index, None, ramp, r.velocity, r.acceleration, caps,
+                    r.start_time, r.goals, r.discs, required, shrink=True, repairs=repairs,
+                    **_second_try(repairs)),
+                (None, None), r.acceleration, points, previous, fresh=True), rung, attempt))
+        except _ClearanceNotKept as error:
+            certified, repair, knots = error.args
+            failure = (error, (
+                f"could not keep the clearance R = radius + {r.vehicle_radius:g} + "
+                f"{margin:g} m from every obstacle (certified margin {certified:.3g} m "
+                f"after {repair} repairs, {knots} knots; a start close to an "
+                f"obstacle and moving toward it may have no room to turn at "
+                f"acceleration_limit {r.acceleration_limit:g} m/s^2); obstacles "
+                f"{r.discs.tolist()}"))
+        except NoFeasibleTrajectoryError as error:
+            failure = (error, str(error))
+    return candidates, failure
 
 
 def _ramped(plan_route, kept, acceleration, points, previous, fresh) -> PlannedTrajectory:
