@@ -584,21 +584,28 @@ print(f"audit: tube escapes {audit.tube_escapes} of {audit.tube_samples_checked}
 # case also prints why its checks were made.
 
 # %%
+square_flights = {0: flight, 1: simulate(square, "safety-liveness", seed=1)}
+
+
 def checks_of(scenario, seeds=(0, 1)):
-    """(mean checks, why they were made: counts over all seeds)."""
-    flown = [simulate(scenario, "safety-liveness", seed=s) for s in seeds]
+    """(mean checks, why they were made: counts over all seeds); the square itself
+    is flown once per seed."""
+    flown = [square_flights[s] if scenario is square
+             else simulate(scenario, "safety-liveness", seed=s) for s in seeds]
     reasons = [reason for result in flown for reason in result.check_reasons]
     counts = {reason: reasons.count(reason) for reason in dict.fromkeys(reasons)}
     return float(np.mean([result.checks for result in flown])), counts
 
 
-sweeps = {
-    "mean wind |d| (m/s)": [(w, square.replace(uncertainty={"wind": (w / 2**0.5,) * 2}))
-                            for w in (0.0, 0.014, 0.028)],
-    "lambda_d (m)": [(d, square.replace(schedule={"deviation": d}))
-                     for d in (0.15, 0.25, 0.4)],
-    "horizon T (s)": [(T, square.replace(schedule={"horizon": T, "reach_sets": int(40 * T)}))
-                      for T in (1.0, 2.5, 5.0)],
+sweeps = {   # (value, scenario); the square as it is is one of the three
+    "mean wind |d| (m/s)": [(0.0, square.replace(uncertainty={"wind": [0.0, 0.0]})),
+                            (0.014, square),
+                            (0.028, square.replace(uncertainty={"wind": [0.02, 0.02]}))],
+    "lambda_d (m)": [(0.15, square.replace(schedule={"deviation": 0.15})), (0.25, square),
+                     (0.4, square.replace(schedule={"deviation": 0.4}))],
+    "horizon T (s)": [(1.0, square.replace(schedule={"horizon": 1.0, "reach_sets": 40})),
+                      (2.5, square.replace(schedule={"horizon": 2.5, "reach_sets": 100})),
+                      (5.0, square)],
 }
 figure, axes = plt.subplots(1, 3, figsize=(12, 3.6), sharey=True)
 for axis, (name, cases) in zip(axes, sweeps.items()):
@@ -616,8 +623,9 @@ axes[0].legend(fontsize=8)
 save(figure, "08_sweep.png")
 
 # %% [markdown]
-# More wind means faster-growing sets, so more checks: 7.5 without wind, 9.5 at
-# |d| = 0.028 m/s. A wider corridor means fewer checks made at t_d: 17 (both
+# More wind means faster-growing sets, so more checks: 7.5 without wind, 9.5 in
+# the square's 0.014 m/s. At twice that it is still 9.5: more checks made at t_d
+# (12 against 11, both seeds together), fewer before the goals. A wider corridor means fewer checks made at t_d: 17 (both
 # seeds together) at lambda_d = 0.15 m, 11 at 0.25 m and 8 at 0.4 m. But the
 # flight's checks go from 11.5 to 9.5 and then to 10.0: at 0.4 m the collision
 # checks rise from 1 to 7, as t_c near the obstacles now comes before t_d. So

@@ -106,8 +106,10 @@ def _check_quotes(out: str, prose: str, readme: str) -> None:
              for name, x, mean, counts in re.findall(
                  r"^(.*) = ([\d.]+): ([\d.]+) checks, why \(both seeds\): (\{.*\})$", out, re.M)}
     wind, corridor, horizon = "mean wind |d| (m/s)", "lambda_d (m)", "horizon T (s)"
-    _quotes(prose, f"{sweep[wind, 0.0][0]} without wind, {sweep[wind, 0.028][0]} at "
-            "|d| = 0.028 m/s",
+    _quotes(prose, f"{sweep[wind, 0.0][0]} without wind, {sweep[wind, 0.014][0]} in the "
+            f"square's 0.014 m/s. At twice that it is still {sweep[wind, 0.028][0]}",
+            f"({sweep[wind, 0.028][1]['deviation']} against "
+            f"{sweep[wind, 0.014][1]['deviation']}, both seeds together)",
             f"{sweep[corridor, 0.15][1]['deviation']} (both seeds together) at lambda_d = "
             f"0.15 m, {sweep[corridor, 0.25][1]['deviation']} at 0.25 m and "
             f"{sweep[corridor, 0.4][1]['deviation']} at 0.4 m",
