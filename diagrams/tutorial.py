@@ -99,7 +99,9 @@ print(f"periodic: {periodic.checks} checks in {periodic.mission_time:.1f} s; "
 # like the next measurement (`step.measure_at`). `fly_plain` calls it whenever a
 # rule says so; step 8 takes this loop apart. The event-triggered rule: replan
 # when the measured position is more than 4 cm off the plan, or when the plan
-# runs out.
+# runs out. Between events the vehicle flies the plan's own inputs (`planned`),
+# not what the policy asks for (`asked`, `step.command(t)`), which after the
+# check the policy scheduled need not be the plan.
 
 # %%
 model = planning_model(square)                                 # eq. 3 (step 3)
@@ -109,8 +111,22 @@ actuator = Ellipsoid(np.zeros(2), actuator_noise_shape(square))
 sensor = Ellipsoid(np.zeros(4), square.uncertainty.sensor)
 
 
-def fly_plain(policy, check_now, seed=0, until=60.0):
-    """Flies ``policy`` on the plain vehicle, with a check whenever
+def asked(step, t):
+    """What the policy asks the vehicle to fly at ``t`` (README's loop)."""
+    return step.command(t)
+
+
+def planned(step, t):
+    """The plan's own input held at ``t``, zero once it has run out (with no plan,
+    an aborted mission coming to its end, what the policy asks)."""
+    if step.plan is None:
+        return step.command(t)
+    k = int(np.floor((t - step.plan.start_time) / dt + 1e-9))
+    return step.plan.inputs[k] if k < len(step.plan.inputs) else np.zeros(2)
+
+
+def fly_plain(policy, check_now, command=asked, seed=0, until=60.0):
+    """Flies ``command(step, t)`` on the plain vehicle, with a check whenever
     ``check_now(step, t, y)``; returns (times, states [x, y, v_x, v_y], measured
     states, check times, last step)."""
     rng = np.random.default_rng(seed)
@@ -120,7 +136,7 @@ def fly_plain(policy, check_now, seed=0, until=60.0):
     step = policy.start(y)
     times, states, measured, checks = [0.0], [z[:4].copy()], [y], [0.0]
     for k in range(1, int(until / dt)):
-        z = Ad @ z + Bd @ (step.command((k - 1) * dt) + actuator.sample(1, rng)[0])
+        z = Ad @ z + Bd @ (command(step, (k - 1) * dt) + actuator.sample(1, rng)[0])
         z[:4] += Gd @ square.uncertainty.wind
         y = z[:4] + sensor.sample(1, rng)[0]           # what a sensor would read now
         times.append(k * dt), states.append(z[:4].copy()), measured.append(y)
@@ -133,7 +149,10 @@ def fly_plain(policy, check_now, seed=0, until=60.0):
 
 
 def off_plan(step, t, y):
-    """|y_p - p_tau(t)| for the plan in force, or inf once it has run out."""
+    """|y_p - p_tau(t)| for the plan in force, inf once it has run out (with no
+    plan, once the policy asks for its last check)."""
+    if step.plan is None:
+        return np.inf if t >= step.measure_at - dt / 2 else 0.0
     k = int(round((t - step.plan.start_time) / dt))
     return np.linalg.norm(y[:2] - step.plan.planned_positions[k]) if k <= len(
         step.plan.inputs) else np.inf
@@ -143,7 +162,7 @@ THRESHOLD = 0.04                                         # m
 error_trace = []
 event = fly_plain(SelfTriggeredPolicy(square, "safety-liveness"),
                   lambda step, t, y: error_trace.append(off_plan(step, t, y))
-                  or error_trace[-1] > THRESHOLD)
+                  or error_trace[-1] > THRESHOLD, command=planned)
 event_times, _, _, event_checks, event_step = event
 print(f"event-triggered: {len(event_checks)} plans in {event_times[-1]:.1f} s "
       f"({event_step.outcome}), {len(event_times)} sensor readings")
@@ -179,7 +198,7 @@ save(figure, "01_three_schedules.png")
 # The blue lines are the distance from the plan (the Diagram's flights: true
 # position; the event-triggered loop: the measured one, with its 1 cm noise). The
 # periodic loop acts on every one of its 627 measurements and stays within 3.0 cm.
-# The event-triggered loop makes only 7 plans, but it needed all of its 695
+# The event-triggered loop makes only 9 plans, but it needed all of its 802
 # sensor readings to know when. The self-triggered flight checks 10 times and
 # reads its sensor only then: each check's reach tube told it when the next one
 # must come. It drifts further (5.6 cm) because what it promises is lambda_d =
