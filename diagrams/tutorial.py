@@ -2,7 +2,7 @@
 # # Self-triggered control of a quadrotor, step by step
 #
 # This tutorial runs top to bottom as a plain script (`python diagrams/tutorial.py`,
-# about 20 s) and as a notebook (`docs/tutorial.ipynb`, the same cells; README,
+# about half a minute) and as a notebook (`docs/tutorial.ipynb`, the same cells; README,
 # "Learn it", says how to open it). Each step is a few lines of code and one
 # picture. The pictures go to `diagrams/output/tutorial/`, or to the folder
 # `$DRAKE_REACH_TUTORIAL_FIGURES` names; only `--refresh-docs` writes them to
