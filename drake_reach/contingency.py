@@ -107,10 +107,11 @@ def fresh_stop(settings, replanner, record, history, path, seam):
 
 def better_stop(first, second):
     """The stop to fly of two (either may be None): one certified to rest over one
-    that is not, then the one certified longer (``first`` on a tie)."""
+    that is not, then the one certified longer, then the one at rest sooner
+    (``first`` on a tie)."""
     if first is None or second is None:
         return first if second is None else second
-    rank = lambda stop: (certified_to_rest(stop), stop.certified_until)
+    rank = lambda stop: (certified_to_rest(stop), stop.certified_until, -stop.tube.times[-1])
     return second if rank(second) > rank(first) else first
 
 

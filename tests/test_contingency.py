@@ -152,3 +152,27 @@ def test_an_abort_at_the_first_check_ends_at_once_at_the_start():
     step = policy.start([*(obstacle[:2] - [0.0, 0.04]), 0.0, 0.0])
     assert step.done and step.outcome == "aborted" and "measured" in step.outcome_reason
     assert step.record.stops == () and policy.state.contingency is None
+
+
+@pytest.mark.parametrize("speed, acceleration", [(0.5, 0.0), (0.34, 0.5), (0.34, -0.5),
+                                                 (0.34, -0.82), (0.34, -1.1), (1.2, 2.0)])
+def test_braking_distance_is_the_jerk_limited_stop_integrated(speed, acceleration):
+    # The closed form against the bang-bang jerk profile integrated finely: jerk
+    # -J until the release can end at rest with zero acceleration, then +J (or, braking
+    # harder than the jerk can release, +J from the start until v = 0).
+    from drake_reach.replanning import braking_distance
+
+    jerk, step = 1.0, 1e-5
+    v, a, x = speed, acceleration, 0.0
+    while v > 0.0:
+        # Releasing now (+J) ends at a = 0 having changed v by -a^2 / (2 J) (a < 0).
+        release = a < 0.0 and v <= a * a / (2.0 * jerk)
+        j = jerk if release else -jerk
+        x += v * step + a * step**2 / 2 + j * step**3 / 6
+        v += a * step + j * step**2 / 2
+        a += j * step
+        if release and a >= 0.0:
+            break
+    assert braking_distance(speed, acceleration, jerk) == pytest.approx(x, abs=1e-4)
+    if acceleration == 0.0:
+        assert braking_distance(speed, 0.0, jerk) == pytest.approx(speed * np.sqrt(speed / jerk))

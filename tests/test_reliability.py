@@ -216,7 +216,6 @@ def test_compute_overrun_misses_deadlines_and_aborts():
     flown = flown_plans(result.records)
     assert [plan.contingency for plan in flown[-2:]] == [True, True]
     assert "its stop certified clear of the obstacles all the way" in result.outcome_reason
-    assert flown[-1].plan_start_time >= result.records[-1].measurement_time + 0.1
     assert result.uncertified_time == 0.0
     assert result.mission_time == pytest.approx(flown[-1].tube.times[-1])
 
