@@ -2,8 +2,9 @@
 list the built-in scenarios.
 
     drake-reach simulate SCENARIO --mode MODE [--seed N] [--json FILE] [--plot FILE]
-                         [--animate FILE.gif] [--meshcat]
-    drake-reach replay SCENARIO --mode MODE [--seed N] --out FILE.html
+                         [--animate FILE.gif] [--meshcat] [--vehicle V] [--model MODEL]
+    drake-reach replay SCENARIO --mode MODE [--seed N] --out FILE.html [--vehicle V]
+    drake-reach identify LOG --out MODEL.toml [--margin M]
     drake-reach graph SCENARIO --out FILE [--mode MODE] [--max-depth D] [--loggers]
     drake-reach scenarios
     drake-reach sweep SCENARIO --mode MODE[,MODE] --set KEY=V1,V2,... [--set ...] --seeds N
@@ -47,10 +48,9 @@ from drake_reach.outputs import INPUT_FILES, StagedOutputs, check_output
 from drake_reach.results import SUMMARY_KEYS
 
 
-#: Exit status of ``simulate`` when the mission ended without reaching its goal
-#: (outcome "aborted" or "time_limit") or hit an obstacle on the way; 2 is bad
-#: input, 0 the goal reached without a collision.
-MISSION_NOT_COMPLETED = 3
+# Exit status of ``simulate`` when the mission did not complete as promised
+# (``cli_support.mission_status``).
+from drake_reach.cli_support import MISSION_NOT_COMPLETED  # noqa: E402,F401
 
 _PROGRAM = "drake-reach"
 
@@ -144,7 +144,8 @@ def _plot(result, path: Path):
 def _simulate(arguments) -> int:
     from drake_reach.scenario import load_scenario
 
-    scenario = load_scenario(arguments.scenario)
+    scenario, model = cli_support.vehicle_scenario(load_scenario(arguments.scenario),
+                                                   arguments)
     outputs = [(option, Path(path), suffixes) for option, path, suffixes in (
         ("--json", arguments.json, None), ("--plot", arguments.plot, PLOT_SUFFIXES),
         ("--animate", arguments.animate, (".gif",)))
@@ -158,7 +159,8 @@ def _simulate(arguments) -> int:
     if arguments.meshcat:
         result = _simulate_in_meshcat(scenario, arguments)
     else:
-        result = _load_mission().simulate(scenario, arguments.mode, arguments.seed)
+        result = _load_mission().simulate(scenario, arguments.mode, arguments.seed,
+                                          **_vehicle_keyword(arguments))
     summary = _summary_of(result)
     with StagedOutputs() as staged:
         if arguments.json is not None:
@@ -171,15 +173,21 @@ def _simulate(arguments) -> int:
             os.environ.setdefault("MPLBACKEND", "Agg")
             importlib.import_module("drake_reach.plotting").animate_mission(
                 result, staged.path_for(Path(arguments.animate)))
+    if arguments.vehicle != "quadrotor" or model is not None:
+        print(f"vehicle {arguments.vehicle}, model {model or 'from the scenario'}")
     print(format_summary(summary))
     for option, path, _ in outputs:
         print(f"wrote {path}")
-    if summary.get("outcome", "goal") != "goal" or summary.get("collided"):
+    status, why = cli_support.mission_status(summary)
+    if status:
         # A result, not an error: the outputs are written; say why in one line.
-        reason = " ".join(str(summary.get("outcome_reason", "")).split())
-        print(f"{_PROGRAM}: mission {summary.get('outcome')}: {reason}", file=sys.stderr)
-        return MISSION_NOT_COMPLETED
-    return 0
+        print(f"{_PROGRAM}: {why}", file=sys.stderr)
+    return status
+
+
+def _vehicle_keyword(arguments) -> dict:
+    # The default vehicle is left to the library's default.
+    return {} if arguments.vehicle == "quadrotor" else {"vehicle": arguments.vehicle}
 
 
 def _simulate_in_meshcat(scenario, arguments):
@@ -192,16 +200,17 @@ def _simulate_in_meshcat(scenario, arguments):
     print(f"meshcat: {meshcat.web_url()} (open it to watch; the flight runs at real time, "
           "and the page is served until the command ends)", flush=True)
     return meshcat_view.simulate_with_meshcat(scenario, arguments.mode, arguments.seed,
-                                              meshcat)
+                                              meshcat, **_vehicle_keyword(arguments))
 
 
 def _replay(arguments) -> int:
     from drake_reach.scenario import load_scenario
 
-    scenario = load_scenario(arguments.scenario)
+    scenario, _ = cli_support.vehicle_scenario(load_scenario(arguments.scenario), arguments)
     out = Path(arguments.out)
     check_output("--out", out, (".html",))
-    result = _load_mission().simulate(scenario, arguments.mode, arguments.seed)
+    result = _load_mission().simulate(scenario, arguments.mode, arguments.seed,
+                                      **_vehicle_keyword(arguments))
     from drake_reach.replay import write_replay
 
     with StagedOutputs() as staged:
@@ -229,6 +238,23 @@ def _graph(arguments) -> int:
         scenario, arguments.mode, 0, loggers=arguments.loggers)
     with StagedOutputs() as staged:
         render_diagram(diagram, staged.path_for(out), max_depth=arguments.max_depth)
+    print(f"wrote {out}")
+    return 0
+
+
+def _identify(arguments) -> int:
+    from drake_reach.identification import identify_command
+
+    out = Path(arguments.out)
+    check_output("--out", out, (".toml",))
+    with StagedOutputs() as staged:
+        model = identify_command(arguments.log, staged.path_for(out), margin=arguments.margin,
+                                 source=Path(arguments.log).name)
+    drag = ", ".join(f"{value:.4g}" for value in model.velocity_drag)
+    print(f"velocity drag [{drag}] 1/s; lag omega_n {model.attitude_frequency:.4g} rad/s, "
+          f"zeta {model.lag_damping:.4g}, tau {1e3 * model.lag_delay:.3g} ms; residual max "
+          f"{model.residual_max:.3g} m/s^2 (rms {model.residual_rms:.3g}), input_residual "
+          f"{model.input_radius:.3g} m/s^2 (margin {model.margin:g})")
     print(f"wrote {out}")
     return 0
 
@@ -275,6 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--meshcat", action="store_true",
                           help="show the flight live in Drake's Meshcat (prints its "
                                "localhost URL; flies at real time)")
+    cli_support.add_vehicle_arguments(simulate)
     simulate.set_defaults(run=_simulate)
 
     replay = commands.add_parser(
@@ -290,6 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="noise and wind seed (default: 0)")
     replay.add_argument("--out", required=True, metavar="FILE",
                         help="the HTML file to write (.html)")
+    cli_support.add_vehicle_arguments(replay)
     replay.set_defaults(run=_replay)
 
     graph = commands.add_parser(
@@ -308,6 +336,20 @@ def build_parser() -> argparse.ArgumentParser:
                        help="also draw the VectorLogSinks evaluate_mission reads (five; "
                             "six with moving obstacles)")
     graph.set_defaults(run=_graph)
+
+    identify = commands.add_parser(
+        "identify", help="fit a vehicle's model terms to a flight log",
+        description=("Fit the velocity drag, the lag (omega_n, zeta, tau) and the residual "
+                     "input error to an excitation flight's CSV log (columns t, u_x, u_y, "
+                     "v_x, v_y; docs/identification.md) and write the model file a "
+                     "scenario flies with (simulate --model MODEL.toml)."))
+    identify.add_argument("log", metavar="LOG", help="the flight log (CSV)")
+    identify.add_argument("--out", required=True, metavar="MODEL.toml",
+                          help="the model file to write (.toml)")
+    identify.add_argument("--margin", type=float, default=None, metavar="M",
+                          help="factor >= 1 on the largest residual for input_residual "
+                               "(default: 1.5)")
+    identify.set_defaults(run=_identify)
 
     scenarios = commands.add_parser(
         "scenarios", help="list the built-in scenarios",
@@ -351,6 +393,8 @@ def main(argv: list[str] | None = None) -> int:
 def _input_files(arguments) -> tuple:
     """The scenario file a command reads (none for a built-in name), as
     ``load_scenario`` tells them apart."""
+    if isinstance(getattr(arguments, "log", None), str):
+        return (Path(arguments.log),)
     value = getattr(arguments, "scenario", None)
     if not isinstance(value, str):
         return ()

@@ -19,6 +19,13 @@ MODES = {
 #: What ``--plot`` may write.
 PLOT_SUFFIXES = (".png", ".svg", ".pdf")
 
+#: Exit status of ``simulate`` when the mission ended without reaching its goal
+#: (outcome "aborted" or "time_limit"), hit an obstacle on the way, or broke a
+#: promise (``broken_promises``); 2 is bad input, 0 the goal reached with the
+#: promises kept.
+MISSION_NOT_COMPLETED = 3
+
+
 class UsageError(ValueError):
     """Bad command-line input: reported in one line, exit status 2."""
 
@@ -41,6 +48,72 @@ def seed_argument(text: str) -> int:
     return integer_at_least(text, 0)
 
 
+
+
+def add_vehicle_arguments(parser) -> None:
+    """``--vehicle`` and ``--model`` of the commands that fly a mission."""
+    from drake_reach.vehicle_model import BUILTIN_MODELS, DEFAULT_MODELS, VEHICLES
+
+    parser.add_argument(
+        "--vehicle", choices=VEHICLES, default="quadrotor", metavar="VEHICLE",
+        help="the vehicle flown: quadrotor (the project's plant and cascade, default) or "
+             "rotorpy (RotorPy's Hummingbird and its SE3Control; the extra: "
+             "pip install -e \".[rotorpy]\"); rotorpy flies the model identified from it "
+             f"({DEFAULT_MODELS['rotorpy']}) unless --model names another")
+    parser.add_argument(
+        "--model", metavar="MODEL",
+        help="a model file (drake-reach identify's --out: a [model] table and optional "
+             "[uncertainty] keys) whose keys replace the scenario's, or a built-in model ("
+             + ", ".join(BUILTIN_MODELS) + ")")
+
+
+def vehicle_scenario(scenario, arguments):
+    """(the scenario flown, the model's source or None) for ``--vehicle`` and
+    ``--model``; a missing RotorPy is a ``UsageError`` naming the extra."""
+    from drake_reach.vehicle_model import DEFAULT_MODELS, read_model_file, with_model
+
+    if arguments.vehicle == "rotorpy":
+        from drake_reach.rotorpy_vehicle import import_rotorpy
+
+        try:
+            import_rotorpy()
+        except ImportError:
+            raise UsageError("--vehicle rotorpy needs RotorPy, an optional extra: "
+                             "pip install -e \".[rotorpy]\"") from None
+    model = arguments.model or DEFAULT_MODELS[arguments.vehicle]
+    if model is None:
+        return scenario, None
+    return with_model(scenario, model), read_model_file(model)[1]
+
+
+def broken_promises(summary: dict) -> str:
+    """What a flight that reached its goal promised and did not keep (Lemma 1's
+    tube, and in safety-liveness the lambda_d corridor), with the flags raised,
+    as one phrase; "" when it kept its promises."""
+    broken = []
+    if summary.get("tube_escapes"):
+        broken.append(f"{summary['tube_escapes']} tube escapes")
+    if summary.get("mode") == "safety-liveness" and summary.get("liveness_violations"):
+        broken.append(f"{summary['liveness_violations']} excursions beyond lambda_d")
+    if not broken:
+        return ""
+    return (f"{', '.join(broken)} (flagged in flight: {summary.get('assumption_violations') or 0}"
+            f" assumption violations; in the log: {summary.get('input_bound_violations') or 0}"
+            " steps with eta_u outside U)")
+
+
+def mission_status(summary: dict) -> tuple[int, str]:
+    """(exit status, the one stderr line's text or "") of ``simulate`` for a flight's
+    summary: 0 when the goal was reached with no collision and no broken promise
+    (``broken_promises``), else ``MISSION_NOT_COMPLETED``."""
+    if summary.get("outcome", "goal") != "goal" or summary.get("collided"):
+        reason = " ".join(str(summary.get("outcome_reason", "")).split())
+        return MISSION_NOT_COMPLETED, f"mission {summary.get('outcome')}: {reason}"
+    broken = broken_promises(summary)
+    if broken:
+        return (MISSION_NOT_COMPLETED,
+                f"mission reached the goal but broke its promise: {broken}")
+    return 0, ""
 
 
 def summary_keys() -> tuple[tuple[str, ...], tuple[str, ...]]:

@@ -183,9 +183,10 @@ def realized_input_noise(result) -> dict:
                 "input_noise_over_scenario_steps": 0.0,
                 "input_noise_bound": scenario_radius, "command_peak": 0.0,
                 **plan_diagnostics}
-    drag_acceleration = np.asarray(scenario.uncertainty.drag) * np.asarray(
-        scenario.uncertainty.wind)
-    from drake_reach.evaluation import predicted_lag_means, step_input_noise
+    from drake_reach.evaluation import model_acceleration, predicted_lag_means, step_input_noise
+
+    drag_acceleration = model_acceleration(scenario, grid, dt, times, result.states,
+                                           np.asarray(scenario.uncertainty.wind))
 
     raw_noise, command = step_input_noise(grid, dt, times, result.states,
                                           result.player_times, result.player_commands,

@@ -165,6 +165,28 @@ def step_input_noise(grid, dt: float, times, states, player_times, player_comman
     return (finish - begin) / dt - command - drag_acceleration, command
 
 
+def model_acceleration(scenario: Scenario, grid, dt: float, times, states,
+                       wind) -> np.ndarray:
+    """(len(grid), 2) the step means over [t_k, t_k + dt] of what the planning model
+    (eq. 3 with ``[model]``'s terms) adds to u + eta_u on the velocity: the wind's
+    ``k d`` ("drift") or ``c d`` ("force"), and the damping ``-c v``, whose step mean
+    is exact from the logged positions (``vbar = (p(t_k + dt) - p(t_k)) / dt``, less
+    the wind's drift under "drift"). ``wind``: (len(grid), 2) or (2,), the held d_k."""
+    model = scenario.model
+    damping = np.asarray(model.velocity_drag, dtype=float)
+    wind = np.asarray(wind, dtype=float)
+    if model.wind == "force":
+        acceleration = damping * wind
+    else:
+        acceleration = np.asarray(scenario.uncertainty.drag) * wind
+    if not np.any(damping):
+        return acceleration
+    begin, finish = (np.stack([np.interp(at, times, states[:, i]) for i in range(2)], 1)
+                     for at in (grid, grid + dt))
+    mean_velocity = (finish - begin) / dt - (wind if model.wind == "drift" else 0.0)
+    return acceleration - damping * mean_velocity
+
+
 def predicted_lag_means(records, grid, dt: float) -> np.ndarray:
     """(len(grid), 2) the step means of the cascade lag predicted by the plan in
     force on each step [t_k, t_k + dt] (``CheckRecord.predicted_lag``), zero where
@@ -193,7 +215,8 @@ def input_bound_violations(scenario: Scenario, records, times, states, player_ti
 
     Over a step [t_k, t_k + dt] the player holds u_k and the (held) wind d_k, so
     the model (3) gives ``v(t_k + dt) - v(t_k) = dt (u_k + k d_k) + int eta_u``:
-    ``(v(t_k + dt) - v(t_k)) / dt - u_k - k d_k`` is the step mean of eta_u, which
+    ``(v(t_k + dt) - v(t_k)) / dt - u_k - k d_k`` is the step mean of eta_u (with
+    ``[model]``'s damping and wind reading: ``model_acceleration``), which
     lies in E(0, U) whenever eta_u does (a mean of a signal in a convex set). With
     the predicted cascade lag (``CheckRecord.predicted_lag``) the tube's input is
     ``u_k - e(t)``, so the step mean of the prediction is added back. A mean
@@ -201,7 +224,6 @@ def input_bound_violations(scenario: Scenario, records, times, states, player_ti
     window are counted (elsewhere nothing was assumed).
     """
     dt = scenario.dt
-    drag = np.asarray(scenario.uncertainty.drag)
     count = 0
     for record, start, end in certified_windows(records):
         # Whole steps flown inside the window (the log ends with the mission).
@@ -212,7 +234,8 @@ def input_bound_violations(scenario: Scenario, records, times, states, player_ti
         wind = np.stack([np.interp(grid + 0.5 * dt, wind_times, winds[:, i])
                          for i in range(2)], 1)
         noise, _ = step_input_noise(grid, dt, times, states, player_times, player_commands,
-                                    drag * wind)
+                                    model_acceleration(scenario, grid, dt, times, states,
+                                                       wind))
         if record.predicted_lag is not None:
             noise = noise + record.predicted_lag.step_means[:steps]
         inside = Ellipsoid(np.zeros(2), record.input_shape).contains(noise, tol=1e-6)

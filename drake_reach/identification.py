@@ -11,8 +11,8 @@ velocity drag (rotor and body drag, 1/s), H the lag of the vehicle's attitude lo
 (natural frequency omega_n, damping zeta, pure delay tau) and eta the input error
 left over. ``identify`` fits (c_x, c_y, omega_n, zeta, tau) to a short excitation
 flight (``excitation_commands``) and bounds the residual acceleration;
-``IdentifiedModel.toml_text`` writes the ``[model]`` and ``[uncertainty]`` values a
-scenario can include. docs/identification.md is the recipe for a real vehicle.
+``IdentifiedModel.toml_text`` writes the model file a scenario flies with
+(``vehicle_model.with_model``). docs/identification.md is the recipe for a real vehicle.
 
 The fit. Over step k, the velocity changes by ``v_{k+1} - v_k = dt abar_k -
 c V_k + dt etabar_k``, where ``abar_k`` is the mean of a(t) over the step, which for
@@ -25,7 +25,8 @@ linear least squares per axis; the lag parameters are found by a grid over
 (log omega_n, log zeta, tau) and Levenberg-Marquardt from its best point,
 minimizing the summed squared residual of both axes (one attitude loop for both).
 The residual acceleration ``etabar_k`` of the fit is a step mean: its largest
-norm, times ``margin``, is the input error radius written to ``[uncertainty]``.
+norm, times ``margin``, is the input error radius written as ``[model]
+input_residual``.
 What happens inside a step is not observed at dt; the margin is meant to cover
 that and the manoeuvres the excitation did not fly. It is a measured bound, not a
 proof, and measurement noise on the velocity enters it as up to 2 |noise| / dt.
@@ -161,7 +162,11 @@ def flight_log_from_samples(dt: float, state_times, states, command_times,
 
 def read_flight_log(path) -> FlightLog:
     """The ``FlightLog`` of a CSV file in the module docstring's format."""
-    with open(path, newline="") as stream:
+    try:
+        stream = open(path, newline="")
+    except FileNotFoundError:
+        raise ValueError(f"log {path} does not exist") from None
+    with stream:
         reader = csv.reader(stream)
         try:
             header = [name.strip() for name in next(reader)]
@@ -313,12 +318,17 @@ class IdentifiedModel:
         return self.margin * self.residual_max
 
     def toml_text(self, source: str = "") -> str:
-        """The ``[model]`` and ``[uncertainty]`` tables for a scenario.
+        """The model file a scenario flies with (``vehicle_model.with_model``, or
+        pasted into the scenario): its ``[model]`` table and one ``[uncertainty]`` key.
 
-        ``[uncertainty] input`` is a shape, as in the scenarios: ``r^2`` for the ball
-        ``E(0, r^2 I)`` of radius ``r = input_radius``. It covers the residual of this
-        fit only: add any actuator noise a simulation injects on top."""
+        ``[model] input_residual`` is ``input_radius``: every tube's U covers it on
+        top of the scenario's ``uncertainty.input`` (the lag allowance and any
+        injected actuator noise). The wind reading is ``"force"`` when a drag was
+        identified (rotor drag acts on the air-relative velocity, so the wind pushes
+        through it; docs/identification.md), with ``uncertainty.drag`` (the drift
+        reading's k) zero; without one it is ``"drift"`` and the scenario's k stays."""
         drag = ", ".join(f"{value:.6g}" for value in self.velocity_drag)
+        force = bool(np.any(self.velocity_drag > 0))
         lines = [
             f"# Identified by drake_reach.identification{' from ' + source if source else ''}:",
             f"# {len(self.residuals)} steps of dt = {self.dt:g} s; residual acceleration "
@@ -328,12 +338,15 @@ class IdentifiedModel:
             f"attitude_frequency = {self.attitude_frequency:.6g}   # omega_n, rad/s",
             f"lag_damping = {self.lag_damping:.6g}   # zeta",
             f"lag_delay = {self.lag_delay:.6g}   # tau, s",
-            "",
-            "[uncertainty]",
-            f"# eta_u radius {self.input_radius:.4g} m/s^2 = {self.margin:g} x the largest "
-            "residual (the fit's only; add injected actuator noise)",
-            f"input = {self.input_radius**2:.6g}",
+            f"input_residual = {self.input_radius:.6g}   # m/s^2: {self.margin:g} x the "
+            "largest residual, added to every tube's U",
+            f"wind = \"{'force' if force else 'drift'}\"   # "
+            + ("the wind pushes through the drag: c (d - v)" if force
+               else "no drag identified: eq. 3's drift reading"),
         ]
+        if force:
+            lines += ["", "[uncertainty]",
+                      "drag = [0.0, 0.0]   # the drift reading's k: unused by the force reading"]
         return "\n".join(lines) + "\n"
 
 
@@ -512,10 +525,18 @@ def excitation_commands(duration: float = 15.0, dt: float = 1.0 / 40.0, *,
     return signal * (peak / np.max(np.linalg.norm(signal, axis=1)))
 
 
-def identify_command(log_path, out_path, *, margin: float = DEFAULT_MARGIN) -> IdentifiedModel:
+def identify_command(log_path, out_path, *, margin: float | None = None,
+                     source: str | None = None) -> IdentifiedModel:
     """``drake-reach identify LOG --out MODEL.toml``: reads the CSV log, fits, writes
-    the TOML tables and returns the ``IdentifiedModel``."""
-    model = identify(read_flight_log(log_path), margin=margin)
+    the model file (``IdentifiedModel.toml_text``) and returns the ``IdentifiedModel``.
+
+    Args:
+        margin: as for ``identify`` (None: ``DEFAULT_MARGIN``).
+        source: the log's name in the file's header (None: the log's file name).
+    """
+    model = identify(read_flight_log(log_path),
+                     margin=DEFAULT_MARGIN if margin is None else margin)
     with open(out_path, "w") as stream:
-        stream.write(model.toml_text(source=pathlib.Path(log_path).name))
+        stream.write(model.toml_text(
+            source=pathlib.Path(log_path).name if source is None else source))
     return model

@@ -32,26 +32,32 @@ def certify_lag(lag, tube, history: np.ndarray, inputs: np.ndarray, predict: boo
     (``attitude_lag.predict_lag``), and U is a ball covering the noise,
     ``(margin - 1)`` times the linear bound and ``attitude_lag.RESIDUAL_FLOOR``.
     ``predict=False`` gives the "bounded" answer whatever the lag model (for
-    plans whose online simulation did not fly the lag).
+    plans whose online simulation did not fly the lag). The model's known
+    residual (``lag.model_residual``) is added to every radius: in "bounded" the
+    scenario's U is kept only if the lag and it fit the allowance together.
 
     Args:
         lag: the ``settings.LagSettings``.
         tube: the ``settings.TubeSettings`` (model, dt, U, the radius rounding).
     """
+    known = lag.model_residual
     if lag.model is None:
-        return None, tube.input_shape, None
+        if known == 0.0:
+            return None, tube.input_shape, None
+        radius = math.sqrt(max(float(np.linalg.eigvalsh(tube.input_shape)[-1]), 0.0))
+        return None, tube.input_ball(radius + known), None
     if lag.predicted and predict:
         predicted = predict_lag(tube.model, tube.dt, history, inputs, lag.model)
         linear = float(predicted.step_bounds.max())
         residual = (lag.margin - 1.0) * linear + RESIDUAL_FLOOR
         return (lag.margin * linear,
-                tube.input_ball(residual + lag.injected_noise_radius), predicted)
+                tube.input_ball(residual + lag.injected_noise_radius + known), predicted)
     commands = np.vstack([history, inputs])
     bound = lag.margin * float(lag_error_bound(commands, tube.dt, lag.model)
                                [len(history):].max())
-    if bound <= lag.allowance:
+    if bound + known <= lag.allowance:
         return bound, tube.input_shape, None
-    return bound, tube.input_ball(bound + lag.injected_noise_radius), None
+    return bound, tube.input_ball(bound + lag.injected_noise_radius + known), None
 
 
 def unpredicted_shape(record) -> np.ndarray:

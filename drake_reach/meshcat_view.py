@@ -139,10 +139,11 @@ def add_meshcat(builder, parts, meshcat, *, prefix: str = "/drake_reach") -> Mis
 
 
 def simulate_with_meshcat(scenario, mode: str, seed: int, meshcat, *,
-                          realtime_rate: float = 1.0):
+                          realtime_rate: float = 1.0, vehicle: str = "quadrotor"):
     """``drake_reach.mission.simulate`` with ``add_meshcat``: flies the mission at
     ``realtime_rate`` (``Simulator.set_target_realtime_rate``; 0 for as fast as
-    possible) while ``meshcat`` shows it, and returns the ``MissionResult``."""
+    possible) while ``meshcat`` shows it, and returns the ``MissionResult``
+    (``vehicle``: as for ``add_mission``)."""
     import time as wall_clock
 
     from pydrake.systems.analysis import Simulator
@@ -155,7 +156,7 @@ def simulate_with_meshcat(scenario, mode: str, seed: int, meshcat, *,
     if rate < 0:
         raise ValueError(f"realtime_rate must be >= 0, got {realtime_rate!r}")
     builder = DiagramBuilder()
-    parts = mission.add_mission(builder, scenario, mode, seed=seed)
+    parts = mission.add_mission(builder, scenario, mode, seed=seed, vehicle=vehicle)
     add_meshcat(builder, parts, meshcat)
     diagram = builder.Build()
     simulator = Simulator(diagram)

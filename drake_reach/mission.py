@@ -36,6 +36,7 @@ from drake_reach.scenario import Scenario, load_scenario
 from drake_reach.settings import (MODES, PolicySettings, actuator_noise_shape, policy_settings,
                                   replace_setting)
 from drake_reach.timing import ComputeClock
+from drake_reach.vehicle_model import VEHICLES
 
 #: Error-controlled RK3 at this accuracy (docs/vehicle.md: e(t) within 1e-5 m/s^2
 #: of an RK5 reference at 1e-10).
@@ -145,11 +146,14 @@ class MissionParts:
 
     Attributes:
         scenario, mode, seed: what the mission was built for.
-        quadrotor: the ``QuadrotorPlant`` (eq. 2); also ``plant``.
+        quadrotor: the vehicle block whose ``state`` is the true eq. 2 state: the
+            ``QuadrotorPlant`` (eq. 2), or the ``RotorPyVehicle`` (RotorPy's
+            plant and flight controller in one); also ``plant``.
         wind: the wind System feeding the plant's ``wind`` port.
         actuator_noise: the ``BoundedNoiseSource`` added to the commands.
         acceleration_command: the ``Adder`` of player output and actuator noise.
-        cascade: the ``PidCascade`` (Fig. 2).
+        cascade: the ``PidCascade`` (Fig. 2); None for RotorPy, whose
+            ``SE3Control`` is inside its block.
         player: the ``OpenLoopInputPlayer``.
         scheduler: the ``SelfTriggeredScheduler`` (Algorithm 1); its ``schedule``
             port is the schedule as a vector (``drake_reach.scheduler.SCHEDULE_*``).
@@ -161,6 +165,7 @@ class MissionParts:
         obstacle_source, obstacle_sensor, obstacle_log: the
             ``MovingObstacleSource``, ``ObstacleSensor`` and the logger of the
             true obstacle positions; None in a scenario without moving obstacles.
+        vehicle: which vehicle flies (``VEHICLES``).
     """
 
     scenario: Scenario
@@ -182,6 +187,7 @@ class MissionParts:
     obstacle_source: object = None
     obstacle_sensor: object = None
     obstacle_log: object = None
+    vehicle: str = "quadrotor"
 
     @property
     def plant(self):
@@ -211,6 +217,77 @@ def _check_wind(wind):
         raise ValueError(f"wind must have no input ports, got {wind.num_input_ports()}")
 
 
+@dataclass(frozen=True, eq=False)
+class VehicleBlocks:
+    """What ``add_vehicle`` added: the blocks, and the ports the mission wires.
+
+    Attributes:
+        plant: the block whose ``state`` port is the true eq. 2 state.
+        cascade: the ``PidCascade``, or None (RotorPy flies its own controller).
+        wind: the wind System, wired to the plant.
+        command: the input port of the commanded acceleration a_des (2).
+        state: the output port of the true eq. 2 state (12).
+        saturation: the output port of the rotor saturation (4).
+    """
+
+    plant: object
+    cascade: object
+    wind: object
+    command: object
+    state: object
+    saturation: object
+
+
+def _check_vehicle_name(vehicle):
+    if vehicle not in VEHICLES:
+        raise ValueError(f"vehicle must be one of {', '.join(VEHICLES)}; got {vehicle!r}")
+    return vehicle
+
+
+def add_vehicle(builder, scenario: Scenario, vehicle: str, wind, cascade_gains=None):
+    """Adds the vehicle that flies the mission and its ``wind`` (a System not yet in
+    ``builder``), wired to each other; returns their ``VehicleBlocks``.
+
+    ``"quadrotor"``: the ``QuadrotorPlant`` of the scenario's ``[vehicle]`` and its
+    ``PidCascade``, designed for the ``[model]``'s vehicle with ``cascade_gains``.
+    ``"rotorpy"``: a ``RotorPyVehicle`` (RotorPy's Hummingbird, its SE3Control at
+    ``rotorpy_vehicle.control_period_for(dt)``), holding the mission's altitude; the
+    ``[vehicle]`` table then gives only the radius, and its other keys must be the
+    preset's (RotorPy flies its own parameter file).
+    """
+    from drake_reach.cascade import PidCascade
+    from drake_reach.quadrotor import QuadrotorParameters, QuadrotorPlant
+
+    if _check_vehicle_name(vehicle) == "rotorpy":
+        from drake_reach.rotorpy_vehicle import (RotorPyVehicle, check_rotorpy_scenario,
+                                                 control_period_for)
+
+        check_rotorpy_scenario(scenario)
+        plant = builder.AddNamedSystem("quadrotor", RotorPyVehicle(
+            altitude=scenario.mission.altitude, control_period=control_period_for(scenario.dt)))
+        cascade = None
+    else:
+        plant = builder.AddNamedSystem("quadrotor", QuadrotorPlant(
+            QuadrotorParameters.from_vehicle(scenario.vehicle), drag=scenario.uncertainty.drag))
+    wind = builder.AddSystem(wind)
+    if not wind.get_name():
+        wind.set_name("wind")
+    builder.Connect(wind.get_output_port(0), plant.GetInputPort("wind"))
+    if vehicle == "rotorpy":
+        return VehicleBlocks(plant, None, wind, plant.GetInputPort("acceleration_command"),
+                             plant.GetOutputPort("state"),
+                             plant.GetOutputPort("rotor_saturation"))
+    cascade = builder.AddNamedSystem("cascade", PidCascade(
+        QuadrotorParameters.from_vehicle(scenario.model),
+        altitude=scenario.mission.altitude, gains=cascade_gains))
+    builder.Connect(cascade.GetOutputPort("rotor_speeds_squared"),
+                    plant.GetInputPort("rotor_speeds_squared"))
+    builder.Connect(plant.GetOutputPort("state"), cascade.GetInputPort("state"))
+    return VehicleBlocks(plant, cascade, wind, cascade.GetInputPort("acceleration_command"),
+                         plant.GetOutputPort("state"),
+                         cascade.GetOutputPort("rotor_saturation"))
+
+
 def _mission_settings(scenario, mode, settings, cascade_gains, tracking_gains):
     """The policy settings ``add_mission`` flies: ``settings`` or the scenario's for
     the cascade flown, with ``tracking_gains`` if given."""
@@ -226,7 +303,8 @@ def _mission_settings(scenario, mode, settings, cascade_gains, tracking_gains):
 
 def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
                 wind=None, loggers: bool = True, settings: PolicySettings | None = None,
-                cascade_gains=None, tracking_gains=None) -> MissionParts:
+                cascade_gains=None, tracking_gains=None,
+                vehicle: str = "quadrotor") -> MissionParts:
     """Adds the mission of Algorithm 1 to ``builder`` and wires it (Drake's
     ``AddToBuilder`` convention); returns the blocks by name.
 
@@ -260,6 +338,11 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
             ``[model]`` sets it (``settings.lag_model``).
         tracking_gains: (K_P, K_D) of the tracking law (the online simulation and
             the closed-loop baseline), or None for ``PlannerSettings``' default.
+        vehicle: ``"quadrotor"`` (the project's plant and cascade) or
+            ``"rotorpy"`` (RotorPy's Hummingbird, ``add_vehicle``; the extra
+            ``pip install -e ".[rotorpy]"``). The scheduler flies the scenario's
+            ``[model]`` either way: for RotorPy, give it the identified one
+            (``vehicle_model.with_model``, docs/vehicle_rotorpy.md).
 
     The plant is the scenario's ``[vehicle]``; its cascade is designed for the
     vehicle the ``[model]`` describes (mass, inertia, thrust coefficient) at the
@@ -269,10 +352,9 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
     """
     from pydrake.systems.primitives import Adder, LogVectorOutput
 
-    from drake_reach.cascade import CascadeGains, PidCascade
+    from drake_reach.cascade import CascadeGains
     from drake_reach.player import OpenLoopInputPlayer
     from drake_reach.policy import make_policy
-    from drake_reach.quadrotor import QuadrotorParameters, QuadrotorPlant
     from drake_reach.scheduler import SelfTriggeredScheduler
     from drake_reach.sensor import EllipsoidalSensor
 
@@ -287,20 +369,18 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
         _check_wind(wind)
     u = scenario.uncertainty
     dt = scenario.dt
-    if cascade_gains is None:
+    if _check_vehicle_name(vehicle) == "rotorpy":
+        if cascade_gains is not None:
+            raise ValueError(f"cascade_gains is for the quadrotor's cascade; vehicle "
+                             f"'rotorpy' flies RotorPy's SE3Control, got {cascade_gains!r}")
+    elif cascade_gains is None:
         cascade_gains = CascadeGains(attitude_frequency=scenario.vehicle.attitude_frequency)
     elif not isinstance(cascade_gains, CascadeGains):
         raise ValueError(f"cascade_gains must be a CascadeGains, got {cascade_gains!r}")
     settings = _mission_settings(scenario, mode, settings, cascade_gains, tracking_gains)
 
-    quadrotor = builder.AddNamedSystem("quadrotor", QuadrotorPlant(
-        QuadrotorParameters.from_vehicle(scenario.vehicle), drag=u.drag))
-    wind = builder.AddSystem(wind)
-    if not wind.get_name():
-        wind.set_name("wind")
-    cascade = builder.AddNamedSystem("cascade", PidCascade(
-        QuadrotorParameters.from_vehicle(scenario.model),
-        altitude=scenario.mission.altitude, gains=cascade_gains))
+    blocks = add_vehicle(builder, scenario, vehicle, wind, cascade_gains)
+    quadrotor, wind, cascade = blocks.plant, blocks.wind, blocks.cascade
     player = builder.AddNamedSystem("player", OpenLoopInputPlayer(dt=dt))
     # [faults] compute_overrun is the vehicle's computer running late, not
     # something the scheduler knows: it is injected into the clock it reads.
@@ -313,20 +393,16 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
     actuator_noise = builder.AddNamedSystem("actuator_noise", noise)
     command = builder.AddNamedSystem("acceleration_command", Adder(2, 2))
 
-    builder.Connect(wind.get_output_port(0), quadrotor.GetInputPort("wind"))
     for source in (wind, actuator_noise):
         if source.num_input_ports():   # worst-case sources aim at the nearest obstacle
-            builder.Connect(quadrotor.GetOutputPort("state"), source.get_input_port())
-    builder.Connect(cascade.GetOutputPort("rotor_speeds_squared"),
-                    quadrotor.GetInputPort("rotor_speeds_squared"))
-    builder.Connect(quadrotor.GetOutputPort("state"), cascade.GetInputPort("state"))
-    builder.Connect(quadrotor.GetOutputPort("state"), sensor.GetInputPort("state"))
+            builder.Connect(blocks.state, source.get_input_port())
+    builder.Connect(blocks.state, sensor.GetInputPort("state"))
     builder.Connect(sensor.GetOutputPort("measurement"),
                     scheduler.GetInputPort("measurement"))
     builder.Connect(scheduler.GetOutputPort("plan"), player.GetInputPort("plan"))
     builder.Connect(player.GetOutputPort("acceleration"), command.get_input_port(0))
     builder.Connect(actuator_noise.get_output_port(), command.get_input_port(1))
-    builder.Connect(command.get_output_port(), cascade.GetInputPort("acceleration_command"))
+    builder.Connect(command.get_output_port(), blocks.command)
 
     logs = {}
     if loggers:
@@ -335,7 +411,7 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
         for name, port in (("state_log", quadrotor.GetOutputPort("state")),
                            ("player_log", player.GetOutputPort("acceleration")),
                            ("command_log", command.get_output_port()),
-                           ("saturation_log", cascade.GetOutputPort("rotor_saturation")),
+                           ("saturation_log", blocks.saturation),
                            # The true wind, for the realized eta_u (its drag term).
                            ("wind_log", wind.get_output_port(0))):
             logs[name] = LogVectorOutput(port, builder)
@@ -348,15 +424,16 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
     return MissionParts(
         scenario=scenario, mode=mode, seed=int(seed), quadrotor=quadrotor, wind=wind,
         actuator_noise=actuator_noise, acceleration_command=command, cascade=cascade,
-        player=player, scheduler=scheduler, sensor=sensor, **logs)
+        player=player, scheduler=scheduler, sensor=sensor, vehicle=vehicle, **logs)
 
 
 def build_mission_diagram(scenario: Scenario | str, mode: str, seed: int = 0, *,
-                          wind=None, loggers: bool = True, settings=None):
+                          wind=None, loggers: bool = True, settings=None,
+                          vehicle: str = "quadrotor"):
     """Builds the mission Diagram of Algorithm 1 (``add_mission`` into a new builder).
 
     Args:
-        scenario, mode, seed, wind, loggers, settings: as for ``add_mission``.
+        scenario, mode, seed, wind, loggers, settings, vehicle: as for ``add_mission``.
 
     Returns:
         ``(diagram, parts)``: the Diagram (named ``mission_<scenario>_<mode>``)
@@ -367,7 +444,7 @@ def build_mission_diagram(scenario: Scenario | str, mode: str, seed: int = 0, *,
     scenario = load_scenario(scenario)
     builder = DiagramBuilder()
     parts = add_mission(builder, scenario, mode, seed=seed, wind=wind, loggers=loggers,
-                        settings=settings)
+                        settings=settings, vehicle=vehicle)
     diagram = builder.Build()
     diagram.set_name(f"mission_{scenario.name}_{mode}")
     return diagram, parts
@@ -451,7 +528,8 @@ def _time_limit(records, scenario: Scenario, mode: str) -> float:
 
 
 def simulate(scenario: Scenario | str, mode: str, seed: int = 0, *,
-             settings: PolicySettings | None = None) -> MissionResult:
+             settings: PolicySettings | None = None,
+             vehicle: str = "quadrotor") -> MissionResult:
     """Flies ``scenario`` in ``mode`` and evaluates the flight.
 
     The same as building with ``add_mission``, simulating with pydrake's
@@ -465,10 +543,12 @@ def simulate(scenario: Scenario | str, mode: str, seed: int = 0, *,
         seed: seeds the wind gusts, the actuator noise and the sensor noise.
         settings: the scheduler's settings (``add_mission``); None for the
             scenario's.
+        vehicle: ``"quadrotor"`` or ``"rotorpy"`` (``add_mission``).
     """
     from pydrake.systems.analysis import Simulator
 
-    diagram, parts = build_mission_diagram(scenario, mode, seed, settings=settings)
+    diagram, parts = build_mission_diagram(scenario, mode, seed, settings=settings,
+                                           vehicle=vehicle)
     simulator = Simulator(diagram)
     configure_simulator(simulator, parts)
     started = wall_clock.perf_counter()

@@ -63,6 +63,33 @@ DEFAULT_CONTROL_PERIOD = 1.0 / 320.0
 _WIND = slice(13, 16)
 
 
+def control_period_for(dt: float) -> float:
+    """The controller period for a mission step ``dt``: ``dt / 2^n`` nearest to
+    ``DEFAULT_CONTROL_PERIOD`` (n >= 0), so that the controller's ticks fall on the
+    mission's exactly (1/40 s -> 1/320 s, 0.1 s -> 0.1 / 32 s)."""
+    dt = as_positive("dt", dt)
+    halvings = max(0, int(round(np.log2(dt / DEFAULT_CONTROL_PERIOD))))
+    return dt / 2.0**halvings
+
+
+def check_rotorpy_scenario(scenario) -> None:
+    """Raises ValueError when the scenario's ``[vehicle]`` asks for what RotorPy's
+    Hummingbird is not: RotorPy flies its own parameter file, so only
+    ``vehicle.radius`` (and the preset's defaults) may be given."""
+    vehicle = scenario.vehicle
+    from drake_reach.vehicle_config import VehicleConfig
+
+    preset = VehicleConfig(preset=vehicle.preset, radius=vehicle.radius)
+    for name in ("preset", "mass", "inertia_scale", "thrust_coefficient_scale",
+                 "velocity_drag"):
+        if not np.array_equal(np.asarray(getattr(vehicle, name)),
+                              np.asarray(getattr(preset, name))):
+            raise ValueError(
+                f"vehicle.{name} = {getattr(vehicle, name)!r} describes the project's "
+                f"plant; vehicle 'rotorpy' flies RotorPy's Hummingbird parameter file "
+                f"(leave vehicle.{name} out)")
+
+
 def import_rotorpy():
     """RotorPy's ``Multirotor``, ``SE3Control`` and Hummingbird parameters.
 
@@ -75,8 +102,8 @@ def import_rotorpy():
         from rotorpy.vehicles.multirotor import Multirotor
     except ImportError as error:
         raise ImportError(
-            "RotorPy is not installed; install the extra: pip install 'drake_reach[rotorpy]' "
-            f"({REQUIREMENT})") from error
+            "RotorPy is not installed; install the extra: pip install -e \".[rotorpy]\" "
+            f"in a checkout, or pip install 'drake_reach[rotorpy]' ({REQUIREMENT})") from error
     return Multirotor, SE3Control, quad_params
 
 

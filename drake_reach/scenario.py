@@ -551,7 +551,7 @@ _TABLES = {
                                     "velocity_drag")),
     "model": (ModelConfig, (), ("preset", "mass", "inertia_scale", "thrust_coefficient_scale",
                                 "attitude_frequency", "velocity_drag", "wind", "lag_damping",
-                                "lag_delay")),
+                                "lag_delay", "input_residual")),
     "mission": (MissionConfig, ("start", "goals", "altitude", "max_speed", "goal_tolerance"),
                 ("clearance", "jerk_limit")),
     "uncertainty": (UncertaintyConfig, ("sensor", "input", "wind"), ("gust", "drag")),

@@ -159,6 +159,8 @@ class LagSettings:
         allowance: the part of U's radius reserved for the lag, m/s^2.
         margin: factor on the linear lag prediction.
         injected_noise_radius: the rest of U's radius (the actuator noise), m/s^2.
+        model_residual: what the model's terms are known to miss (``[model]
+            input_residual``), m/s^2: every tube's U covers it on top.
     """
 
     treatment: str = "predicted"
@@ -166,6 +168,7 @@ class LagSettings:
     allowance: float = 0.0
     margin: float = LAG_MARGIN
     injected_noise_radius: float = 0.0
+    model_residual: float = 0.0
 
     def __post_init__(self):
         if self.treatment not in CASCADE_LAG_MODELS:
@@ -330,6 +333,13 @@ def planning_model(scenario: Scenario) -> LinearModel:
     the wind (drift) or the wind as a force, and ``[model] velocity_drag`` as
     velocity damping."""
     model = scenario.model
+    if model.wind == "force" and (any(scenario.uncertainty.drag)
+                                  or not any(model.velocity_drag)):
+        raise ValueError(
+            f"{scenario.source + ': ' if scenario.source else ''}"
+            f"model.wind = 'force' lets the wind act through model.velocity_drag (now "
+            f"{list(model.velocity_drag)}, must be > 0 on an axis); uncertainty.drag (the drift "
+            f"reading's k, now {list(scenario.uncertainty.drag)}) must be [0, 0]")
     return LinearModel.double_integrator(drag=scenario.uncertainty.drag,
                                          damping=tuple(model.velocity_drag),
                                          wind=model.wind)
@@ -390,7 +400,8 @@ def policy_settings(scenario: Scenario, mode: str, *, cascade_gains=None) -> Pol
         planner=PlannerSettings(max_speed=mission.max_speed, clearance=mission.clearance,
                                 jerk_limit=jerk),
         lag=LagSettings(treatment=schedule.cascade_lag, model=lag, allowance=allowance,
-                        injected_noise_radius=injected),
+                        injected_noise_radius=injected,
+                        model_residual=scenario.model.input_residual),
         timing=TimingSettings(
             compute_time=(None if schedule.compute_time == MEASURED
                           else float(schedule.compute_time)),

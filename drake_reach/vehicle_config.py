@@ -66,6 +66,9 @@ LAG_DAMPING_RANGE = (0.1, 10.0)
 #: Largest ``model.lag_delay`` in s: a cascade that answers half a second late
 #: is not a multirotor's.
 MAX_LAG_DELAY = 0.5
+#: Largest ``model.input_residual`` in m/s^2: a model that misses more than this
+#: (a tenth of g) is not a model of the vehicle.
+MAX_INPUT_RESIDUAL = 1.0
 
 #: The physical keys [vehicle] and [model] share (a [model] key left out takes the
 #: vehicle's value).
@@ -191,6 +194,10 @@ class ModelConfig:
         lag_damping: zeta of the predicted cascade lag omega_n^2 / (s^2 +
             2 zeta omega_n s + omega_n^2); 1 (critically damped) by default.
         lag_delay: a pure delay in s before the cascade answers, >= 0.
+        input_residual: m/s^2, >= 0: the acceleration these terms are known to
+            miss (an identification's largest residual times its margin,
+            ``identification.IdentifiedModel``); added to eta_u's radius in every
+            tube, on top of ``uncertainty.input``'s lag allowance and noise.
     """
 
     preset: str | None = None
@@ -202,6 +209,7 @@ class ModelConfig:
     wind: str = "drift"
     lag_damping: float = 1.0
     lag_delay: float = 0.0
+    input_residual: float = 0.0
 
     def __post_init__(self):
         preset = self.preset
@@ -219,6 +227,10 @@ class ModelConfig:
         object.__setattr__(self, "lag_delay", as_in_range(
             "model.lag_delay", number("model.lag_delay", self.lag_delay), 0.0,
             MAX_LAG_DELAY, unit=" s", why="a cascade's delay is milliseconds"))
+        object.__setattr__(self, "input_residual", as_in_range(
+            "model.input_residual", number("model.input_residual", self.input_residual), 0.0,
+            MAX_INPUT_RESIDUAL, unit=" m/s^2", why="a tenth of g: beyond it the model is not "
+            "the vehicle's"))
         if not hasattr(self, "_inherited"):
             object.__setattr__(self, "_inherited", frozenset())
 
@@ -231,7 +243,8 @@ class ModelConfig:
         """The keys set explicitly (not taken from the vehicle), as keywords."""
         values = {name: getattr(self, name) for name in PHYSICAL_KEYS
                   if name not in self._inherited and getattr(self, name) is not None}
-        values.update(wind=self.wind, lag_damping=self.lag_damping, lag_delay=self.lag_delay)
+        values.update(wind=self.wind, lag_damping=self.lag_damping, lag_delay=self.lag_delay,
+                      input_residual=self.input_residual)
         return values
 
     def resolved(self, vehicle: VehicleConfig) -> "ModelConfig":
@@ -243,7 +256,7 @@ class ModelConfig:
         values = {name: getattr(vehicle if name in inherited else self, name)
                   for name in PHYSICAL_KEYS}
         model = ModelConfig(**values, wind=self.wind, lag_damping=self.lag_damping,
-                            lag_delay=self.lag_delay)
+                            lag_delay=self.lag_delay, input_residual=self.input_residual)
         _check_vehicle("model.", model)
         object.__setattr__(model, "_inherited", inherited)
         return model

@@ -117,9 +117,22 @@ def test_csv_log_round_trip_and_the_written_toml(tmp_path):
         model.attitude_frequency, rel=1e-5)
     assert tables["model"]["lag_damping"] == pytest.approx(model.lag_damping, rel=1e-5)
     assert tables["model"]["lag_delay"] == pytest.approx(model.lag_delay, rel=1e-5)
-    # A scenario's input is the shape r^2 of the ball E(0, r^2 I).
-    assert tables["uncertainty"]["input"] == pytest.approx(
-        (1.25 * model.residual_max)**2, rel=1e-5)
+    # The residual radius is the model's own: every tube's U covers it on top.
+    assert tables["model"]["input_residual"] == pytest.approx(
+        1.25 * model.residual_max, rel=1e-5)
+    # A drag was identified: the wind pushes through it, the drift k is zero.
+    assert tables["model"]["wind"] == "force"
+    assert tables["uncertainty"] == {"drag": [0.0, 0.0]}
+    # The file is a model file a scenario flies with.
+    from drake_reach.settings import policy_settings
+    from drake_reach.vehicle_model import with_model
+
+    scenario = with_model("square", tmp_path / "model.toml")
+    assert scenario.model.input_residual == pytest.approx(1.25 * model.residual_max, rel=1e-5)
+    settings = policy_settings(scenario, "safety-liveness")
+    assert settings.lag.model.damping == pytest.approx(model.lag_damping, rel=1e-5)
+    assert np.allclose(-np.diag(settings.tube.model.A)[2:], model.velocity_drag, rtol=1e-5)
+    assert settings.lag.model_residual == scenario.model.input_residual
 
 
 def test_bad_logs_and_arguments_are_named(tmp_path):
