@@ -1,6 +1,6 @@
 """Identifies RotorPy's Hummingbird from an excitation flight (issue 21, item 3).
 
-Flies ``identification.excitation_commands`` (15 s multi-sine, peak 1.5 m/s^2) on
+Flies ``identification.excitation_commands`` (15 s multi-sine, peak 2 m/s^2) on
 ``RotorPyVehicle`` from hover in calm air, through the mission's command path (the
 project's player at dt = 1/40 s; SE3Control at 1/320 s), writes the flight log CSV,
 runs ``identify_command`` on it and writes the scenario tables to
@@ -41,7 +41,7 @@ from _report import write_report
 
 DT = 1.0 / 40.0
 DURATION = 15.0
-PEAK = 1.5             # m/s^2: the flight reaches 0.81 m/s, past square's 0.75
+PEAK = 2.0             # m/s^2: the flight reaches 1.07 m/s, past the fastest mission (crossing, 1 m/s)
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 GRAVITY = 9.81
 

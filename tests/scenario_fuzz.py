@@ -22,7 +22,7 @@ OPTIONAL_KEYS = (
     "vehicle.attitude_frequency", "vehicle.velocity_drag",
     "model.mass", "model.inertia_scale", "model.thrust_coefficient_scale",
     "model.attitude_frequency", "model.velocity_drag", "model.wind",
-    "model.lag_damping", "model.lag_delay",
+    "model.lag_damping", "model.lag_delay", "model.input_residual",
     "mission.jerk_limit", "mission.clearance",
     "faults.wind_scale", "faults.input_noise_scale", "faults.compute_overrun",
     "faults.adversarial", "faults.obstacle_speed_scale",
