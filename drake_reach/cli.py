@@ -269,6 +269,22 @@ def _scenarios(arguments) -> int:
     return 0
 
 
+def _add_identify_command(commands) -> None:
+    identify = commands.add_parser(
+        "identify", help="fit a vehicle's model terms to a flight log",
+        description=("Fit the velocity drag, the lag (omega_n, zeta, tau) and the residual "
+                     "input error to an excitation flight's CSV log (columns t, u_x, u_y, "
+                     "v_x, v_y; docs/identification.md) and write the model file a "
+                     "scenario flies with (simulate --model MODEL.toml)."))
+    identify.add_argument("log", metavar="LOG", help="the flight log (CSV)")
+    identify.add_argument("--out", required=True, metavar="MODEL.toml",
+                          help="the model file to write (.toml)")
+    identify.add_argument("--margin", type=float, default=None, metavar="M",
+                          help="factor >= 1 on the largest residual for input_residual "
+                               "(default: 1.5)")
+    identify.set_defaults(run=_identify)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``drake-reach`` (one subcommand per command)."""
     from drake_reach import __version__
@@ -337,19 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
                             "six with moving obstacles)")
     graph.set_defaults(run=_graph)
 
-    identify = commands.add_parser(
-        "identify", help="fit a vehicle's model terms to a flight log",
-        description=("Fit the velocity drag, the lag (omega_n, zeta, tau) and the residual "
-                     "input error to an excitation flight's CSV log (columns t, u_x, u_y, "
-                     "v_x, v_y; docs/identification.md) and write the model file a "
-                     "scenario flies with (simulate --model MODEL.toml)."))
-    identify.add_argument("log", metavar="LOG", help="the flight log (CSV)")
-    identify.add_argument("--out", required=True, metavar="MODEL.toml",
-                          help="the model file to write (.toml)")
-    identify.add_argument("--margin", type=float, default=None, metavar="M",
-                          help="factor >= 1 on the largest residual for input_residual "
-                               "(default: 1.5)")
-    identify.set_defaults(run=_identify)
+    _add_identify_command(commands)
 
     scenarios = commands.add_parser(
         "scenarios", help="list the built-in scenarios",

@@ -9,6 +9,10 @@ scheduler into one Drake Diagram::
         ↑                                                 ↑ (on-board state)        │
         └──────────── sensor ←────────────────────────────┴─────────────────────────┘
 
+``add_mission(..., vehicle="rotorpy")`` puts RotorPy's multirotor with its own
+flight controller (``rotorpy_vehicle.RotorPyVehicle``) in the place of the
+quadrotor and the cascade (``add_vehicle``); the rest of the Diagram is the same.
+
 A scenario with moving obstacles adds their source and sensor
 (``drake_reach.obstacles``), the sensor feeding the scheduler's
 ``obstacle_measurement``, and a logger of their true positions
@@ -258,22 +262,24 @@ def add_vehicle(builder, scenario: Scenario, vehicle: str, wind, cascade_gains=N
     from drake_reach.cascade import PidCascade
     from drake_reach.quadrotor import QuadrotorParameters, QuadrotorPlant
 
-    if _check_vehicle_name(vehicle) == "rotorpy":
+    rotorpy = _check_vehicle_name(vehicle) == "rotorpy"
+    if rotorpy:
         from drake_reach.rotorpy_vehicle import (RotorPyVehicle, check_rotorpy_scenario,
                                                  control_period_for)
 
         check_rotorpy_scenario(scenario)
         plant = builder.AddNamedSystem("quadrotor", RotorPyVehicle(
             altitude=scenario.mission.altitude, control_period=control_period_for(scenario.dt)))
-        cascade = None
     else:
         plant = builder.AddNamedSystem("quadrotor", QuadrotorPlant(
             QuadrotorParameters.from_vehicle(scenario.vehicle), drag=scenario.uncertainty.drag))
+    # The wind between the plant and the cascade: the Diagram's blocks keep the
+    # order they always had (quadrotor, wind, cascade, player, ...).
     wind = builder.AddSystem(wind)
     if not wind.get_name():
         wind.set_name("wind")
     builder.Connect(wind.get_output_port(0), plant.GetInputPort("wind"))
-    if vehicle == "rotorpy":
+    if rotorpy:
         return VehicleBlocks(plant, None, wind, plant.GetInputPort("acceleration_command"),
                              plant.GetOutputPort("state"),
                              plant.GetOutputPort("rotor_saturation"))

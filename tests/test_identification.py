@@ -1,5 +1,6 @@
 """Identification of drag, attitude lag and residual input error from a flight log."""
 
+import pathlib
 import tomllib
 
 import numpy as np
@@ -167,10 +168,13 @@ def test_the_excitation_is_a_bounded_uncorrelated_multisine_from_and_to_rest():
 
 @pytest.mark.rotorpy
 @pytest.mark.slow
-def test_a_rotorpy_excitation_flight_recovers_its_parameter_files_drag_and_lag():
+def test_a_rotorpy_excitation_flight_recovers_its_parameter_files_drag_and_lag(monkeypatch):
     pytest.importorskip("rotorpy", reason="RotorPy is not installed "
                         "(pip install -e '.[rotorpy]')")
     from rotorpy.vehicles.hummingbird_params import quad_params
+
+    # The script imports its siblings, as `python analysis/identify_rotorpy.py` does.
+    monkeypatch.syspath_prepend(str(pathlib.Path(__file__).resolve().parents[1] / "analysis"))
 
     from drake_reach.rotorpy_vehicle import DEFAULT_CONTROL_PERIOD, fly_commands
     from identify_rotorpy import parameter_file_values, true_lag
