@@ -298,3 +298,36 @@ def test_simulate_vehicle_rotorpy_and_the_mismatch_through_the_command_line(tmp_
     # the log (steps whose realized eta_u left U).
     assert summary["assumption_violations"] > 0
     assert summary["input_bound_violations"] > 0
+
+
+def test_the_studys_report_counts_what_its_flights_say(monkeypatch):
+    # analysis/rotorpy_study.py's report on made-up rows: a mismatch flight that
+    # escaped without an in-flight flag is named, and exits are counted.
+    import importlib.util
+
+    monkeypatch.syspath_prepend(str(ROOT / "analysis"))
+    spec = importlib.util.spec_from_file_location("rotorpy_study",
+                                                  ROOT / "analysis" / "rotorpy_study.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+
+    def row(kind, name, seed, checks, escapes=0, flags=0):
+        values = dict(kind=kind, scenario=name, seed=seed, checks=checks, goal_reached=True,
+                      tube_escapes=escapes, tube_samples_checked=100, collided=False,
+                      uncertified_time_s=0.0, assumption_violations=flags,
+                      input_bound_violations=escapes, max_drift_m=0.05,
+                      exit_status=3 if escapes else 0, mission_time_s=10.0, wall_s=5.0)
+        if kind != "drake":
+            values.update(dense_escapes=escapes, dense_samples=90, input_noise_peak=0.02,
+                          tube_input_radius=0.08)
+        return values
+
+    rows = [row(kind, name, 0, checks, escapes, flags)
+            for name in study.SCENARIOS
+            for kind, checks, escapes, flags in (("rotorpy", 7, 0, 0), ("drake", 6, 0, 0),
+                                                 ("no_drag", 12, 5, int(name != "crossing")))]
+    text = "\n".join(study.report(rows, 1, 60.0, (1.0, 2.0)))
+    assert "- square: +1: 1 (max +1)" in text
+    assert "| all, RotorPy | 3 | 3 | 0 of 300 | 0 of 270 | 0 | 0 | 7 | 0 | 0 |" in text
+    assert "Flights with a broken promise (tube escapes): 3 of 3; of those exiting 0: 0" in text
+    assert "not flagged in flight: crossing seed 0 (escapes 5" in text
