@@ -1,5 +1,6 @@
 """Identification of drag, attitude lag and residual input error from a flight log."""
 
+import pathlib
 import tomllib
 
 import numpy as np
@@ -117,9 +118,22 @@ def test_csv_log_round_trip_and_the_written_toml(tmp_path):
         model.attitude_frequency, rel=1e-5)
     assert tables["model"]["lag_damping"] == pytest.approx(model.lag_damping, rel=1e-5)
     assert tables["model"]["lag_delay"] == pytest.approx(model.lag_delay, rel=1e-5)
-    # A scenario's input is the shape r^2 of the ball E(0, r^2 I).
-    assert tables["uncertainty"]["input"] == pytest.approx(
-        (1.25 * model.residual_max)**2, rel=1e-5)
+    # The residual radius is the model's own: every tube's U covers it on top.
+    assert tables["model"]["input_residual"] == pytest.approx(
+        1.25 * model.residual_max, rel=1e-5)
+    # A drag was identified: the wind pushes through it, the drift k is zero.
+    assert tables["model"]["wind"] == "force"
+    assert tables["uncertainty"] == {"drag": [0.0, 0.0]}
+    # The file is a model file a scenario flies with.
+    from drake_reach.settings import policy_settings
+    from drake_reach.vehicle_model import with_model
+
+    scenario = with_model("square", tmp_path / "model.toml")
+    assert scenario.model.input_residual == pytest.approx(1.25 * model.residual_max, rel=1e-5)
+    settings = policy_settings(scenario, "safety-liveness")
+    assert settings.lag.model.damping == pytest.approx(model.lag_damping, rel=1e-5)
+    assert np.allclose(-np.diag(settings.tube.model.A)[2:], model.velocity_drag, rtol=1e-5)
+    assert settings.lag.model_residual == scenario.model.input_residual
 
 
 def test_bad_logs_and_arguments_are_named(tmp_path):
@@ -154,10 +168,13 @@ def test_the_excitation_is_a_bounded_uncorrelated_multisine_from_and_to_rest():
 
 @pytest.mark.rotorpy
 @pytest.mark.slow
-def test_a_rotorpy_excitation_flight_recovers_its_parameter_files_drag_and_lag():
+def test_a_rotorpy_excitation_flight_recovers_its_parameter_files_drag_and_lag(monkeypatch):
     pytest.importorskip("rotorpy", reason="RotorPy is not installed "
                         "(pip install -e '.[rotorpy]')")
     from rotorpy.vehicles.hummingbird_params import quad_params
+
+    # The script imports its siblings, as `python analysis/identify_rotorpy.py` does.
+    monkeypatch.syspath_prepend(str(pathlib.Path(__file__).resolve().parents[1] / "analysis"))
 
     from drake_reach.rotorpy_vehicle import DEFAULT_CONTROL_PERIOD, fly_commands
     from identify_rotorpy import parameter_file_values, true_lag
