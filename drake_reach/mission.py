@@ -389,9 +389,6 @@ def configure_simulator(simulator, parts: MissionParts) -> None:
         integration_scheme="runge_kutta3", accuracy=INTEGRATION_ACCURACY,
         max_step_size=scenario.dt), simulator)
     context = simulator.get_mutable_context()
-    # ApplySimulatorConfig does not set the context's accuracy, which the witness
-    # functions read (without it: "accuracy is not set in the context").
-    context.SetAccuracy(INTEGRATION_ACCURACY)
     hover = np.zeros(12)
     hover[:2] = scenario.mission.start
     hover[2] = scenario.mission.altitude

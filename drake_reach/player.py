@@ -10,6 +10,10 @@ from pydrake.systems.framework import LeafSystem
 from drake_reach.segments import InputSegment, active_segment  # noqa: F401
 from drake_reach.validation import as_positive
 
+_ZERO = np.zeros(2)
+_ZERO.setflags(write=False)
+
+
 class OpenLoopInputPlayer(LeafSystem):
     """Plays the scheduler's planned acceleration sequence with a zero-order hold.
 
@@ -55,7 +59,15 @@ class OpenLoopInputPlayer(LeafSystem):
         return self._dt
 
     def _latch(self, context, discrete_state):
-        segments = self._plan.Eval(context) if self._plan.HasValue(context) else ()
-        segment = active_segment(segments, context.get_time())
-        value = np.zeros(2) if segment is None else segment.input_at(context.get_time())
-        discrete_state.get_mutable_vector(self._held).SetFromVector(value)
+        # Runs at every tick: one get_time, and no HasValue (an unconnected plan
+        # port is the rare case, caught).
+        time = context.get_time()
+        try:
+            segments = self._plan.Eval(context)
+        except RuntimeError:
+            if self._plan.HasValue(context):
+                raise
+            segments = ()
+        segment = active_segment(segments, time)
+        discrete_state.set_value(self._held, _ZERO if segment is None
+                                 else segment.input_at(time))

@@ -156,20 +156,45 @@ class BoundedRandomSource(LeafSystem):
         # Block index -> the (SAMPLE_BLOCK, n) samples s_k of that block: a pure
         # function of (seed, k), so one cache serves every context.
         self._blocks = {}
-        self._state_index = self.DeclareDiscreteState(BasicVector(self._center))
-        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        # Offset 0, like every periodic event of the mission diagram: ticks at
-        # exactly k * period, so sources and player sharing one period tick at
-        # the same instants rather than one ulp apart (which makes tiny steps,
-        # drake#15021, and breaks witness isolation next to a tick).
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._period, offset_sec=0.0, update=self._update)
+        self._constant = self._constant_value()
+        if self._constant is not None:
+            # A point bound whose filter is at its fixed point from the first
+            # sample on: every x_k is x_0, so the source declares no events (no
+            # Python call and no event dispatch per tick) and holds x_0.
+            self._state_index = self.DeclareDiscreteState(BasicVector(self._constant))
+        else:
+            self._state_index = self.DeclareDiscreteState(BasicVector(self._center))
+            self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+            # Offset 0, like every periodic event of the mission diagram: ticks
+            # at exactly k * period, so sources and player sharing one period
+            # tick at the same instants rather than one ulp apart (which makes
+            # tiny steps, drake#15021).
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=self._period, offset_sec=0.0, update=self._update)
         # A state output port is evaluated in C++: no Python call per step.
         self._output = self.DeclareStateOutputPort(output_name, self._state_index)
+
+    def _constant_value(self) -> np.ndarray | None:
+        """x_0 when every x_k equals it bit for bit, else None: without spread
+        every sample is c, so x_k = f(x_{k-1}) with one fixed map f, and
+        f(x_0) = x_0 makes the sequence constant."""
+        if self._spread:
+            return None
+        first = self._step(self._center, 0)
+        if self._step(first, 1).tobytes() != first.tobytes():
+            return None
+        first.setflags(write=False)
+        return first
 
     @property
     def period(self) -> float:
         return self._period
+
+    @property
+    def is_constant(self) -> bool:
+        """Whether the output is one value at every instant (a point bound at
+        the filter's fixed point): the source then has no events."""
+        return self._constant is not None
 
     @property
     def seed(self) -> int:
@@ -186,6 +211,10 @@ class BoundedRandomSource(LeafSystem):
 
     def sample(self, index: int) -> np.ndarray:
         """The k-th uniform sample s_k (a pure function of seed and k)."""
+        return self._sample_row(index).copy()
+
+    def _sample_row(self, index: int) -> np.ndarray:
+        # s_k, read-only (a row of the cached block).
         if not self._spread:
             # A point set (e.g. a constant wind, gust 0): the sample is its center,
             # without drawing (the same value: c + 0).
@@ -197,7 +226,7 @@ class BoundedRandomSource(LeafSystem):
                 self._factor, self._seed, block * SAMPLE_BLOCK, SAMPLE_BLOCK)
             samples.setflags(write=False)
             self._blocks[block] = samples
-        return samples[offset].copy()
+        return samples[offset]
 
     def values(self, count: int) -> np.ndarray:
         """The held values x_0 .. x_{count-1} (count, n), without simulating."""
@@ -209,13 +238,19 @@ class BoundedRandomSource(LeafSystem):
         return result
 
     def _step(self, previous: np.ndarray, index: int) -> np.ndarray:
-        return self._decay * previous + (1.0 - self._decay) * self.sample(index)
+        return self._decay * previous + (1.0 - self._decay) * self._sample_row(index)
 
     def _initialize(self, context, discrete_state):
         discrete_state.set_value(self._state_index, self._step(self._center, 0))
 
     def _update(self, context, discrete_state):
         index = int(round(context.get_time() / self._period))
+        if self._decay == 0.0:
+            # Held samples: x_k = 0 x_{k-1} + 1 s_k is s_k (samples are never
+            # -0.0: they are c + a sum, c + 0.0 for no spread), without reading
+            # the state.
+            discrete_state.set_value(self._state_index, self._sample_row(index))
+            return
         # The tick at t = 0 repeats the initialization's sample 0.
         previous = (self._center if index == 0
                     else context.get_discrete_state(self._state_index).value())
