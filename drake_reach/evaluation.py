@@ -16,6 +16,9 @@ import math
 import numpy as np
 
 from drake_reach.ellipsoid import Ellipsoid
+from drake_reach.evaluation_points import (EVALUATION_GAP,  # noqa: F401
+                                           FlightPoints, evaluation_points,
+                                           flight_clearance, points_per_tick)
 from drake_reach.records import (REASON_NAMES, SCHEDULE_REASON, check_reason_code,
                                  check_reasons, decision_times)
 from drake_reach.results import MissionResult, _seconds  # noqa: F401
@@ -40,42 +43,32 @@ def evaluate_flight(scenario: Scenario, mode: str, seed: int, records, times, st
                     winds=None, obstacle_track=None) -> MissionResult:
     """Turns a logged flight and its check records into a ``MissionResult``.
 
-    ``schedule`` is the scheduler's ``check_schedule`` (the user-facing check
-    times); without it the times are derived from the records. ``outcome`` and
-    ``outcome_reason`` are the scheduler's (``outcome(context)``); None means the
-    mission had not ended when the simulation stopped. ``winds`` is ``(times,
-    values)`` of the true wind, for the realized eta_u (None: not counted).
-    ``obstacle_track`` is ``(times, positions (T_o, 2m))`` of the moving obstacles'
-    true positions (None: a scenario without them).
+    ``times``/``states`` are the logged true states (at least one sample); the
+    flight is evaluated at ``evaluation_points`` (the logged steps and
+    points at most ``EVALUATION_GAP`` apart between them). ``schedule`` is
+    the scheduler's ``check_schedule`` (the user-facing check times); without it
+    the times are derived from the records. ``outcome`` and ``outcome_reason``
+    are the scheduler's (``outcome(context)``); None means the mission had not
+    ended when the simulation stopped. ``winds`` is ``(times, values)`` of the
+    true wind, for the realized eta_u (None: not counted). ``obstacle_track`` is
+    ``(times, positions (T_o, 2m))`` of the moving obstacles' true positions,
+    piecewise linear between its times (None: a scenario without them).
     """
+    times = np.asarray(times, dtype=float)
+    states = np.asarray(states, dtype=float).reshape(len(times), -1)
+    if len(times) == 0:
+        raise ValueError("times must hold at least one logged sample, got none")
     positions = states[:, :2]
-    planar = states[:, [0, 1, 6, 7]]
-    in_force = _plan_in_force(records, times)
-    planned = np.full((len(times), 2), np.nan)
-    for i in np.unique(in_force[in_force >= 0]):
-        mask = in_force == i
-        planned[mask] = records[i].plan.trajectory.evaluate(times[mask])[0]
-    drift = np.linalg.norm(positions - planned, axis=1)
+    points, (min_clearance, resolution), moving_fields = _audited_points(
+        scenario, records, times, states, obstacle_track)
+    drift = np.linalg.norm(points.planar[:, :2] - _planned_positions(records, points.times),
+                           axis=1)
     drift = np.where(np.isnan(drift), 0.0, drift)
-
-    obstacles = scenario.obstacles
-    if len(obstacles):
-        gaps = (np.linalg.norm(positions[:, None, :] - obstacles[None, :, :2], axis=2)
-                - obstacles[None, :, 2] - scenario.vehicle.radius)
-        min_clearance = float(gaps.min())
-    else:
-        min_clearance = math.inf
-    moving_fields = {}
-    if obstacle_track is not None:
-        moving_fields = _moving_obstacle_fields(scenario, records, times, positions,
-                                                *obstacle_track)
-        min_clearance = min(min_clearance, moving_fields.pop("min_clearance"))
-
     over = drift > scenario.schedule.deviation
-    intervals = np.diff(times, append=times[-1])
+    intervals = np.diff(points.times, append=points.times[-1])
     liveness_violation_time = float(np.sum(intervals[over]))
 
-    escapes, checked = tube_escapes(records, times, planar)
+    escapes, checked = tube_escapes(records, points.times, points.planar)
     schedule = check_schedule(records, mode, scenario.dt) if schedule is None else schedule
     check_times = schedule[:, 0]
     check_positions = (np.array([r.measurement[:2] for r in records]) if records
@@ -88,17 +81,19 @@ def evaluate_flight(scenario: Scenario, mode: str, seed: int, records, times, st
     if outcome is None:
         outcome, outcome_reason = _unfinished_outcome(scenario, mode, positions[-1],
                                                       goal_reached, mission_time)
-    if min_clearance <= 0.0:
+    collided = bool(min_clearance <= 0.0)
+    if collided:
         # Without a tube (open loop, the closed loop) nothing in flight sees it.
         outcome_reason = (f"{outcome_reason}; the vehicle hit an obstacle on the way "
                           f"(min clearance {min_clearance:.3f} m)")
     return MissionResult(
         scenario=scenario, mode=mode, seed=seed, records=tuple(records), times=times,
-        states=states, planned_positions=planned, commands=commands,
+        states=states, planned_positions=_planned_positions(records, times),
+        commands=commands,
         player_times=player_times, player_commands=player_commands,
         checks=len(records), check_times=check_times, check_positions=check_positions,
         max_drift=float(drift.max()), min_clearance=min_clearance,
-        collided=bool(min_clearance <= 0.0),
+        clearance_resolution=resolution, collided=collided,
         liveness_violation_time=liveness_violation_time, tube_escapes=escapes,
         tube_samples_checked=checked,
         forced_checks=sum(1 for r in records if r.forced), goal_reached=goal_reached,
@@ -115,21 +110,47 @@ def evaluate_flight(scenario: Scenario, mode: str, seed: int, records, times, st
         **moving_fields, **_schedule_fields(schedule, over))
 
 
-def _moving_obstacle_fields(scenario: Scenario, records, times, positions, obstacle_times,
-                            obstacle_values) -> dict:
-    """MissionResult's moving-obstacle fields, and the clearance to them."""
-    moving = scenario.moving
-    track = np.asarray(obstacle_values, dtype=float).reshape(len(obstacle_times), -1, 2)
-    # The obstacle log and the state log share the integrator steps; interpolate
-    # anyway, so that a caller's logs at other times work too.
-    at_states = np.stack([np.stack([np.interp(times, obstacle_times, track[:, j, i])
-                                    for i in range(2)], axis=1)
-                          for j in range(track.shape[1])], axis=1)
-    gaps = (np.linalg.norm(positions[:, None, :] - at_states, axis=2)
-            - scenario.obstacles[moving, 2][None, :] - scenario.vehicle.radius)
-    escapes, checked = obstacle_set_escapes(records, obstacle_times, track)
-    return dict(min_clearance=float(gaps.min()) if gaps.size else math.inf,
-                obstacle_times=np.asarray(obstacle_times, dtype=float), obstacle_positions=track,
+def _audited_points(scenario, records, times, states, obstacle_track):
+    """(evaluation points, (min clearance, its resolution), the moving-obstacle
+    fields): the points the audits read and the one collision decision."""
+    track, moving, fields = None, None, {}
+    if obstacle_track is not None:
+        track = (np.asarray(obstacle_track[0], dtype=float), np.asarray(
+            obstacle_track[1], dtype=float).reshape(len(obstacle_track[0]), -1, 2))
+    points = evaluation_points(times, states, scenario.dt,
+                               extra_times=() if track is None else track[0])
+    if track is not None:
+        fields = _moving_obstacle_fields(records, *track)
+        moving = (_track_at(points.times, *track), scenario.obstacles[scenario.moving, 2])
+    # Static obstacles where they are; moving ones only along their true paths.
+    clearance = flight_clearance(points, scenario.static_obstacles,
+                                 scenario.vehicle.radius, moving)
+    return points, clearance, fields
+
+
+def _planned_positions(records, times) -> np.ndarray:
+    """(T, 2) p_tau(t) of the plan in force at each time (NaN before any)."""
+    in_force = _plan_in_force(records, times)
+    planned = np.full((len(times), 2), np.nan)
+    for i in np.unique(in_force[in_force >= 0]):
+        mask = in_force == i
+        planned[mask] = records[i].plan.trajectory.evaluate(times[mask])[0]
+    return planned
+
+
+def _track_at(times, track_times, track) -> np.ndarray:
+    """(T, m, 2) the obstacle track, piecewise linear between its samples, at
+    ``times`` (its first or last sample outside them)."""
+    flat = track.reshape(len(track_times), -1)
+    return np.stack([np.interp(times, track_times, flat[:, i]) for i in
+                     range(flat.shape[1])], axis=1).reshape(len(times), -1, 2)
+
+
+def _moving_obstacle_fields(records, obstacle_times, obstacle_positions) -> dict:
+    """MissionResult's moving-obstacle fields (the clearance to them is
+    ``flight_clearance``'s)."""
+    escapes, checked = obstacle_set_escapes(records, obstacle_times, obstacle_positions)
+    return dict(obstacle_times=obstacle_times, obstacle_positions=obstacle_positions,
                 obstacle_set_escapes=escapes, obstacle_samples_checked=checked,
                 obstacle_bound_violations=sum(1 for r in records if r.obstacle_violations))
 
@@ -334,7 +355,7 @@ def between_sample_escapes(tube, steps, positions) -> int:
     k, fraction, centers, positions = k[keep], fraction[keep], centers[keep], positions[keep]
 
     # sqrt(l^T X l) for every tube sample used and direction, once per sample
-    # (about three logged points share each step).
+    # (several points share each step).
     used, where = np.unique(np.concatenate([k, k + 1]), return_inverse=True)
     support = np.sqrt(np.maximum(np.einsum("di,kij,dj->kd", SUPPORT_DIRECTIONS,
                                            tube.shapes[used, :2, :2], SUPPORT_DIRECTIONS), 0.0))
@@ -350,10 +371,11 @@ def tube_escapes(records, times, planar) -> tuple[int, int]:
 
     Each tube is promised on its certified window (``certified_windows``: from
     t_{s+1} to the end of its certified interval, while its plan is in force).
-    Logged samples on its time grid (the controller ticks) are tested for
-    membership of the whole state in the matching reach set; samples between
-    ticks (the integrator's other steps, about three per tick) are tested for the
-    position against the between-sample bound that t_c relies on.
+    ``times``/``planar`` are the points to test (``evaluate_flight`` passes its
+    ``evaluation_points``): those on the tube's time grid (the controller ticks)
+    are tested for membership of the whole state in the matching reach set; those
+    between ticks for the position against the between-sample bound that t_c
+    relies on.
     """
     escapes = checked = 0
     for record, start, end in certified_windows(records):

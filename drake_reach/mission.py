@@ -37,8 +37,10 @@ from drake_reach.settings import (MODES, PolicySettings, actuator_noise_shape, p
                                   replace_setting)
 from drake_reach.timing import ComputeClock
 
-#: Error-controlled RK3 at this accuracy (docs/vehicle.md: e(t) within 1e-5 m/s^2
-#: of an RK5 reference at 1e-10).
+#: The integrator: error-controlled RK5 (Dormand-Prince) at this accuracy, steps of
+#: at most dt (docs/vehicle.md: it takes about one step per tick, and is within
+#: 4e-8 m and 7e-6 m/s^2 in e(t) of an RK5 reference at 1e-10, as RK3 at 1e-4 was).
+INTEGRATION_SCHEME = "runge_kutta5"
 INTEGRATION_ACCURACY = 1e-4
 
 
@@ -114,7 +116,9 @@ def add_moving_obstacles(builder, scenario: Scenario, seed: int, quadrotor, sche
                     scheduler.GetInputPort("obstacle_measurement"))
     log = None
     if loggers:
-        log = LogVectorOutput(source.GetOutputPort("positions"), builder)
+        # Their motion over each tick (evaluate_mission reads the positions at
+        # any instant off it, the switches inside a tick included).
+        log = LogVectorOutput(source.GetOutputPort("motion"), builder)
         log.set_name("obstacle_log")
     return source, sensor, log
 
@@ -160,7 +164,9 @@ class MissionParts:
             ``loggers=False``); ``evaluate_mission`` reads them.
         obstacle_source, obstacle_sensor, obstacle_log: the
             ``MovingObstacleSource``, ``ObstacleSensor`` and the logger of the
-            true obstacle positions; None in a scenario without moving obstacles.
+            obstacles' true motion (its ``motion`` port, from which
+            ``MovingObstacleSource.track`` gives the positions at any instant);
+            None in a scenario without moving obstacles.
     """
 
     scenario: Scenario
@@ -374,10 +380,9 @@ def build_mission_diagram(scenario: Scenario | str, mode: str, seed: int = 0, *,
 
 
 def configure_simulator(simulator, parts: MissionParts) -> None:
-    """Sets up ``simulator`` exactly as ``simulate`` does: error-controlled RK3 at
-    ``INTEGRATION_ACCURACY`` with steps of at most dt, the context's accuracy
-    (the scheduler's witness needs it), and the plant at rest in hover at the
-    scenario's start and altitude.
+    """Sets up ``simulator`` exactly as ``simulate`` does: ``INTEGRATION_SCHEME``
+    (error-controlled RK5) at ``INTEGRATION_ACCURACY`` with steps of at most dt,
+    and the plant at rest in hover at the scenario's start and altitude.
 
     Call it before ``simulator.Initialize()``; ``simulator`` must simulate the
     Diagram ``parts`` was added to (or one containing it).
@@ -386,7 +391,7 @@ def configure_simulator(simulator, parts: MissionParts) -> None:
 
     scenario = parts.scenario
     ApplySimulatorConfig(SimulatorConfig(
-        integration_scheme="runge_kutta3", accuracy=INTEGRATION_ACCURACY,
+        integration_scheme=INTEGRATION_SCHEME, accuracy=INTEGRATION_ACCURACY,
         max_step_size=scenario.dt), simulator)
     context = simulator.get_mutable_context()
     hover = np.zeros(12)
@@ -412,7 +417,7 @@ def evaluate_mission(parts: MissionParts, context, *, wall_time: float = 0.0) ->
     records = parts.scheduler.records(scheduler_context)
     if not records:
         raise ValueError("the mission has not been simulated (no checks yet)")
-    state_log = parts.state_log.FindLog(context)
+    times, states = _state_log(parts, context)
     command_log = parts.command_log.FindLog(context)
     player_log = parts.player_log.FindLog(context)
     saturation = parts.saturation_log.FindLog(context).data()
@@ -423,17 +428,43 @@ def evaluate_mission(parts: MissionParts, context, *, wall_time: float = 0.0) ->
         winds = (wind_log.sample_times(), wind_log.data().T)
     obstacle_track = None
     if parts.obstacle_log is not None:
-        obstacle_log = parts.obstacle_log.FindLog(context)
-        obstacle_track = (obstacle_log.sample_times(), obstacle_log.data().T)
+        obstacle_track = _obstacle_track(parts, context, times, states)
     return evaluate_flight(
-        parts.scenario, parts.mode, parts.seed, records, state_log.sample_times(),
-        state_log.data().T, commands=command_log.data().T,
+        parts.scenario, parts.mode, parts.seed, records, times, states,
+        commands=command_log.data().T,
         player_times=player_log.sample_times(), player_commands=player_log.data().T,
         mission_time=context.get_time(), wall_time=wall_time,
         saturated_samples=int(np.sum(np.any(saturation != 0, axis=0))),
         schedule=parts.scheduler.check_schedule(scheduler_context),
         outcome=outcome, outcome_reason=reason, winds=winds,
         obstacle_track=obstacle_track)
+
+
+def _state_log(parts: MissionParts, context) -> tuple[np.ndarray, np.ndarray]:
+    """(times, states) of the state log, ending with the plant's state at the
+    context's time (a mission that ends at its first check logs nothing)."""
+    log = parts.state_log.FindLog(context)
+    times, states = log.sample_times(), log.data().T
+    now = context.get_time()
+    if len(times) == 0 or times[-1] < now:
+        state = parts.quadrotor.GetOutputPort("state").Eval(
+            parts.quadrotor.GetMyContextFromRoot(context))
+        times, states = np.append(times, now), np.vstack([states.reshape(-1, 12), state])
+    return times, states
+
+
+def _obstacle_track(parts: MissionParts, context, times, states):
+    """(times, positions (T, 2m)): the moving obstacles' true positions from the
+    log of their motion, at the flight's evaluation points and the corners of
+    their paths (``MovingObstacleSource.track``)."""
+    from drake_reach.evaluation import evaluation_points
+
+    log = parts.obstacle_log.FindLog(context)
+    source = parts.obstacle_source
+    _, corners = source.track(log.sample_times(), log.data().T, np.zeros(0))
+    points = evaluation_points(times, states, parts.scenario.dt, extra_times=corners)
+    positions, _ = source.track(log.sample_times(), log.data().T, points.times)
+    return points.times, positions.reshape(len(points.times), -1)
 
 
 def _time_limit(records, scenario: Scenario, mode: str) -> float:

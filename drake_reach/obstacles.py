@@ -90,10 +90,53 @@ class MovingObstacleSource(LeafSystem):
             "positions", 2 * count, self._output,
             prerequisites_of_calc={self.time_ticket(),
                                    self.discrete_state_ticket(self._index)})
+        # The motion over the current tick (evaluated in C++): a log of it gives
+        # the positions at any instant, the switch inside a tick included.
+        self.DeclareStateOutputPort("motion", self._index)
 
     @property
     def velocity_bounds(self) -> np.ndarray:
         return self._bounds.copy()
+
+    def track(self, motion_times, motion, times) -> tuple[np.ndarray, np.ndarray]:
+        """The true positions from a log of the ``motion`` port.
+
+        Args:
+            motion_times: (K,) the log's times.
+            motion: (K, 6n + 2) its values (each row the motion of the tick it
+                names, whatever instant of that tick it was logged at).
+            times: (T,) when to evaluate the positions.
+
+        Returns:
+            ``(positions, switches)``: (T, n, 2) the positions at ``times`` (each
+            from the motion of the latest tick at or before it; before the first
+            logged tick, the start positions) and the switch instants inside the
+            logged ticks (where the path has a corner).
+        """
+        motion = np.asarray(motion, dtype=float).reshape(len(motion_times), -1)
+        times = np.asarray(times, dtype=float)
+        ticks = motion[:, -1]
+        order = np.argsort(ticks, kind="stable")
+        # One row per tick (the rows of one tick are equal).
+        ticks, rows = np.unique(ticks[order], return_index=True)
+        rows = motion[order][rows]
+        positions = np.broadcast_to(self._initial, (len(times), self._count, 2)).copy()
+        if len(rows) == 0:
+            return positions, np.zeros(0)
+        which = np.searchsorted(ticks, times, side="right") - 1
+        known = which >= 0
+        # _positions_at for every time at once (the same arithmetic, elementwise).
+        n, shape = 2 * self._count, (-1, self._count, 2)
+        chosen = rows[which[known]]
+        start, first, second = (chosen[:, i * n:(i + 1) * n].reshape(shape)
+                                for i in range(3))
+        elapsed = np.maximum(times[known] - chosen[:, 3 * n + 1], 0.0)[:, None, None]
+        before = np.minimum(elapsed, chosen[:, 3 * n, None, None] * self._period)
+        positions[known] = (start + self._velocities * elapsed + first * before
+                            + second * (elapsed - before))
+        switch = rows[:, 3 * n]
+        switches = (ticks + switch * self._period)[switch < 1.0]
+        return positions, switches
 
     def _unpack(self, value):
         n = 2 * self._count

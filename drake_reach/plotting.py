@@ -153,6 +153,9 @@ def band_path(polylines, half_width: float, *, spacing: float = 0.02, count: int
         samples = np.arange(0.0, arc[-1] + spacing, spacing) if arc[-1] > 0 else [0.0]
         centers.append(np.column_stack([np.interp(samples, arc, positions[:, j])
                                         for j in range(2)]))
+    if not centers:
+        # No plan was flown (a mission that ended at its first check).
+        return Path(np.zeros((0, 2)))
     centers = np.vstack(centers)
     vertices = (centers[:, None, :] + circle[None, :, :]).reshape(-1, 2)
     codes = np.full((len(centers), count), Path.LINETO, dtype=np.uint8)

@@ -37,7 +37,9 @@ class MissionResult:
         mode, seed: as given to ``simulate``.
         records: the scheduler's ``CheckRecord``s, in order (the last one ended the
             mission when ``goal_reached``).
-        times: (T,) logged times (every integrator step).
+        times: (T,) logged times (every integrator step; about one per
+            controller tick). The audits below evaluate the flight at more
+            points (``evaluation.evaluation_points``).
         states: (T, 12) the quadrotor's true q.
         planned_positions: (T, 2) p_tau(t) of the plan in force.
         commands: (T, 2) the acceleration command (player + actuator noise).
@@ -50,12 +52,20 @@ class MissionResult:
             fired, up to 1.5 us earlier).
         max_drift: max_t |p(t) - p_tau(t)| in m.
         min_clearance: min over t and obstacles of |p - p_o| - radius - vehicle
-            radius, in m (inf without obstacles).
-        collided: min_clearance <= 0.
+            radius, in m (inf without obstacles): static obstacles where they
+            are, moving ones along their true paths; a lower bound over the
+            whole path, evaluated at ``evaluation_points`` with the chord bound
+            between them (``drake_reach.evaluation_points``).
+        clearance_resolution: the true minimum clearance lies in
+            [min_clearance, min_clearance + clearance_resolution] (m).
+        collided: min_clearance <= 0: the one collision decision, which the
+            outcome's "hit an obstacle" note also reads.
         liveness_violation_time: seconds spent with |p - p_tau| > lambda_d.
-        tube_escapes: logged true states at tube sample times inside a certified
-            interval [t_{s+1}, next_time] that lie outside their tube's set.
-        tube_samples_checked: how many such samples were compared.
+        tube_escapes: true states inside a certified interval [t_{s+1},
+            next_time] outside their tube's set: at the tube's samples (the
+            ticks) the state against the reach set, between them (the
+            evaluation points) the position against the between-sample set.
+        tube_samples_checked: how many such points were compared.
         forced_checks: checks at which Lemma 1 could not be kept up to the next one.
         goal_reached: the mission ended with a measurement within lambda_g of the
             final goal (open loop: the true final position is within lambda_g).
@@ -75,7 +85,7 @@ class MissionResult:
         next_check_times: (checks,) per check, when it scheduled the next one
             (inf: none).
         liveness_violations: the number of excursions beyond lambda_d (maximal
-            runs of logged samples with |p - p_tau| > lambda_d).
+            runs of evaluation points with |p - p_tau| > lambda_d).
         outcome: ``"goal"`` (the final goal was confirmed), ``"aborted"`` (the
             scheduler ended the mission: no certifiable plan, no feasible
             trajectory, no progress, a measured collision, or assumptions that
@@ -153,6 +163,7 @@ class MissionResult:
     obstacle_set_escapes: int | None = None
     obstacle_bound_violations: int | None = None
     obstacle_samples_checked: int = 0
+    clearance_resolution: float = 0.0
 
     @property
     def tubes(self) -> list:

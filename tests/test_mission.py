@@ -86,16 +86,17 @@ def test_decided_check_times_come_from_eq6(flights):
 def test_player_switches_exactly_when_the_new_plan_starts(flights):
     result = flights("safety-liveness", 3)
     # The player's output is logged at every integrator step, and the steps end on
-    # every tick. A log at time t records the value before that instant's events,
-    # so the old plan's input is still logged at t_{s+1} itself and the new plan's
-    # first input from the next step on.
+    # every tick (about one step per tick). A log at time t records the value
+    # before that instant's events, so the old plan's input is still logged at
+    # t_{s+1} itself and the new plan's first input from the next step on, up to
+    # the next tick t_{s+1} + dt included.
     records = [r for r in result.records if r.plan is not None]
     times, values = result.player_times, result.player_commands
     dt = result.scenario.dt
     switches = 0
     for previous, record in zip(records, records[1:]):
         start = record.plan_start_time
-        first_step = np.flatnonzero((times > start + 1e-9) & (times < start + dt - 1e-9))
+        first_step = np.flatnonzero((times > start + 1e-9) & (times < start + dt + 1e-9))
         at_start = np.flatnonzero(np.abs(times - start) < 1e-9)
         assert len(first_step) and len(at_start)
         np.testing.assert_allclose(values[first_step], np.repeat(

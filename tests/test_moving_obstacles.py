@@ -95,7 +95,7 @@ def test_moving_obstacle_source_stays_within_its_velocity_bound():
     source = builder.AddSystem(MovingObstacleSource(
         positions=[[4.0, -6.6], [0.0, 1.0]], velocities=velocities,
         velocity_bounds=bounds, period=0.1, seed=3))
-    log = LogVectorOutput(source.get_output_port(), builder, publish_period=0.01)
+    log = LogVectorOutput(source.GetOutputPort("positions"), builder, publish_period=0.01)
     simulator = Simulator(builder.Build())
     simulator.AdvanceTo(6.0)
     data = log.FindLog(simulator.get_context())
@@ -249,10 +249,15 @@ def test_crossing_safety_liveness_reaches_the_goal_and_open_loop_collides():
     assert result.uncertified_time == 0.0
     # The tubes saw the moving obstacle's set (a finite t_c at some check).
     assert np.isfinite(result.check_collision_times).any()
-    # The clearance counts the obstacle where it truly was.
-    gaps = (np.linalg.norm(result.states[:, None, :2] - result.obstacle_positions, axis=2)
-            - 0.3 - 0.05)
-    assert result.min_clearance == pytest.approx(gaps.min())
+    # The clearance counts the obstacle where it truly was: the track holds every
+    # logged step, and the clearance at the evaluation points (min_clearance +
+    # clearance_resolution), of which the steps are some, is at most the steps'.
+    at_steps = np.searchsorted(result.obstacle_times, result.times)
+    np.testing.assert_allclose(result.obstacle_times[at_steps], result.times, atol=1e-9)
+    gaps = (np.linalg.norm(result.states[:, None, :2] - result.obstacle_positions[at_steps],
+                           axis=2) - 0.3 - 0.05)
+    assert result.min_clearance + result.clearance_resolution <= gaps.min() + 1e-12
+    assert 0.0 <= result.clearance_resolution < 1e-4
     blind = simulate("crossing", "open-loop", 0)
     assert blind.collided and blind.min_clearance < 0
 
@@ -297,7 +302,7 @@ def test_adversarial_obstacle_steers_toward_the_vehicle_with_all_its_bound():
     simulator = Simulator(builder.Build())
     simulator.AdvanceTo(0.05)
     context = source.GetMyContextFromRoot(simulator.get_context())
-    moved = source.get_output_port().Eval(context) - [4.0, -3.0]
+    moved = source.GetOutputPort("positions").Eval(context) - [4.0, -3.0]
     toward = np.array([-3.0, 4.0]) / 5.0   # from the obstacle to the vehicle
     np.testing.assert_allclose(moved / 0.05, [0.0, 0.8] + 0.2 * toward, atol=1e-9)
 
