@@ -50,7 +50,8 @@ def evaluate_flight(scenario: Scenario, mode: str, seed: int, records, times, st
     the times are derived from the records. ``outcome`` and ``outcome_reason``
     are the scheduler's (``outcome(context)``); None means the mission had not
     ended when the simulation stopped. ``winds`` is ``(times, values)`` of the
-    true wind, for the realized eta_u (None: not counted). ``obstacle_track`` is
+    true wind, for the realized eta_u and the positions between the logged steps
+    (p_xy' = v_xy + w, eq. 2; None: not counted, and p_xy' = v_xy). ``obstacle_track`` is
     ``(times, positions (T_o, 2m))`` of the moving obstacles' true positions,
     piecewise linear between its times (None: a scenario without them).
     """
@@ -60,7 +61,7 @@ def evaluate_flight(scenario: Scenario, mode: str, seed: int, records, times, st
         raise ValueError("times must hold at least one logged sample, got none")
     positions = states[:, :2]
     points, (min_clearance, resolution), moving_fields = _audited_points(
-        scenario, records, times, states, obstacle_track)
+        scenario, records, times, states, obstacle_track, winds)
     drift = np.linalg.norm(points.planar[:, :2] - _planned_positions(records, points.times),
                            axis=1)
     drift = np.where(np.isnan(drift), 0.0, drift)
@@ -110,14 +111,14 @@ def evaluate_flight(scenario: Scenario, mode: str, seed: int, records, times, st
         **moving_fields, **_schedule_fields(schedule, over))
 
 
-def _audited_points(scenario, records, times, states, obstacle_track):
+def _audited_points(scenario, records, times, states, obstacle_track, winds):
     """(evaluation points, (min clearance, its resolution), the moving-obstacle
     fields): the points the audits read and the one collision decision."""
     track, moving, fields = None, None, {}
     if obstacle_track is not None:
         track = (np.asarray(obstacle_track[0], dtype=float), np.asarray(
             obstacle_track[1], dtype=float).reshape(len(obstacle_track[0]), -1, 2))
-    points = evaluation_points(times, states, scenario.dt,
+    points = evaluation_points(times, states, scenario.dt, winds=winds,
                                extra_times=() if track is None else track[0])
     if track is not None:
         fields = _moving_obstacle_fields(records, *track)

@@ -8,7 +8,7 @@ adds points inside every tick, at most ``EVALUATION_GAP`` apart (``k dt + j dt /
 n = ``points_per_tick(dt)``: 8 at 1/40 s; the ticks are logged steps), and any
 times a caller needs (the corners of a
 moving obstacle's path), by cubic Hermite interpolation of the logged positions
-and velocities over each logged step. Ticks are logged steps (every periodic event
+and their derivatives (the velocity plus the wind, eq. 2) over each logged step. Ticks are logged steps (every periodic event
 ends a step), so no step spans a tick, where the commands and the acceleration's
 derivative jump; inside a step the interpolant is within ``h^4 / 384 sup |p''''|``
 of the integrated path (measured: analysis/results/bench_integrator.md).
@@ -65,7 +65,7 @@ class FlightPoints:
     logged: np.ndarray
 
 
-def evaluation_points(times, states, dt: float, extra_times=(),
+def evaluation_points(times, states, dt: float, extra_times=(), winds=None,
                       per_tick: int | None = None) -> FlightPoints:
     """The logged steps (one per time, the last of repeated ones), the ticks k dt
     and ``per_tick - 1`` points inside every tick between the first and last step
@@ -78,6 +78,10 @@ def evaluation_points(times, states, dt: float, extra_times=(),
         dt: the controller step, s.
         extra_times: more times to evaluate (e.g. ``MovingObstacleSource.track``'s
             corners).
+        winds: None, or ``(times, values (W, 2))`` of the true wind w: the
+            position's derivative is ``v_xy + w`` (eq. 2). The wind is held over
+            each step, so a step's is the value logged at its end (a log at t
+            records the value before that instant's update).
         per_tick: points per tick (>= 1; 1: the ticks, the logged steps and the
             extras only), None for ``points_per_tick(dt)``.
     """
@@ -106,17 +110,23 @@ def evaluation_points(times, states, dt: float, extra_times=(),
     logged = (order < len(times))
     step = np.clip(np.searchsorted(times, all_times[order], side="right") - 1, 0,
                    len(times) - 2)
-    values, second = _hermite(times, planar, step, all_times[order])
+    wind = np.zeros((len(times) - 1, 2))
+    if winds is not None and len(winds[0]):
+        wind_values = np.asarray(winds[1], dtype=float).reshape(len(winds[0]), 2)
+        wind = np.stack([np.interp(times[1:], winds[0], wind_values[:, i])
+                         for i in range(2)], axis=1)
+    values, second = _hermite(times, planar, wind, step, all_times[order])
     values[logged] = planar[order[logged]]
     return FlightPoints(all_times[order], values, second[step[:-1]], logged)
 
 
-def _hermite(times, planar, step, at):
+def _hermite(times, planar, wind, step, at):
     """(values (N, 4), |p''| bound per logged step (T - 1,)) of the cubic Hermite
-    interpolant of positions planar[:, :2] with derivatives planar[:, 2:]."""
+    interpolant of positions planar[:, :2] with derivatives planar[:, 2:] + the
+    step's ``wind``; the velocities are its derivative less the wind."""
     t0, h = times[:-1], np.diff(times)
     p0, p1 = planar[:-1, :2], planar[1:, :2]
-    v0, v1 = planar[:-1, 2:], planar[1:, 2:]
+    v0, v1 = planar[:-1, 2:] + wind, planar[1:, 2:] + wind
     chord = (p1 - p0) / h[:, None]
     # p(t0 + s h) = p0 + h (v0 s + c2 s^2 + c3 s^3), per logged step.
     c2 = 3.0 * chord - 2.0 * v0 - v1
@@ -124,7 +134,7 @@ def _hermite(times, planar, step, at):
     s = ((at - t0[step]) / h[step])[:, None]
     hh = h[step][:, None]
     positions = p0[step] + hh * s * (v0[step] + s * (c2[step] + s * c3[step]))
-    velocities = v0[step] + s * (2.0 * c2[step] + 3.0 * s * c3[step])
+    velocities = v0[step] + s * (2.0 * c2[step] + 3.0 * s * c3[step]) - wind[step]
     # p'' is linear on a step: its norm is largest at an end.
     ends = np.stack([2.0 * c2, 2.0 * c2 + 6.0 * c3]) / h[None, :, None]
     second = np.linalg.norm(ends, axis=2).max(axis=0)

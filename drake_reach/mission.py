@@ -428,7 +428,7 @@ def evaluate_mission(parts: MissionParts, context, *, wall_time: float = 0.0) ->
         winds = (wind_log.sample_times(), wind_log.data().T)
     obstacle_track = None
     if parts.obstacle_log is not None:
-        obstacle_track = _obstacle_track(parts, context, times, states)
+        obstacle_track = _obstacle_track(parts, context, times, states, winds)
     return evaluate_flight(
         parts.scenario, parts.mode, parts.seed, records, times, states,
         commands=command_log.data().T,
@@ -453,7 +453,7 @@ def _state_log(parts: MissionParts, context) -> tuple[np.ndarray, np.ndarray]:
     return times, states
 
 
-def _obstacle_track(parts: MissionParts, context, times, states):
+def _obstacle_track(parts: MissionParts, context, times, states, winds):
     """(times, positions (T, 2m)): the moving obstacles' true positions from the
     log of their motion, at the flight's evaluation points and the corners of
     their paths (``MovingObstacleSource.track``)."""
@@ -462,7 +462,8 @@ def _obstacle_track(parts: MissionParts, context, times, states):
     log = parts.obstacle_log.FindLog(context)
     source = parts.obstacle_source
     _, corners = source.track(log.sample_times(), log.data().T, np.zeros(0))
-    points = evaluation_points(times, states, parts.scenario.dt, extra_times=corners)
+    points = evaluation_points(times, states, parts.scenario.dt, extra_times=corners,
+                               winds=winds)
     positions, _ = source.track(log.sample_times(), log.data().T, points.times)
     return points.times, positions.reshape(len(points.times), -1)
 

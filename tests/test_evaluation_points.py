@@ -45,6 +45,22 @@ def test_points_between_logged_steps_reproduce_a_cubic_path():
     assert np.array_equal(points.planar[points.logged][:, :2], _cubic(times)[0])
 
 
+def test_points_between_steps_follow_the_wind_the_position_moves_with():
+    # p' = v + w (eq. 2): the logged velocities are the path's derivative less the
+    # wind held over each step (logged at the step's end).
+    times = np.array([0.0, DT, 2 * DT])
+    position, derivative = _cubic(times)
+    wind = np.array([[0.3, -0.2], [0.3, -0.2], [0.3, -0.2]])
+    states = _states(times, position, derivative - wind)
+    points = evaluation_points(times, states, DT, winds=(times, wind))
+    np.testing.assert_allclose(points.planar[:, :2], _cubic(points.times)[0], atol=1e-12)
+    np.testing.assert_allclose(points.planar[:, 2:], _cubic(points.times)[1] - wind[0],
+                               atol=1e-12)
+    # Without the wind the same log gives another path: the wind is read.
+    still = evaluation_points(times, states, DT)
+    assert np.abs(still.planar[:, :2] - points.planar[:, :2]).max() > 5e-4  # 0.096 h |w_x| = 7.2e-4
+
+
 def test_points_keep_one_sample_per_time_and_a_single_sample():
     times = np.array([0.0, 0.0, DT])
     states = _states(times, [[5.0, 5.0], [0.0, 0.0], [1.0, 0.0]], [[0, 0], [0, 0], [0, 0]])
