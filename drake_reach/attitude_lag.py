@@ -279,17 +279,33 @@ def _full_history(dt: float) -> int:
     return int(np.ceil(1.0 / dt - 1e-9))
 
 
+_plain_model: list = []
+# The last filter_state (key, value): a check asks for it twice (the online
+# simulation's start and predict_lag's), with the same history.
+_last_filter_state: list = [None, None]
+
+
+def _double_integrator() -> LinearModel:
+    if not _plain_model:
+        _plain_model.append(LinearModel.double_integrator())
+    return _plain_model[0]
+
+
 def filter_state(dt: float, history, attitude_frequency, num_inputs: int = 2):
     """The lag's state after ``history``, as ``predict_lag`` starts it: at rest
     after a hover, or at steady state at the first command of a history of a
     second or more. For a float omega_n (or a ``LagModel`` without delay) it is
     (2m,) ``[y; y']`` (y: the delivered acceleration); a delay appends its delay
-    line, the Q commands it still holds back (``LagModel.delay_line``)."""
+    line, the Q commands it still holds back (``LagModel.delay_line``). The
+    result is read-only."""
     lag = as_lag_model(attitude_frequency)
-    model = LinearModel.double_integrator()
+    model = _double_integrator()
     if num_inputs != model.num_inputs:
         raise ValueError(f"num_inputs must be {model.num_inputs}, got {num_inputs}")
     history = np.asarray(history, dtype=float).reshape(-1, num_inputs)
+    key = (float(dt), lag, history.shape, history.tobytes())
+    if _last_filter_state[0] == key:
+        return _last_filter_state[1]
     n, m = model.num_states, num_inputs
     Ad, Bd = _discretization(model, dt, lag)
     z = np.zeros(Ad.shape[0])
@@ -298,7 +314,10 @@ def filter_state(dt: float, history, attitude_frequency, num_inputs: int = 2):
         z[n + 2 * m:] = np.tile(history[0], (Ad.shape[0] - n - 2 * m) // m)
     for command in history:
         z = Ad @ z + Bd @ command
-    return z[n:]
+    result = z[n:]
+    result.setflags(write=False)
+    _last_filter_state[:] = [key, result]
+    return result
 
 
 def lagged_discretization(model: LinearModel, dt: float, attitude_frequency):

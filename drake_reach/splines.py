@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numpy.linalg import _umath_linalg
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_reach.routes import segment_distances
@@ -164,7 +165,13 @@ def spline_knots(breaks, durations, positions, free_knots, start_velocity,
     given[0] = start_velocity
     np.subtract(positions, origin, out=given[count + 1:])
     given = given[known]
-    solution = np.linalg.solve(matrix[:, unknown], rhs - matrix[:, known] @ given)
+    lhs, right = matrix[:, unknown], rhs - matrix[:, known] @ given
+    # numpy.linalg.solve's own LAPACK call (the same gesv, so the same bits),
+    # without its per-call wrapping: this runs at every timing iteration. A
+    # singular system (never, see above) gives non-finite values; solve raises.
+    solution = _umath_linalg.solve(lhs, right, signature="dd->d")
+    if not np.isfinite(solution).all():
+        solution = np.linalg.solve(lhs, right)
     velocities = np.zeros((count + 1, 2))
     velocities[0] = start_velocity
     velocities[1:-1] = solution[:count - 1]
@@ -186,6 +193,7 @@ def hermite_coefficients(points, velocities, durations):
 
 
 _UNIT_GRID = np.linspace(0.0, 1.0, PIECES + 1)
+_clip = np._core.umath.clip
 
 
 def make_spline(points, durations, free, start_velocity, start_acceleration):
@@ -197,8 +205,9 @@ def make_spline(points, durations, free, start_velocity, start_acceleration):
     # Velocity and acceleration (K, S+1, 2) on the certificate grid.
     tau = (knot_durations[:, None] * _UNIT_GRID[None, :])[:, :, None]
     c1, c2, c3 = (coefficients[:, None, i] for i in (1, 2, 3))
-    acceleration = 2.0 * c2 + 6.0 * tau * c3
-    velocity = c1 + tau * (2.0 * c2 + 3.0 * tau * c3)
+    twice_c2 = 2.0 * c2
+    acceleration = twice_c2 + 6.0 * tau * c3
+    velocity = c1 + tau * (twice_c2 + 3.0 * tau * c3)
     h = (knot_durations / PIECES)[:, None, None]
     # Quadratic Bezier control points of v on each piece (convex-hull bound).
     middle = velocity[:, :-1] + 0.5 * h * acceleration[:, :-1]
@@ -242,9 +251,10 @@ def time_scaled_spline(points, start_velocity, start_acceleration, free, speed_c
             break
         # Shrinking aims into [_LOW, 1]; stretch-only (a continued plan) stretches
         # just past the limit, so a small excess costs a small delay.
-        factor = np.where(adjust, np.clip(ratio / (_AIM if shrink else _STRETCH_AIM),
-                                          0.5, 3.0), 1.0)
-        durations = np.clip(durations * factor, MIN_DURATION, MAX_DURATION)
+        # numpy.clip's ufunc, without its Python wrapper (the same values).
+        factor = np.where(adjust, _clip(ratio / (_AIM if shrink else _STRETCH_AIM),
+                                        0.5, 3.0), 1.0)
+        durations = _clip(durations * factor, MIN_DURATION, MAX_DURATION)
     if best is None:
         raise NoFeasibleTrajectoryError(
             f"time scaling did not bring the speed bound under {speed_cap.max():g} m/s, "
