@@ -1,20 +1,26 @@
-"""Benchmark of the mission Diagram (issue 5, section 8): the real-time factor of
-each mode on ``square``.
+"""Benchmark of the mission Diagram (issues 5, 12, 23): each mode on ``square``
+against plant + cascade alone, and where the wall time goes.
 
-For each mode, ``simulate`` flies the square over several seeds in one process.
-The real-time factor is simulated mission time / wall time of ``Initialize`` +
-``AdvanceTo`` (building the Diagram excluded). The first flight of a process also
-computes the tube configuration's shapes (one MathematicalProgram SDP per step,
-cached afterwards); it is reported separately, and the medians are over the warm
-flights. The baseline in the same run is plant + cascade alone flying the same
-duration of commands (``cascade.fly_commands``): what the vehicle costs without
-the scheduler, the player's plans and the checks.
+The mission integrates with ``mission.INTEGRATION_SCHEME`` (error-controlled RK5)
+at ``INTEGRATION_ACCURACY`` (1e-4), steps of at most dt. Its baselines fly the
+same commands through plant + cascade alone (``cascade_flight.fly_commands``:
+C++ zero-order-hold commands, no wind, two logs at dt) with **two integrators**:
+RK3 at accuracy 1e-4 (the mission's until issue 23, the baseline of the earlier
+reports) and the mission's own. For each mode, ``repeats`` interleaved triples
+(a warm mission flight of seed 1 + i % seeds, then both baselines flying that
+flight's commands); every ratio is a median over the triples of the per-triple
+ratio. The wall of a flight is ``Simulator.Initialize`` + ``AdvanceTo`` (building
+the Diagram excluded); the checks' compute is the sum of its checks' wall times
+(``CheckRecord.compute_time``: replans, tubes, decisions), reported on its own
+line. A process's first flight (seed 0, cold caches: the tube configuration's
+closed-form shapes, the planner's tables) is reported apart.
 
-    python analysis/bench_mission.py [--seeds 5] [--repeats 7]
+    python analysis/bench_mission.py [--seeds 5] [--repeats 9]
 
-It then takes the wall time apart (``decomposition``): the mission Diagram built up
-from plant + cascade one kind of block at a time, flying one flight's commands,
-next to that flight with and without its checks' compute.
+It then takes the wall time apart (``decomposition``): the mission Diagram built
+up from plant + cascade one kind of block at a time, flying one flight's commands
+with the mission's integrator, next to that flight with and without its checks'
+compute.
 
 Writes analysis/results/bench_mission.md.
 """
@@ -34,16 +40,16 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-from drake_reach.mission import simulate
-from drake_reach.reach_tube import clear_cache
+from drake_reach.cascade_flight import fly_commands
+from drake_reach.mission import INTEGRATION_ACCURACY, INTEGRATION_SCHEME, simulate
 from drake_reach.scenario import load_scenario
 from drake_reach.settings import MODES
 
-# `python analysis/bench_mission.py` puts analysis/ on sys.path.
-from drake_reach.cascade_flight import fly_commands
-
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "bench_mission.md"
 
+#: The baselines' integrators: (label, scheme, accuracy); every run has steps <= dt.
+BASELINES = (("RK3 1e-4", "runge_kutta3", 1e-4),
+             ("mission's", INTEGRATION_SCHEME, INTEGRATION_ACCURACY))
 
 
 def integration_work(result) -> tuple[int, int]:
@@ -62,26 +68,6 @@ def integration_work(result) -> tuple[int, int]:
     return integrator.get_num_steps_taken(), integrator.get_num_derivative_evaluations()
 
 
-def baseline_work(commands, dt, drag) -> tuple[int, int]:
-    """(steps, derivative evaluations) of the baseline flight (``fly_commands``'s
-    Diagram and integrator settings, not timed)."""
-    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-
-    from drake_reach.cascade_flight import build_cascade_diagram
-
-    diagram, parts = build_cascade_diagram(commands, dt, drag=drag)
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-4,
-                                         max_step_size=dt), simulator)
-    plant = parts["plant"]
-    plant.SetState(plant.GetMyContextFromRoot(simulator.get_mutable_context()),
-                   np.array([0.0, 0.0, 1.0] + [0.0] * 9))
-    simulator.Initialize()
-    simulator.AdvanceTo(len(commands) * dt)
-    integrator = simulator.get_integrator()
-    return integrator.get_num_steps_taken(), integrator.get_num_derivative_evaluations()
-
-
 def flown_commands(result, until: float) -> np.ndarray:
     """(N, 2) the commands ``result``'s player held at its ticks k dt < ``until``."""
     dt = result.scenario.dt
@@ -89,52 +75,60 @@ def flown_commands(result, until: float) -> np.ndarray:
         result.player_times, t, side="right") - 1] for t in np.arange(0.0, until, dt)])
 
 
-def measure(seeds: int) -> list[dict]:
+def baseline_flight(commands, scenario, scheme: str, accuracy: float):
+    """(wall s of ``AdvanceTo``, steps, derivative evaluations) of plant +
+    cascade flying ``commands`` with ``scheme`` at ``accuracy`` (``fly_commands``)."""
+    flight = fly_commands(commands, scenario.dt, drag=scenario.uncertainty.drag,
+                          integrator=scheme, accuracy=accuracy, log_period=None)
+    return flight.wall_time, flight.steps, flight.derivative_evaluations
+
+
+def measure(seeds: int, repeats: int) -> list[dict]:
+    """Per mode: the interleaved triples (module docstring) and their medians."""
     square = load_scenario("square")
     rows = []
-    clear_cache()
     for mode in MODES:
-        flights = []
-        for seed in range(seeds + 1):
-            result = simulate(square, mode, seed)
-            flights.append(result)
-        first, warm = flights[0], flights[1:]
-        # Baseline: plant + cascade only, flying the commands this mode really sent.
-        commands = flown_commands(first, first.mission_time - square.dt)
-        # The median of five runs: one run of 0.1-0.2 s is at the mercy of the
-        # machine's load (single runs of the same Diagram varied by 1.5x).
-        baseline_walls = []
-        for _ in range(5):
-            started = time.perf_counter()
-            fly_commands(commands, square.dt, drag=square.uncertainty.drag,
-                         log_period=None)
-            baseline_walls.append(time.perf_counter() - started)
-        baseline_wall = statistics.median(baseline_walls)
-        rows.append({
-            "mode": mode,
-            "first_rtf": first.real_time_factor,
-            "first_wall": first.wall_time,
-            "rtf": statistics.median(r.real_time_factor for r in warm),
-            "rtf_min": min(r.real_time_factor for r in warm),
-            "mission_time": statistics.median(r.mission_time for r in warm),
-            "wall": statistics.median(r.wall_time for r in warm),
-            "checks": statistics.median(r.checks for r in warm),
-            "compute": statistics.median(r.compute_time for r in warm),
-            "baseline_rtf": len(commands) * square.dt / baseline_wall,
-            # The wall time without the checks' own compute (replans, tubes,
-            # decisions), against the baseline's: what the rest of the Diagram
-            # (sources, player, witness, loggers, more integration) costs.
-            "without_checks": statistics.median(
-                (r.wall_time - r.compute_time) / r.mission_time for r in warm)
-            * len(commands) * square.dt / baseline_wall,
-            # The physics both integrate: the mission's derivative evaluations
-            # (seed 0) per simulated second against the baseline's.
-            "work": integration_work(first),
-            "baseline_work": baseline_work(commands, square.dt, square.uncertainty.drag),
-            "work_time": first.mission_time,
-            "baseline_time": len(commands) * square.dt,
-        })
+        first = simulate(square, mode, 0)
+        triples = []
+        for i in range(repeats):
+            result = simulate(square, mode, 1 + i % seeds)
+            commands = flown_commands(result, result.mission_time - 0.5 * square.dt)
+            # The baselines fly the flight's duration less the last partial tick.
+            scale = result.mission_time / (len(commands) * square.dt)
+            bases = [baseline_flight(commands, square, scheme, accuracy)
+                     for _, scheme, accuracy in BASELINES]
+            triples.append(dict(result=result, bases=[(wall * scale, steps, evaluations)
+                                                      for wall, steps, evaluations in bases]))
+        rows.append(summarize(mode, first, triples))
     return rows
+
+
+def summarize(mode, first, triples) -> dict:
+    """The medians of one mode's triples."""
+    def median(values):
+        return statistics.median(values)
+
+    results = [t["result"] for t in triples]
+    row = {"mode": mode, "first_rtf": first.real_time_factor, "first_wall": first.wall_time,
+           "rtf": median(r.real_time_factor for r in results),
+           "rtf_min": min(r.real_time_factor for r in results),
+           "mission_time": median(r.mission_time for r in results),
+           "wall": median(r.wall_time for r in results),
+           "checks": median(r.checks for r in results),
+           "compute": median(r.compute_time for r in results),
+           "per_check": median(r.compute_time / r.checks for r in results),
+           "work": integration_work(results[0]), "work_time": results[0].mission_time}
+    for index, (label, _, _) in enumerate(BASELINES):
+        walls = [t["bases"][index][0] for t in triples]
+        row[label] = {
+            "rtf": median(r.mission_time / w for r, w in zip(results, walls)),
+            "mission": median(r.wall_time / w for r, w in zip(results, walls)),
+            "without_checks": median((r.wall_time - r.compute_time) / w
+                                     for r, w in zip(results, walls)),
+            "checks": median(r.compute_time / w for r, w in zip(results, walls)),
+            "work": triples[0]["bases"][index][1:],
+            "work_time": results[0].mission_time}
+    return row
 
 
 #: The steps of ``decomposition``: the mission Diagram built up from plant + cascade
@@ -142,12 +136,12 @@ def measure(seeds: int) -> list[dict]:
 LADDER = (
     ("plant + cascade, C++ ZOH commands", "the baseline's Diagram (build_cascade_diagram: "
      "no wind, two logs at dt)"),
-    ("+ wind and actuator-noise sources", "the mission's two BoundedRandomSource "
-     "LeafSystems (Python ticks at dt) and the Adder"),
+    ("+ wind and actuator-noise sources", "the mission's wind (constant on square: no "
+     "events) and actuator-noise (a Python tick at dt) sources and the Adder"),
     ("+ the player instead of the C++ ZOH", "OpenLoopInputPlayer (a Python tick at dt) "
      "playing the same commands as one InputSegment"),
     ("+ the check trigger and the sensor", "a LeafSystem with the scheduler's periodic "
-     "tick at dt that never finds a check due, and EllipsoidalSensor"),
+     "unrestricted update at dt that never finds a check due, and EllipsoidalSensor"),
     ("+ the five loggers", "the mission's per-step VectorLogSinks: the mission Diagram "
      "with checks that cost nothing"),
 )
@@ -169,12 +163,15 @@ class IdleTrigger(LeafSystem):
         raise AssertionError("the idle trigger never fires")
 
 
-def ladder_simulator(scenario, commands, seed: int, level: int, cpp_sources: bool = False):
+def ladder_simulator(scenario, commands, seed: int, level: int, cpp_sources: bool = False,
+                     scheme: str = INTEGRATION_SCHEME,
+                     accuracy: float = INTEGRATION_ACCURACY):
     """``(simulator, plant)``: a Simulator of ``LADDER[level]``'s Diagram flying
     ``commands`` (N, 2) with the mission's sources for ``seed``, configured like
-    the mission's. ``cpp_sources``: the sources' held values computed beforehand
-    (``BoundedRandomSource.values``) and played by C++ TrajectorySource +
-    ZeroOrderHold pairs instead, the same signal without the Python ticks."""
+    the mission's (``scheme`` at ``accuracy``, steps <= dt). ``cpp_sources``: the
+    sources' held values computed beforehand (``BoundedRandomSource.values``) and
+    played by C++ TrajectorySource + ZeroOrderHold pairs instead, the same signal
+    without the Python ticks."""
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import (Adder, ConstantValueSource,
@@ -183,8 +180,7 @@ def ladder_simulator(scenario, commands, seed: int, level: int, cpp_sources: boo
     from pydrake.trajectories import PiecewisePolynomial
 
     from drake_reach.cascade import PidCascade
-    from drake_reach.mission import (INTEGRATION_ACCURACY, _mission_seeds,
-                                     disturbance_sources)
+    from drake_reach.mission import _mission_seeds, disturbance_sources
     from drake_reach.player import InputSegment, OpenLoopInputPlayer
     from drake_reach.quadrotor import QuadrotorParameters, QuadrotorPlant
     from drake_reach.sensor import EllipsoidalSensor
@@ -246,11 +242,9 @@ def ladder_simulator(scenario, commands, seed: int, level: int, cpp_sources: boo
                      cascade.GetOutputPort("rotor_saturation"), wind.get_output_port(0)):
             LogVectorOutput(port, builder)
     simulator = Simulator(builder.Build())
-    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3",
-                                         accuracy=INTEGRATION_ACCURACY,
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme=scheme, accuracy=accuracy,
                                          max_step_size=dt), simulator)
     context = simulator.get_mutable_context()
-    context.SetAccuracy(INTEGRATION_ACCURACY)
     hover = np.zeros(12)
     hover[:2] = scenario.mission.start
     hover[2] = scenario.mission.altitude
@@ -258,25 +252,27 @@ def ladder_simulator(scenario, commands, seed: int, level: int, cpp_sources: boo
     return simulator, plant
 
 
-def decomposition(seed: int = 1, repeats: int = 7) -> dict:
+def decomposition(seed: int = 1, repeats: int = 9) -> dict:
     """Where the mission's wall time goes: the safety-liveness flight of ``seed``
-    and the ``LADDER`` Diagrams flying its commands with its seeds, for its
-    mission time, interleaved ``repeats`` times (medians: the machine is shared).
-    Each wall is ``Initialize`` + ``AdvanceTo``, as the mission's."""
+    and the ``LADDER`` Diagrams (the mission's integrator; the first also with RK3
+    at 1e-4, key "rk3") flying its commands with its seeds, for its mission time,
+    interleaved ``repeats`` times (medians: the machine is shared). Each wall is
+    ``Initialize`` + ``AdvanceTo``, as the mission's."""
     square = load_scenario("square")
     flight = simulate(square, "safety-liveness", seed)
     commands = flown_commands(flight, flight.mission_time - 0.5 * square.dt)
     duration = len(commands) * square.dt
     last = len(LADDER) - 1
-    # The keys: the ladder's levels, and "cpp" for the last one with C++ sources.
-    walls = {level: [] for level in (*range(len(LADDER)), "cpp")}
+    # The ladder's levels; "cpp": the last with C++ sources; "rk3": the first at RK3.
+    walls = {level: [] for level in ("rk3", *range(len(LADDER)), "cpp")}
     work = {}
     missions = []
     for _ in range(repeats):
         for level in walls:
-            simulator, _ = ladder_simulator(square, commands, seed,
-                                            last if level == "cpp" else level,
-                                            cpp_sources=level == "cpp")
+            extra = {"scheme": "runge_kutta3", "accuracy": 1e-4} if level == "rk3" else {}
+            simulator, _ = ladder_simulator(
+                square, commands, seed, {"cpp": last, "rk3": 0}.get(level, level),
+                cpp_sources=level == "cpp", **extra)
             started = time.perf_counter()
             simulator.Initialize()
             simulator.AdvanceTo(duration)
@@ -336,129 +332,113 @@ def replan_at_mission_settings(runs: int = 60) -> dict:
 
 
 def decomposition_markdown(parts) -> list[str]:
-    """The ``decomposition`` table and what it implies for issue 12's goals."""
-    base = parts["walls"][0]
+    """The ``decomposition`` table and what it says of issue 23's goals."""
+    base, rk3 = parts["walls"][0], parts["walls"]["rk3"]
     lines = [
         "## Where the wall time goes", "",
         f"The safety-liveness flight of seed {parts['seed']} ({parts['checks']} checks, "
         f"{parts['duration']:.2f} s), and the mission Diagram built up from plant + "
         "cascade one kind of block at a time, each flying that flight's commands with "
-        "its seeds for the same time, configured like the mission (RK3, accuracy 1e-4, "
-        f"steps <= dt). Medians of {parts['repeats']} interleaved runs of each; every "
-        "row adds to the row above it.", "",
-        "| Diagram | what it adds | wall s | x plant + cascade | added | steps | "
-        "derivative evaluations |",
-        "|---|---|---|---|---|---|---|"]
+        f"its seeds for the same time, configured like the mission ({INTEGRATION_SCHEME}, "
+        f"accuracy {INTEGRATION_ACCURACY:g}, steps <= dt). Medians of {parts['repeats']} "
+        "interleaved runs of each; every row adds to the row above it; ratios to plant + "
+        "cascade at the mission's integrator and (last column) at RK3 1e-4.", "",
+        "| Diagram | what it adds | wall s | x plant + cascade | added | x plant + cascade "
+        "at RK3 1e-4 | steps | derivative evaluations |",
+        "|---|---|---|---|---|---|---|---|"]
+    steps, evaluations = parts["work"]["rk3"]
+    lines.append(f"| plant + cascade at RK3 1e-4 | the old baseline (the mission's "
+                 f"integrator until issue 23) | {rk3:.3f} | {rk3 / base:.2f} | | 1.00 | "
+                 f"{steps} | {evaluations} |")
     previous = base
     for level, (name, what) in enumerate(LADDER):
         wall = parts["walls"][level]
         steps, evaluations = parts["work"][level]
         lines.append(f"| {name} | {what} | {wall:.3f} | {wall / base:.2f} | "
-                     f"{(wall - previous) / base:+.2f} | {steps} | {evaluations} |")
+                     f"{(wall - previous) / base:+.2f} | {wall / rk3:.2f} | {steps} | "
+                     f"{evaluations} |")
         previous = wall
     mission, checks = parts["mission"], parts["mission_checks"]
     floor = parts["walls"][len(LADDER) - 1] / base
-    cpp_floor = parts["walls"]["cpp"] / base
+    cpp = parts["walls"]["cpp"]
     steps, evaluations = parts["work"]["cpp"]
     lines += [
         f"| (the row above with C++ sources) | the same wind and noise samples, computed "
         f"before the flight and played by TrajectorySource + ZeroOrderHold pairs | "
-        f"{parts['walls']['cpp']:.3f} | {cpp_floor:.2f} | {cpp_floor - floor:+.2f} | "
-        f"{steps} | {evaluations} |",
-        f"| the mission, without its checks' compute | the scheduler's plan port, "
-        f"witness isolation at each check, plans that change | {mission - checks:.3f} | "
-        f"{(mission - checks) / base:.2f} | {(mission - checks - previous) / base:+.2f} "
-        "| | |",
+        f"{cpp:.3f} | {cpp / base:.2f} | {(cpp - previous) / base:+.2f} | {cpp / rk3:.2f} "
+        f"| {steps} | {evaluations} |",
+        f"| the mission, without its checks' compute | the scheduler's plan port and tick, "
+        f"plans that change | {mission - checks:.3f} | {(mission - checks) / base:.2f} | "
+        f"{(mission - checks - previous) / base:+.2f} | {(mission - checks) / rk3:.2f} | | |",
         f"| the mission | the checks' compute (replans, tubes, decisions) | "
-        f"{mission:.3f} | {mission / base:.2f} | {checks / base:+.2f} | | |", "",
+        f"{mission:.3f} | {mission / base:.2f} | {checks / base:+.2f} | {mission / rk3:.2f} "
+        "| | |", "",
         f"With checks that cost nothing the mission Diagram takes **{floor:.2f}x** the "
-        "wall time of plant + cascade alone: the blocks the design card asks for (the "
-        "wind source, the player, an event-driven scheduler, whose check at a computed "
-        "time can only be a witness in pydrake, which Drake evaluates at both ends of "
-        "every step) and the per-step logs `evaluate_mission` checks the tube against "
-        "cost that much by their Python ticks, their witness calls and their dispatch "
-        "alone, and by the physics the disturbances add (their steps take "
-        f"{parts['work'][1][1] / parts['work'][0][1]:.2f}x the derivative evaluations); "
-        "with the sources' samples played by C++ (which needs every sample "
-        f"of a flight before it starts) {cpp_floor:.2f}x. " + (
-            "Issue 12's goal of <= 1.6x lies below that floor, before any check "
-            "computes anything" if min(floor, cpp_floor) > 1.6 else
-            f"That leaves {1.6 - min(floor, cpp_floor):.2f}x for the checks under "
-            "issue 12's goal "
-            "of <= 1.6x") +
-        "; and 100x real time would need plant + cascade alone "
-        f"to run at >= {100 * min(floor, cpp_floor):.0f}x, where it runs at "
-        f"{parts['duration'] / base:.0f}x here.", ""]
+        "wall time of plant + cascade alone at its own integrator "
+        f"(**{parts['walls'][len(LADDER) - 1] / rk3:.2f}x** plant + cascade at RK3 1e-4); "
+        f"with its checks **{mission / base:.2f}x** and **{mission / rk3:.2f}x** "
+        "(issue 23's goals: <= 2.0x and <= 1.3x)" + (
+            ", so the checks' compute, not the Diagram, is above the goal"
+            if mission / rk3 > 1.3 and (mission - checks) / rk3 <= 1.3 else "") + ".", ""]
     return lines
 
 
-def markdown(rows, seeds, replans, load=None, parts=None) -> str:
+def markdown(rows, seeds, repeats, replans, load=None, parts=None) -> str:
+    labels = [label for label, _, _ in BASELINES]
     lines = [
-        "# Benchmark: the mission Diagram on `square`",
-        "",
-        f"Generated by `analysis/bench_mission.py --seeds {seeds}`. Machine: "
-        f"{platform.machine()}, Python {platform.python_version()}. Real-time factor = "
-        "mission time / wall time of `Simulator.Initialize` + `AdvanceTo` (RK3, "
-        "accuracy 1e-4, max step dt = 1/40 s). Medians over seeds 1.."
-        f"{seeds} of each mode (warm: the tube configuration cached). The modes run "
-        "in the order of the table in one process, so the first safety flight (seed "
-        "0) is the one that computes the configuration's SDP shapes, once; the other "
-        "modes' first flights find them cached. Baseline: plant + cascade "
-        "alone flying the same commands for the same time, measured in the same run "
-        "(the median of 5 runs of its `AdvanceTo`). "
-        "'Same without the checks' compute' subtracts each flight's check compute "
-        "(replans, tubes, decisions) from its wall time before the ratio; the last "
-        "column compares the physics both integrate: derivative evaluations per "
-        "simulated second (the mission's seed-0 flight, flown again untimed, against "
-        "the baseline's; the mission's actuator noise, wind and check-time witness "
-        "isolation make its error-controlled steps shorter).",
-        "",
+        "# Benchmark: the mission Diagram on `square`", "",
+        f"Generated by `analysis/bench_mission.py --seeds {seeds} --repeats {repeats}`. "
+        f"Machine: {platform.machine()}, Python {platform.python_version()}. The mission "
+        f"integrates with {INTEGRATION_SCHEME} at accuracy {INTEGRATION_ACCURACY:g}, steps "
+        "<= dt = 1/40 s. Baselines: plant + cascade alone flying each flight's commands "
+        "(C++ zero-order hold, no wind) with **RK3 at accuracy 1e-4** (the mission's "
+        "integrator until issue 23) and with **the mission's integrator**. Per mode, "
+        f"{repeats} interleaved triples (a warm flight of seed 1 + i % {seeds}, then both "
+        "baselines flying its commands); every value a median over the triples of the "
+        "per-triple ratio. Real-time factor = mission time / wall time of "
+        "`Simulator.Initialize` + `AdvanceTo`. The checks' compute is the sum of the "
+        "flight's `CheckRecord.compute_time` (replans, tubes, decisions). The first "
+        "flight of the process (seed 0 of the first mode, cold caches) is shown apart.", "",
         *([f"Load average (1 min) before -> after the run: {load[0]:.2f} -> {load[1]:.2f} "
            "on 2 cores shared with other engineers (2.0: both cores busy).", ""]
           if load is not None else []),
-        "| mode | real-time factor (median) | worst | mission time s | wall s | checks | "
-        "check compute s | seed 0 RTF | baseline RTF | "
-        "mission / baseline wall | same without the checks' compute | "
-        "derivative evaluations per s, mission / baseline |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
+        "| mode | real-time factor | worst | mission time s | wall s | checks | check "
+        "compute ms per check | first flight | "
+        + " | ".join(f"x plant + cascade {label}: mission / without the checks' compute / "
+                     "the checks' compute" for label in labels)
+        + " | derivative evaluations per s, mission / baseline RK3 / baseline mission's |",
+        "|---|---|---|---|---|---|---|---|" + "---|" * len(labels) + "---|"]
     for row in rows:
         mission_rate = row["work"][1] / row["work_time"]
-        baseline_rate = row["baseline_work"][1] / row["baseline_time"]
+        rates = [row[label]["work"][1] / row[label]["work_time"] for label in labels]
+        ratios = " | ".join(
+            f"**{row[label]['mission']:.2f}** / {row[label]['without_checks']:.2f} / "
+            f"{row[label]['checks']:.2f}" for label in labels)
         lines.append(
             f"| {row['mode']} | {row['rtf']:.0f}x | {row['rtf_min']:.0f}x | "
             f"{row['mission_time']:.1f} | {row['wall']:.3f} | {row['checks']:.0f} | "
-            f"{row['compute']:.3f} | {row['first_rtf']:.0f}x ({row['first_wall']:.2f} s) | "
-            f"{row['baseline_rtf']:.0f}x | {row['baseline_rtf'] / row['rtf']:.2f} | "
-            f"{row['without_checks']:.2f} | {mission_rate:.0f} / {baseline_rate:.0f} = "
-            f"{mission_rate / baseline_rate:.2f} |")
+            f"{1e3 * row['per_check']:.2f} | {row['first_rtf']:.0f}x "
+            f"({row['first_wall']:.2f} s) | {ratios} | {mission_rate:.0f} / "
+            + " / ".join(f"{rate:.0f}" for rate in rates) + " |")
     target = next(r for r in rows if r["mode"] == "safety-liveness")
-    lines += ["", f"Target (issue 5): `square` in safety-liveness >= 20x real time: "
-              f"**{target['rtf']:.0f}x** (warm median). Goals of issue 12: >= 100x "
-              f"(**{target['rtf']:.0f}x**) and mission / baseline wall <= 1.6 "
-              f"(**{target['baseline_rtf'] / target['rtf']:.2f}**; "
-              f"{target['without_checks']:.2f} without the checks' compute; the "
-              "baseline a median of 5 runs per mode)"
-              + ("" if parts is None else
-                 f"; the decomposition below (medians of {parts['repeats']} "
-                 f"interleaved runs of one flight) measures "
-                 f"**{parts['mission'] / parts['walls'][0]:.2f}**, and "
-                 f"{parts['walls'][len(LADDER) - 1] / parts['walls'][0]:.2f} with "
-                 "checks that cost nothing")
-              + ". "
-              "A process's first tube pays "
-              f"{next(r for r in rows if r['mode'] == 'safety')['first_wall']:.2f} s "
-              "(its tube shapes, cached for the rest of the process).", "",
-              "## One replan at the mission's settings", "",
-              f"The mission plans with jerk limit {replans['jerk_limit']:.3f} m/s^3 "
-              "(`settings.jerk_limit`: the cascade's lag allowance's jerk), and at every "
-              "check it walks the fallback ladder (planning.FALLBACK_LADDER: continuing "
-              "the plan in force and afresh, and at twice the limit when those arrive "
-              "late) and flies the earliest arrival. Median of 60 calls of `replan` "
-              "(trajectory + 200-step inputs) on `square`, with the planner's default "
-              "jerk limit beside it:", "",
-              "| case | mission jerk limit (ms) | default jerk limit (ms) |",
-              "|---|---|---|"]
+    rk3, own = target[labels[0]], target[labels[1]]
+    lines += [
+        "", f"Goals (issue 23), safety-liveness: the mission with its checks <= 1.3x plant "
+        f"+ cascade at RK3 1e-4: **{rk3['mission']:.2f}x** ({rk3['without_checks']:.2f}x "
+        f"without the checks' compute, which adds {rk3['checks']:.2f}x); <= 2.0x plant + "
+        f"cascade at the mission's integrator: **{own['mission']:.2f}x** "
+        f"({own['without_checks']:.2f}x without the checks). Real time: "
+        f"**{target['rtf']:.0f}x** (issue 5's goal: >= 20x).", "",
+        "## One replan at the mission's settings", "",
+        f"The mission plans with jerk limit {replans['jerk_limit']:.3f} m/s^3 "
+        "(`settings.jerk_limit`: the cascade's lag allowance's jerk), and at every "
+        "check it walks the fallback ladder (planning.FALLBACK_LADDER: continuing "
+        "the plan in force and afresh, and at twice the limit when those arrive "
+        "late) and flies the earliest arrival. Median of 60 calls of `replan` "
+        "(trajectory + 200-step inputs) on `square`, with the planner's default "
+        "jerk limit beside it:", "",
+        "| case | mission jerk limit (ms) | default jerk limit (ms) |",
+        "|---|---|---|"]
     for case in ("from hover", "perturbed, warm", "perturbed, fresh"):
         lines.append(f"| {case} | {1e3 * replans[('mission', case)]:.2f} | "
                      f"{1e3 * replans[('default', case)]:.2f} |")
@@ -471,15 +451,17 @@ def markdown(rows, seeds, replans, load=None, parts=None) -> str:
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
-    parser.add_argument("--repeats", type=int, default=7,
-                        help="interleaved runs of each Diagram of the decomposition")
+    parser.add_argument("--repeats", type=int, default=9,
+                        help="interleaved triples per mode, and runs of each Diagram "
+                             "of the decomposition")
     parser.add_argument("--out", type=pathlib.Path, default=RESULTS)
     args = parser.parse_args(argv)
     load_before = os.getloadavg()[0]
-    rows = measure(args.seeds)
+    rows = measure(args.seeds, args.repeats)
     replans = replan_at_mission_settings()
     parts = decomposition(repeats=args.repeats)
-    text = markdown(rows, args.seeds, replans, (load_before, os.getloadavg()[0]), parts)
+    text = markdown(rows, args.seeds, args.repeats, replans,
+                    (load_before, os.getloadavg()[0]), parts)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
     print(text)

@@ -459,11 +459,17 @@ def test_bench_mission_decomposition_adds_cost_not_physics():
     assert not np.array_equal(finals[0], finals[1])     # the wind and noise act
     for final in finals[2:]:      # the C++ sources too: the same samples
         np.testing.assert_array_equal(final, finals[1])
+    # The old baseline's integrator flies the same Diagram, not the same steps.
+    rk3, _ = bench.ladder_simulator(square, commands, 1, 0, scheme="runge_kutta3",
+                                    accuracy=1e-4)
+    rk3.Initialize()
+    rk3.AdvanceTo(len(commands) * square.dt)
+    assert rk3.get_integrator().get_num_steps_taken() > 2 * len(commands)
     parts = bench.decomposition(seed=1, repeats=1)
     assert parts["checks"] > 1 and parts["mission_checks"] > 0
+    assert parts["work"]["rk3"][0] > 2 * parts["work"][0][0]
     text = "\n".join(bench.decomposition_markdown(parts))
     for name, _ in bench.LADDER:
         assert f"| {name} |" in text
-    assert "| the mission |" in text
-    floor = min(parts["walls"][len(bench.LADDER) - 1], parts["walls"]["cpp"]) / parts["walls"][0]
-    assert ("below that floor" in text) == (floor > 1.6)
+    assert "| the mission |" in text and "| plant + cascade at RK3 1e-4 |" in text
+    assert "issue 23's goals" in text
