@@ -380,8 +380,8 @@ def plan_trajectory(start_position, start_velocity, goals, obstacles=None, *,
                                 < best[0].end_time - CATCH_UP_DELAY):
                 best = earliest
     if best is not None:
-        trajectory, rung, attempt = best
-        return replace(trajectory, attempt=attempt, rung=rung)
+        candidate, rung, attempt = best
+        return replace(candidate.assemble(), attempt=attempt, rung=rung)
     raise NoFeasibleTrajectoryError(
         f"no rung of the fallback ladder gave a plan ({len(tried)} tiers tried); last: "
         f"{message}") from error
@@ -449,6 +449,19 @@ def _required_distances(start, goals, discs, body, clearance):
     return required
 
 
+class _Candidate:
+    """A rung's plan before it is assembled: the ladder compares candidates by
+    arrival (``end_time``, the float ``assemble`` gives the trajectory) and
+    assembles only the one it flies."""
+
+    def __init__(self, spline, *args):
+        self._spline, self._args = spline, args
+        self.end_time = float((args[1] + spline.breaks)[-1])
+
+    def assemble(self) -> PlannedTrajectory:
+        return assemble(self._spline, *self._args)
+
+
 class _ClearanceNotKept(NoFeasibleTrajectoryError):
     """Raised by _plan_route with (certified margin, repairs, knots)."""
 
@@ -458,7 +471,7 @@ def _plan_route(points, goal_index, durations, kept, velocity, acceleration, cap
                 shortening=_RAMP_SHORTENING, iterations=MAX_TIMING_ITERATIONS):
     """Time scaling and clearance repair (at most ``repairs`` rounds, the start
     ramp shortened by ``shortening`` when no timing works) of one route (steps 2-3
-    of the module docstring); the assembled ``PlannedTrajectory``."""
+    of the module docstring); a ``_Candidate`` to assemble."""
     speed_limit, first_speed_cap, acceleration_limit, first_acceleration_cap, jerk_limit = caps
     free = free_fractions(len(points) - 1, acceleration is not None, kept)
     for repair in range(repairs + 1):
@@ -485,8 +498,8 @@ def _plan_route(points, goal_index, durations, kept, velocity, acceleration, cap
         violating = np.logical_or.reduceat(np.any(certified < 0.0, axis=1),
                                            spline.route_index[:-1])
         if not np.any(violating):
-            return assemble(spline, certified, start_time, goals, goal_index,
-                             speed_limit, discs, required)
+            return _Candidate(spline, certified, start_time, goals, goal_index,
+                              speed_limit, discs, required)
         if repair == repairs or len(points) + np.count_nonzero(violating) > _MAX_KNOTS:
             break
         points, goal_index, durations, free = split_legs(points, goal_index, durations,
