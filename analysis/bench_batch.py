@@ -1,7 +1,17 @@
-"""Benchmark of the batch layer (issue 13): many `square` safety-liveness flights with
-random disturbances, on the local process pool and on a Dask LocalCluster.
+"""Benchmark of the batch layer (issues 13, 23): many `square` safety-liveness flights
+with random disturbances, on the local process pool and on a Dask LocalCluster,
+and the whole ``drake-reach sweep`` command's simulated flight-seconds per CPU-second.
 
-    python analysis/bench_batch.py [--flights 240] [--rounds 3] [--single 20]
+    python analysis/bench_batch.py [--flights 240] [--rounds 3] [--single 20] [--sweep 200]
+
+The sweep part (``--sweep N``; 0 skips it, ``--flights 0`` skips the rest) runs
+``drake-reach sweep square --mode safety-liveness --set schedule.deviation=0.25
+--seeds N`` as a subprocess on each executor (the local pool of 2 processes, a
+2-worker Dask LocalCluster, in-process), and divides the simulated seconds of its
+rows (the sum of ``mission_time_s``) by the CPU seconds of the whole process tree
+(the command, its interpreter start-up and every worker: ``RUSAGE_CHILDREN``,
+counted when they exit). The rows of every executor must be identical but for
+their wall-time keys.
 
 The job is ``experiments.monte_carlo_jobs("square", "safety-liveness", flights)``:
 each flight draws a mean wind in the declared wind bound (gusts fill the rest)
@@ -45,6 +55,65 @@ def tree_cpu() -> float:
     return times.user + times.system + times.children_user + times.children_system
 
 
+def sweep_rate(executor: str, seeds: int, out: pathlib.Path) -> dict:
+    """One ``drake-reach sweep`` run on ``executor`` (module docstring): its wall
+    and tree CPU seconds, its rows and their simulated seconds."""
+    import csv
+    import resource
+    import shutil
+    import subprocess
+
+    # The console script of this interpreter's environment (a venv need not be on PATH).
+    script = pathlib.Path(sys.executable).with_name("drake-reach")
+    command = [str(script) if script.exists() else shutil.which("drake-reach") or
+               "drake-reach", "sweep", "square", "--mode",
+               "safety-liveness", "--set", "schedule.deviation=0.25", "--seeds", str(seeds),
+               "--executor", executor, "--out", str(out)]
+    if executor != "inprocess":
+        command += ["--workers", "2"]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    load = os.getloadavg()[0]
+    started = time.perf_counter()
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wall = time.perf_counter() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    with open(out, newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    simulated = sum(float(row["mission_time_s"]) for row in rows)
+    return dict(executor=executor, wall=wall, cpu=cpu, rows=rows, simulated=simulated,
+                load=(load, os.getloadavg()[0]))
+
+
+def sweep_lines(seeds: int, directory: pathlib.Path) -> list[str]:
+    """The sweep section of the report (``sweep_rate`` on each executor)."""
+    from drake_reach import sweep_records
+
+    runs = [sweep_rate(executor, seeds, directory / f"sweep_{executor}.csv")
+            for executor in ("processes", "dask", "inprocess")]
+    lines = [
+        "## The whole `drake-reach sweep`: simulated seconds per CPU-second", "",
+        f"`drake-reach sweep square --mode safety-liveness --set schedule.deviation=0.25 "
+        f"--seeds {seeds} --executor E` (2 workers but in-process), a subprocess per "
+        "executor; CPU is that of the whole process tree (start-up and workers "
+        "included), simulated seconds the sum of the rows' `mission_time_s` (issue 23's "
+        "goal: >= 60 on square).", "",
+        "| executor | flights | simulated s | wall s | CPU s | simulated s per CPU-s | "
+        "CPU s per flight | load before -> after |", "|---|---:|---:|---:|---:|---:|---:|---|"]
+    for run in runs:
+        lines.append(f"| {run['executor']} | {len(run['rows'])} | {run['simulated']:.0f} | "
+                     f"{run['wall']:.1f} | {run['cpu']:.1f} | "
+                     f"**{run['simulated'] / run['cpu']:.1f}** | "
+                     f"{run['cpu'] / len(run['rows']):.3f} | {run['load'][0]:.2f} -> "
+                     f"{run['load'][1]:.2f} |")
+    values = [[sweep_records.flight_values(row) for row in run["rows"]] for run in runs]
+    same = all(rows == values[0] for rows in values[1:])
+    lines += ["", f"The rows of the three executors are "
+              f"{'identical' if same else '**not identical**'} (all keys but "
+              f"{', '.join(sweep_records.TIMING_KEYS)}).", ""]
+    return lines
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--flights", type=int, default=240,
@@ -52,8 +121,26 @@ def main(argv=None) -> int:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--single", type=int, default=20,
                         help="flights per round of the one-worker measurements (default 20)")
+    parser.add_argument("--sweep", type=int, default=200,
+                        help="seeds of the drake-reach sweep measurement (0: skip it)")
     parser.add_argument("--out", type=pathlib.Path, default=RESULTS)
     arguments = parser.parse_args(argv)
+    sweep = []
+    if arguments.sweep:
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as directory:
+            sweep = sweep_lines(arguments.sweep, pathlib.Path(directory))
+    if not arguments.flights:
+        lines = ["# Benchmark: the batch layer", "",
+                 f"Generated by `python analysis/bench_batch.py --flights 0 --sweep "
+                 f"{arguments.sweep}`. Machine: {platform.machine()}, {os.cpu_count()} "
+                 f"cores, Python {platform.python_version()}; shared with other jobs.", "",
+                 *sweep]
+        arguments.out.parent.mkdir(parents=True, exist_ok=True)
+        arguments.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        print("\n".join(lines))
+        return 0
 
     import statistics
 
@@ -173,6 +260,7 @@ def main(argv=None) -> int:
         f"of Dask are {'identical' if same else '**not identical**'} (all keys but the "
         f"wall-time ones, {', '.join(sweep_records.TIMING_KEYS)}).",
     ]
+    lines += ["", *sweep]
     arguments.out.parent.mkdir(parents=True, exist_ok=True)
     arguments.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print("\n".join(lines))
