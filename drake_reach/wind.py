@@ -83,24 +83,95 @@ def uniform_in_ellipsoid(factor: np.ndarray, rng: np.random.Generator,
     return samples[0] if count is None else samples
 
 
+# numpy's SeedSequence (pool size 4) and PCG64 seeding constants.
+_INIT_A, _MULT_A, _INIT_B, _MULT_B = 0x43B0D7E5, 0x931E8875, 0x8B51F9DD, 0x58F38DED
+_MIX_MULT_L, _MIX_MULT_R, _XSHIFT = 0xCA01F9DD, 0x4973F715, 16
+_PCG_MULTIPLIER = 0x2360ED051FC65DA44385DF649FCCF645
+_MASK_128 = (1 << 128) - 1
+
+
+def _pcg64_states(seed: int, keys: np.ndarray) -> list:
+    """The PCG64 (state, inc) that ``numpy.random.default_rng([seed, k])`` starts
+    from, for every k in ``keys`` (seed and k below 2**32: one 32-bit word each):
+    numpy's SeedSequence hash (entropy [seed, k], pool of 4 words,
+    ``generate_state(4, uint64)``) vectorized over the keys, then PCG64's seeding
+    (``pcg64_set_seed``) in Python integers. ``tests/test_wind.py`` checks it
+    against numpy's own on many keys."""
+    u32 = np.uint32
+    count = len(keys)
+    hash_const = [_INIT_A]
+
+    def hashmix(value):
+        value = value ^ u32(hash_const[0])
+        hash_const[0] = (hash_const[0] * _MULT_A) & 0xFFFFFFFF
+        value = value * u32(hash_const[0])
+        return value ^ (value >> u32(_XSHIFT))
+
+    def mix(x, y):
+        result = u32(_MIX_MULT_L) * x - u32(_MIX_MULT_R) * y
+        return result ^ (result >> u32(_XSHIFT))
+
+    with np.errstate(over="ignore"):
+        entropy = [np.full(count, seed, dtype=u32), np.asarray(keys, dtype=u32)]
+        pool = [hashmix(entropy[i] if i < 2 else np.zeros(count, u32)) for i in range(4)]
+        for source in range(4):
+            for target in range(4):
+                if source != target:
+                    pool[target] = mix(pool[target], hashmix(pool[source]))
+        words = np.empty((count, 8), u32)
+        constant = _INIT_B
+        for i in range(8):
+            value = pool[i % 4] ^ u32(constant)
+            constant = (constant * _MULT_B) & 0xFFFFFFFF
+            value = value * u32(constant)
+            words[:, i] = value ^ (value >> u32(_XSHIFT))
+    states = []
+    for w0, w1, w2, w3 in words.view("<u8").tolist():
+        increment = ((((w2 << 64) | w3) << 1) | 1) & _MASK_128
+        state = (((increment + ((w0 << 64) | w1)) & _MASK_128) * _PCG_MULTIPLIER
+                 + increment) & _MASK_128
+        states.append((state, increment))
+    return states
+
+
+def _keyed_draws(seed: int, first: int, count: int, n: int):
+    """(normals (count, n), uniforms (count, 1)): per key k, the first draws of
+    ``default_rng([seed, k])``: ``standard_normal(n)``, then ``random()``."""
+    direction = np.empty((count, n))
+    uniform = np.empty((count, 1))
+    if seed < 2**32 and first + count <= 2**32:
+        # One generator whose state is set per key: the same draws as a new
+        # default_rng per key, without making three objects and hashing per key.
+        bits = np.random.PCG64(0)
+        rng = np.random.Generator(bits)
+        for i, (state, increment) in enumerate(
+                _pcg64_states(seed, np.arange(first, first + count))):
+            bits.state = {"bit_generator": "PCG64", "has_uint32": 0, "uinteger": 0,
+                          "state": {"state": state, "inc": increment}}
+            direction[i] = rng.standard_normal(n)
+            uniform[i] = rng.random()
+        return direction, uniform
+    for i in range(count):
+        rng = np.random.default_rng([seed, first + i])
+        direction[i] = rng.standard_normal(n)
+        uniform[i] = rng.random()
+    return direction, uniform
+
+
 def keyed_uniform_samples(factor: np.ndarray, seed: int, first: int,
                           count: int) -> np.ndarray:
     """Samples ``first .. first + count - 1`` of the keyed stream, (count, n).
 
     Row i is ``uniform_in_ellipsoid(factor, numpy.random.default_rng([seed,
     first + i]))`` bit for bit: each key's generator makes the same two draws in
-    the same order (n normals, then one uniform), and the map into the
-    ellipsoid is the same arithmetic applied to all rows at once (the stacked
-    ``(1, n) @ (n, n)`` products round like the single one; the 2-D product of a
-    whole block would not). Only the generators are made one by one.
+    the same order (n normals, then one uniform; ``_keyed_draws`` starts one
+    generator from each key's state), and the map into the ellipsoid is the same
+    arithmetic applied to all rows at once (the stacked ``(1, n) @ (n, n)``
+    products round like the single one; the 2-D product of a whole block would
+    not).
     """
     n = factor.shape[0]
-    direction = np.empty((count, n))
-    uniform = np.empty((count, 1))
-    for i in range(count):
-        rng = np.random.default_rng([seed, first + i])
-        direction[i] = rng.standard_normal(n)
-        uniform[i] = rng.random()
+    direction, uniform = _keyed_draws(int(seed), int(first), int(count), n)
     norms = np.linalg.norm(direction, axis=1, keepdims=True)
     direction = np.divide(direction, norms, out=np.zeros_like(direction), where=norms > 0)
     radius = uniform ** (1.0 / n)

@@ -120,6 +120,22 @@ def test_block_samples_are_the_keyed_samples_bit_for_bit(shape):
     np.testing.assert_allclose(block @ vectors[:, ~kept], 0.0, atol=1e-18)
 
 
+@pytest.mark.parametrize("seed, first", [(0, 0), (1, 63), (2**32 - 1, 2**20),
+                                         (3141592653, 2**32 - 70), (2**32, 5), (2**40 + 3, 0)])
+def test_keyed_draws_are_numpys_keyed_generators(seed, first):
+    # The per-key generator states are numpy's SeedSequence + PCG64 seeding
+    # recomputed (or, past 32-bit seeds and keys, numpy's own): the draws must
+    # be those of default_rng([seed, k]) to the bit.
+    from drake_reach.wind import _keyed_draws
+
+    count = 70
+    normals, uniforms = _keyed_draws(seed, first, count, 3)
+    for i in range(count):
+        rng = np.random.default_rng([seed, first + i])
+        assert normals[i].tobytes() == rng.standard_normal(3).tobytes(), (seed, first + i)
+        assert uniforms[i, 0] == rng.random()
+
+
 def test_source_samples_across_block_edges_are_the_keyed_ones():
     source = BoundedNoiseSource(shape=np.diag([4e-4, 1e-4]), seed=11, period=1.0 / 40)
     factor = ellipsoid_factor(np.diag([4e-4, 1e-4])) * (1.0 - 1e-9)
