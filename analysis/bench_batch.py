@@ -47,6 +47,9 @@ import sys
 import time
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "bench_batch.md"
+#: Where ``--flights 0`` (the sweep measurement alone) writes, so that it keeps the
+#: executors' report.
+SWEEP_RESULTS = RESULTS.with_name("bench_sweep.md")
 
 
 def tree_cpu() -> float:
@@ -123,8 +126,12 @@ def main(argv=None) -> int:
                         help="flights per round of the one-worker measurements (default 20)")
     parser.add_argument("--sweep", type=int, default=200,
                         help="seeds of the drake-reach sweep measurement (0: skip it)")
-    parser.add_argument("--out", type=pathlib.Path, default=RESULTS)
+    parser.add_argument("--out", type=pathlib.Path, default=None,
+                        help="the report (default analysis/results/bench_batch.md, or "
+                             "bench_sweep.md with --flights 0)")
     arguments = parser.parse_args(argv)
+    if arguments.out is None:
+        arguments.out = RESULTS if arguments.flights else SWEEP_RESULTS
     sweep = []
     if arguments.sweep:
         import tempfile

@@ -5,7 +5,8 @@ Each flight (``square``, seeds 0..N-1, both tube modes) is flown once with the
 policy's ``advance`` wrapped to keep its arguments (the ``PolicyState`` before
 the check, the time, the measurement). Every check is then replayed ``repeats``
 times (``advance`` is a pure function of them and the compute clock): the median
-of each check's wall time is its compute, decision included. A second pass
+of each check's CPU time (``time.thread_time``, which the machine's other load
+changes least) and of its wall time is its compute, decision included. A second pass
 replays them with timers around the named pieces (module attributes swapped for
 timing wrappers, so the code paths are the project's): the replan and its rungs,
 the lag prediction and history, the online simulation, the reach tube's centres
@@ -120,17 +121,21 @@ def timed_pieces(policy, totals, counts):
                 setattr(owner, attribute, original)
 
 
-def replay(policy, calls, repeats: int) -> list[float]:
-    """Per check, the median wall time of ``advance`` over ``repeats`` replays."""
-    medians = []
+def replay(policy, calls, repeats: int) -> tuple[list[float], list[float]]:
+    """Per check, the median wall time and the median CPU time of this thread
+    (``time.thread_time``: what the load of other processes changes least) of
+    ``advance`` over ``repeats`` replays."""
+    walls, cpus = [], []
     for state, time_, measurement, obstacles in calls:
-        walls = []
+        wall, cpu = [], []
         for _ in range(repeats):
-            started = time.perf_counter()
+            started, cpu_started = time.perf_counter(), time.thread_time()
             policy.advance(state, time_, measurement, obstacles)
-            walls.append(time.perf_counter() - started)
-        medians.append(statistics.median(walls))
-    return medians
+            cpu.append(time.thread_time() - cpu_started)
+            wall.append(time.perf_counter() - started)
+        walls.append(statistics.median(wall))
+        cpus.append(statistics.median(cpu))
+    return walls, cpus
 
 
 def measure(seeds: int, repeats: int) -> dict:
@@ -139,20 +144,23 @@ def measure(seeds: int, repeats: int) -> dict:
     square = load_scenario("square")
     out = {}
     for mode in ("safety", "safety-liveness"):
-        per_check, flights = [], []
+        per_check, per_check_cpu, flights = [], [], []
         totals, counts = defaultdict(float), defaultdict(int)
         replays = 0
         for seed in range(seeds):
             policy, calls, result = recorded_checks(square, mode, seed)
-            per_check += replay(policy, calls, repeats)
+            walls, cpus = replay(policy, calls, repeats)
+            per_check += walls
+            per_check_cpu += cpus
             with timed_pieces(policy, totals, counts):
                 for _ in range(repeats):
                     for state, time_, measurement, obstacles in calls:
                         policy.advance(state, time_, measurement, obstacles)
             replays += repeats * len(calls)
             flights.append((result.checks, result.compute_time))
-        out[mode] = dict(per_check=per_check, totals=dict(totals), counts=dict(counts),
-                         replays=replays, flights=flights)
+        out[mode] = dict(per_check=per_check, per_check_cpu=per_check_cpu,
+                         totals=dict(totals), counts=dict(counts), replays=replays,
+                         flights=flights)
     return out
 
 
@@ -167,16 +175,20 @@ def markdown(data, seeds, repeats, load) -> str:
         "median of its replays.", ""]
     for mode, entry in data.items():
         per_check = sorted(entry["per_check"])
+        cpu = sorted(entry["per_check_cpu"])
         n = len(per_check)
         flown = sum(c for c, _ in entry["flights"])
         in_flight = sum(t for _, t in entry["flights"])
         lines += [
             f"## {mode}", "",
-            f"{n} checks: median **{1e3 * statistics.median(per_check):.2f} ms**, "
-            f"quartiles {1e3 * per_check[n // 4]:.2f} / "
-            f"{1e3 * per_check[(3 * n) // 4]:.2f} ms, max {1e3 * per_check[-1]:.2f} ms "
-            f"(in flight: {1e3 * in_flight / max(flown, 1):.2f} ms mean of "
-            "`CheckRecord.compute_time`, the first check's cold caches included).", "",
+            f"{n} checks: median **{1e3 * statistics.median(cpu):.2f} ms of CPU** "
+            f"(quartiles {1e3 * cpu[n // 4]:.2f} / {1e3 * cpu[(3 * n) // 4]:.2f} ms, max "
+            f"{1e3 * cpu[-1]:.2f} ms), **{1e3 * statistics.median(per_check):.2f} ms of "
+            f"wall** (quartiles {1e3 * per_check[n // 4]:.2f} / "
+            f"{1e3 * per_check[(3 * n) // 4]:.2f} ms, max {1e3 * per_check[-1]:.2f} ms; "
+            f"in flight: {1e3 * in_flight / max(flown, 1):.2f} ms mean of "
+            "`CheckRecord.compute_time`, the first check's cold caches included). Wall "
+            "time of the pieces, per check:", "",
             "| piece | calls per check | ms per check |", "|---|---|---|"]
         replays = entry["replays"]
         for label, _, _, depth in PIECES:

@@ -92,11 +92,12 @@ def test_logged_schedule_shows_exactly_the_check_times(scenario, mode, seed):
     dt = result.scenario.dt
     for k in range(2, result.checks):
         first = np.flatnonzero(counts == k)[0]
-        # The first sample with k checks follows the k-th check within a step; the
+        # The first sample with k checks follows the k-th check within a step (the
+        # integrator takes about one step per tick, so often exactly one tick); the
         # sample before it is at or before the check (a logger at t shows the value
         # before that instant's events).
-        assert 0 < times[first] - result.check_times[k - 1] <= dt
         # (1e-12: a periodic tick k * period and its grid time k * dt differ by an ulp)
+        assert 0 < times[first] - result.check_times[k - 1] <= dt + 1e-12
         assert times[first - 1] <= result.check_times[k - 1] + 1e-12
         assert values[SCHEDULE_REASON, first] == REASON_CODES[result.next_check_reasons[k - 1]]
     # Checks are exactly on the controller grid (the periodic baseline's on its
