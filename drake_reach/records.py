@@ -56,14 +56,16 @@ REASON_ABORTED = 8
 #: deadline: this check overran the compute time it was scheduled with; its plan
 #: was dropped and the next check comes as soon as the computation is over.
 REASON_DEADLINE = 9
-# Codes 10 and up are free for new reasons; add them to REASON_NAMES too.
+#: stop: moved earlier so that the plan's stop from there is certified to rest.
+REASON_STOP = 11
+# Codes 10 and 12 up are free for new reasons; add them to REASON_NAMES too.
 
 #: Code -> name.
 REASON_NAMES = {REASON_NONE: "none", REASON_COLLISION: "collision",
                 REASON_DEVIATION: "deviation", REASON_HORIZON: "horizon",
                 REASON_GOAL: "goal", REASON_FORCED: "forced", REASON_RATE: "rate",
                 REASON_END: "end", REASON_ABORTED: "aborted",
-                REASON_DEADLINE: "deadline"}
+                REASON_DEADLINE: "deadline", REASON_STOP: "stop"}
 #: Name -> code.
 REASON_CODES = {name: code for code, name in REASON_NAMES.items()}
 
@@ -127,6 +129,15 @@ class CheckRecord:
             in this check's forecast, or None without moving obstacles.
         obstacle_forecast: the moving obstacles' reach sets from this check's
             measurement of them (``ObstacleForecast``), or None.
+        stops: the stops this check handed the vehicle over to, in the order
+            they take over (``CheckRecord``s with ``contingency`` set, each flown
+            from its ``plan_start_time``; ``drake_reach.contingency``): the stop
+            of the plan in force, flown when no new plan took over at its branch
+            (this check aborted, missed its deadline or could not certify a step,
+            or its plan starts later), and a stop planned from this check's own
+            measurement where that one is better.
+        contingency: this record is a stop, not a check: ``plan`` brakes the
+            vehicle to rest from the branch point of the plan it was made for.
     """
 
     measurement_time: float
@@ -152,6 +163,9 @@ class CheckRecord:
     obstacle_violations: tuple = ()
     obstacle_inflation: tuple | None = None
     obstacle_forecast: ObstacleForecast | None = None
+    stops: tuple = ()
+    contingency: bool = False
+    stop_reserved: bool = False
 
     @property
     def plan_attempt(self):
@@ -163,21 +177,40 @@ class CheckRecord:
     def reason(self) -> str | None:
         """Why the next check is at ``next_time``: eq. 6's "collision", "deviation"
         or "horizon"; "goal" when it was moved earlier to the plan's arrival at a
-        goal; "forced" when not even one step could be certified (or t_r did not
+        goal; "stop" when it was moved earlier so that the plan's stop branching
+        there is certified to rest (``TimingSettings.stop_reserve``); "forced" when not even one step could be certified (or t_r did not
         fit); "deadline" when the check overran its compute budget and its plan
         was dropped; "aborted" when it ended the mission; None when there is no
         tube (open loop, closed loop, the mission's end)."""
         if self.aborted:
             return "aborted"
-        if self.plan is None and self.failure is not None:
+        if self.failure is not None and self.failure.startswith(DEADLINE_FAILURE):
             return "deadline"
         if self.decision is None:
             return None
         if self.forced:
             return "forced"
+        if self.stop_reserved:
+            return "stop"
         if self.next_time < self.decision.next_time - 1e-9:
             return "goal"
         return self.decision.reason
+
+
+#: How a missed deadline's ``CheckRecord.failure`` begins.
+DEADLINE_FAILURE = "missed deadline"
+
+
+def flown_plans(records) -> list:
+    """Every plan the vehicle flew, in the order they took over: the checks' plans
+    and the stops they handed over to (``CheckRecord.stops``), as ``CheckRecord``s
+    (a plan is in force from its ``plan_start_time`` until the next one's)."""
+    flown = []
+    for record in records:
+        flown.extend(record.stops)
+        if record.plan is not None and not record.contingency:
+            flown.append(record)
+    return flown
 
 
 def check_reason_code(record: CheckRecord, mode: str) -> int:
