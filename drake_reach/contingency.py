@@ -182,8 +182,8 @@ def stop_segment(stop, dt: float) -> InputSegment:
 def stop_sentence(stop) -> str:
     """What an aborted mission's reason adds about its stop."""
     x, y = stop.plan.planned_positions[-1]
-    sentence = (f"; the vehicle brakes to rest at ({x:.2f}, {y:.2f}) m from "
-                f"t = {stop.plan_start_time:.2f} s")
+    sentence = (f"; the vehicle brakes from t = {stop.plan_start_time:.2f} s to a stop "
+                f"planned at ({x:.2f}, {y:.2f}) m")
     if certified_to_rest(stop):
         return sentence + ", its stop certified clear of the obstacles all the way"
     return sentence + (f", but no certified stop existed: its tube is certified only "

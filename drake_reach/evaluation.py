@@ -58,7 +58,7 @@ def evaluate_flight(scenario: Scenario, mode: str, seed: int, records, times, st
     if len(times) == 0:
         raise ValueError("times must hold at least one logged sample, got none")
     positions = states[:, :2]
-    points, (min_clearance, resolution), moving_fields = _audited_points(
+    points, (min_clearance, resolution), moving_fields, moving = _audited_points(
         scenario, records, times, states, obstacle_track, winds)
     drift = np.linalg.norm(points.planar[:, :2] - _planned_positions(records, points.times),
                            axis=1)
@@ -81,6 +81,8 @@ def evaluate_flight(scenario: Scenario, mode: str, seed: int, records, times, st
         outcome, outcome_reason = _unfinished_outcome(scenario, mode, positions[-1],
                                                       goal_reached, mission_time)
     collided = bool(min_clearance <= 0.0)
+    if outcome == "aborted":
+        outcome_reason += _stop_note(scenario, records, points, moving)
     if collided:
         # Without a tube (open loop, the closed loop) nothing in flight sees it.
         outcome_reason = (f"{outcome_reason}; the vehicle hit an obstacle on the way "
@@ -124,7 +126,26 @@ def _audited_points(scenario, records, times, states, obstacle_track, winds):
     # Static obstacles where they are; moving ones only along their true paths.
     clearance = flight_clearance(points, scenario.static_obstacles,
                                  scenario.vehicle.radius, moving)
-    return points, clearance, fields
+    return points, clearance, fields, moving
+
+
+def _stop_note(scenario, records, points, moving) -> str:
+    """What an aborted mission's reason adds from the true flight: where the
+    vehicle was at the end (at rest in the air; the wind may carry it on) and its
+    clearance along the stops flown (``contingency.py``), from the first one's
+    branch on."""
+    stops = [plan for plan in flown_plans(records) if plan.contingency]
+    x, y = points.planar[-1, :2]
+    note = f"; it stopped at ({x:.2f}, {y:.2f}) m"
+    if not stops:
+        return note
+    first = max(int(np.searchsorted(points.times, stops[0].plan_start_time, "right")) - 1, 0)
+    along = FlightPoints(points.times[first:], points.planar[first:],
+                         points.curvature[first:], points.logged[first:])
+    clearance, _ = flight_clearance(
+        along, scenario.static_obstacles, scenario.vehicle.radius,
+        None if moving is None else (moving[0][first:], moving[1]))
+    return note + f" with clearance {clearance:.3f} m along the stop"
 
 
 def _planned_positions(records, times) -> np.ndarray:

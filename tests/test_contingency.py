@@ -30,7 +30,10 @@ def test_an_abort_at_speed_beside_a_disc_stops_short_of_it():
     scenario = disc_leg()
     result = drake_reach.simulate(scenario, "safety-liveness", 0)
     assert result.outcome == "aborted" and "deadline" in result.outcome_reason
-    assert "brakes to rest" in result.outcome_reason and "certified clear" in result.outcome_reason
+    assert "to a stop planned at" in result.outcome_reason
+    assert "certified clear" in result.outcome_reason
+    clearance = float(result.outcome_reason.split("with clearance ")[1].split(" m")[0])
+    assert clearance > 0 and clearance >= result.min_clearance - 1e-3
     stops = [stop for record in result.records for stop in record.stops]
     assert stops and all(stop.contingency for stop in stops)
     last = stops[-1]
