@@ -106,7 +106,13 @@ def format_summary(summary: dict) -> str:
             ("min clearance (m)", "min_clearance_m"), ("collided", "collided"),
             ("tube escapes", "tube_escapes"), ("uncertified time (s)", "uncertified_time_s"),
             ("assumption violations", "assumption_violations"),
+            ("input bound violations", "input_bound_violations"),
             ("failed checks", "failed_checks"), ("compute time (s)", "compute_time_s")]
+    if "input_violations" in summary:
+        # The per-tick monitor's counts, in flight (a velocity channel).
+        index = rows.index(("input bound violations", "input_bound_violations"))
+        rows[index:index] = [("input violations", "input_violations"),
+                             ("velocity violations", "velocity_violations")]
     if "obstacle_bound_violations" in summary:
         rows.insert(rows.index(("assumption violations", "assumption_violations")) + 1,
                     ("obstacle violations", "obstacle_bound_violations"))

@@ -112,7 +112,16 @@ def evaluate_flight(scenario: Scenario, mode: str, seed: int, records, times, st
         failed_checks=sum(1 for r in records if r.failure is not None),
         input_bound_violations=(None if winds is None else input_bound_violations(
             scenario, records, times, states, player_times, player_commands, *winds)),
-        **moving_fields, **_schedule_fields(schedule, over))
+        **_velocity_channel_fields(scenario, mode, records), **moving_fields, **_schedule_fields(schedule, over))
+
+
+def _velocity_channel_fields(scenario: Scenario, mode: str, records) -> dict:
+    """MissionResult's counts of the per-tick monitor, with a velocity channel."""
+    if scenario.uncertainty.velocity_sensor is None or mode not in ("safety",
+                                                                    "safety-liveness"):
+        return {}
+    return dict(input_violations=sum(r.input_violations for r in records),
+                velocity_violations=sum(r.velocity_violations for r in records))
 
 
 def _moving_obstacle_fields(scenario: Scenario, records, times, positions, obstacle_times,
@@ -196,12 +205,16 @@ def input_bound_violations(scenario: Scenario, records, times, states, player_ti
     ``(v(t_k + dt) - v(t_k)) / dt - u_k - k d_k`` is the step mean of eta_u, which
     lies in E(0, U) whenever eta_u does (a mean of a signal in a convex set). With
     the predicted cascade lag (``CheckRecord.predicted_lag``) the tube's input is
-    ``u_k - e(t)``, so the step mean of the prediction is added back. A mean
-    outside U proves eta_u left it in that step. Only steps inside a certified
-    window are counted (elsewhere nothing was assumed).
+    ``u_k - e(t)``, so the step mean of the prediction is added back; with
+    two-rate sensing (``CheckRecord.velocity_tube``) the commands flown are the
+    plan's plus the velocity feedback (``player_commands`` logs them), and the
+    lag added back is the one of those (``_flown_lag_means``). A mean outside U
+    proves eta_u left it in that step. Only steps inside a certified window are
+    counted (elsewhere nothing was assumed).
     """
     dt = scenario.dt
     drag = np.asarray(scenario.uncertainty.drag)
+    flown_means = None
     count = 0
     for record, start, end in certified_windows(records):
         # Whole steps flown inside the window (the log ends with the mission).
@@ -213,11 +226,31 @@ def input_bound_violations(scenario: Scenario, records, times, states, player_ti
                          for i in range(2)], 1)
         noise, _ = step_input_noise(grid, dt, times, states, player_times, player_commands,
                                     drag * wind)
-        if record.predicted_lag is not None:
+        if record.velocity_tube is not None:
+            if flown_means is None:
+                flown_means = _flown_lag_means(scenario, times[-1], player_times,
+                                               player_commands)
+            ticks = np.rint(grid / dt).astype(int)
+            noise = noise + flown_means[np.minimum(ticks, len(flown_means) - 1)]
+        elif record.predicted_lag is not None:
             noise = noise + record.predicted_lag.step_means[:steps]
         inside = Ellipsoid(np.zeros(2), record.input_shape).contains(noise, tol=1e-6)
         count += int(np.sum(~np.atleast_1d(inside)))
     return count
+
+
+def _flown_lag_means(scenario: Scenario, end: float, player_times, player_commands):
+    """(K, 2) the step means of the lag the scheduler's model predicts behind
+    the commands flown on every step k dt < ``end`` (from the hover at t = 0)."""
+    from drake_reach.attitude_lag import predict_lag
+    from drake_reach.settings import lag_model, planning_model
+
+    dt = scenario.dt
+    grid = dt * np.arange(max(1, int(math.floor(end / dt + 1e-6))))
+    commands = np.stack([np.interp(grid + 0.5 * dt, player_times, player_commands[:, i])
+                         for i in range(2)], 1)
+    return predict_lag(planning_model(scenario), dt, np.zeros((0, 2)), commands,
+                       lag_model(scenario)).step_means
 
 
 def _unfinished_outcome(scenario: Scenario, mode: str, final_position, goal_reached: bool,

@@ -14,6 +14,12 @@ A scenario with moving obstacles adds their source and sensor
 ``obstacle_measurement``, and a logger of their true positions
 (``add_moving_obstacles``); a static scenario's Diagram has none of them.
 
+A velocity channel (``uncertainty.velocity_sensor``) adds the
+``VelocitySensor`` (the plant's state in, its held sample to the scheduler's
+``velocity_measurement``) and, with ``schedule.sensing = "two-rate"``, the
+``VelocityFeedback`` between the player and the adder (``add_velocity_channel``);
+without one the Diagram has neither.
+
 ``add_mission`` adds these blocks to a caller's ``DiagramBuilder`` (Drake's
 ``AddToBuilder`` convention) and returns them by name; ``configure_simulator``
 sets a pydrake ``Simulator`` up for them and ``evaluate_mission`` turns the
@@ -119,6 +125,38 @@ def add_moving_obstacles(builder, scenario: Scenario, seed: int, quadrotor, sche
     return source, sensor, log
 
 
+def _velocity_sensor_seed(seed: int) -> int:
+    # A stream of its own, so the wind, noise, sensor and obstacle streams stay.
+    return int(np.random.SeedSequence([int(seed), 22]).generate_state(1)[0])
+
+
+def add_velocity_channel(builder, scenario: Scenario, seed: int, quadrotor, scheduler,
+                         player, two_rate: bool):
+    """Adds the ``VelocitySensor`` (``uncertainty.velocity_sensor``, every tick)
+    fed by the plant's state and feeding the scheduler's ``velocity_measurement``,
+    and with ``two_rate`` the ``VelocityFeedback`` after the player (its
+    ``acceleration`` output then goes where the player's would). Returns (sensor,
+    feedback or None)."""
+    from drake_reach.velocity_feedback import VelocityFeedback
+    from drake_reach.velocity_sensor import VelocitySensor
+
+    sensor = builder.AddNamedSystem("velocity_sensor", VelocitySensor(
+        shape=scenario.uncertainty.velocity_sensor, period=scenario.dt,
+        seed=_velocity_sensor_seed(seed)))
+    builder.Connect(quadrotor.GetOutputPort("state"), sensor.GetInputPort("state"))
+    builder.Connect(sensor.GetOutputPort("velocity_measurement"),
+                    scheduler.GetInputPort("velocity_measurement"))
+    feedback = None
+    if two_rate:
+        feedback = builder.AddNamedSystem("velocity_feedback", VelocityFeedback(dt=scenario.dt))
+        builder.Connect(player.GetOutputPort("acceleration"),
+                        feedback.GetInputPort("acceleration"))
+        builder.Connect(scheduler.GetOutputPort("plan"), feedback.GetInputPort("plan"))
+        builder.Connect(sensor.GetOutputPort("velocity_measurement"),
+                        feedback.GetInputPort("velocity_measurement"))
+    return sensor, feedback
+
+
 def _mission_seeds(seed) -> dict:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
@@ -155,9 +193,12 @@ class MissionParts:
             port is the schedule as a vector (``drake_reach.scheduler.SCHEDULE_*``).
         sensor: the ``EllipsoidalSensor``.
         state_log, player_log, command_log, saturation_log, wind_log:
-            ``VectorLogSink``s of the plant state, the player's output, the
-            command, the rotor saturation and the wind (None when built with
-            ``loggers=False``); ``evaluate_mission`` reads them.
+            ``VectorLogSink``s of the plant state, the player's output (with
+            two-rate sensing the command after the velocity feedback, before the
+            actuator noise), the command, the rotor saturation and the wind (None
+            when built with ``loggers=False``); ``evaluate_mission`` reads them.
+        velocity_sensor, velocity_feedback: the ``VelocitySensor`` and (two-rate)
+            the ``VelocityFeedback`` of a velocity channel, else None.
         obstacle_source, obstacle_sensor, obstacle_log: the
             ``MovingObstacleSource``, ``ObstacleSensor`` and the logger of the
             true obstacle positions; None in a scenario without moving obstacles.
@@ -182,6 +223,8 @@ class MissionParts:
     obstacle_source: object = None
     obstacle_sensor: object = None
     obstacle_log: object = None
+    velocity_sensor: object = None
+    velocity_feedback: object = None
 
     @property
     def plant(self):
@@ -324,7 +367,15 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
     builder.Connect(sensor.GetOutputPort("measurement"),
                     scheduler.GetInputPort("measurement"))
     builder.Connect(scheduler.GetOutputPort("plan"), player.GetInputPort("plan"))
-    builder.Connect(player.GetOutputPort("acceleration"), command.get_input_port(0))
+    planned = player.GetOutputPort("acceleration")
+    channel = {}
+    if policy.observes_velocity:
+        channel["velocity_sensor"], channel["velocity_feedback"] = add_velocity_channel(
+            builder, scenario, seed, quadrotor, scheduler, player,
+            two_rate=settings.sensing.mode == "two-rate")
+        if channel["velocity_feedback"] is not None:
+            planned = channel["velocity_feedback"].GetOutputPort("acceleration")
+    builder.Connect(planned, command.get_input_port(0))
     builder.Connect(actuator_noise.get_output_port(), command.get_input_port(1))
     builder.Connect(command.get_output_port(), cascade.GetInputPort("acceleration_command"))
 
@@ -333,7 +384,7 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
         # Logged at every integrator step (no extra periodic events; the steps
         # include every controller tick, where the tube has its samples).
         for name, port in (("state_log", quadrotor.GetOutputPort("state")),
-                           ("player_log", player.GetOutputPort("acceleration")),
+                           ("player_log", planned),
                            ("command_log", command.get_output_port()),
                            ("saturation_log", cascade.GetOutputPort("rotor_saturation")),
                            # The true wind, for the realized eta_u (its drag term).
@@ -348,7 +399,7 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
     return MissionParts(
         scenario=scenario, mode=mode, seed=int(seed), quadrotor=quadrotor, wind=wind,
         actuator_noise=actuator_noise, acceleration_command=command, cascade=cascade,
-        player=player, scheduler=scheduler, sensor=sensor, **logs)
+        player=player, scheduler=scheduler, sensor=sensor, **logs, **channel)
 
 
 def build_mission_diagram(scenario: Scenario | str, mode: str, seed: int = 0, *,

@@ -165,6 +165,19 @@ class Policy:
         (``offset + k period``, exactly as Drake times a periodic event)."""
         raise NotImplementedError
 
+    @property
+    def observes_velocity(self) -> bool:
+        """Whether the policy takes a velocity measurement at every tick
+        (``observe``; ``drake_reach.two_rate``)."""
+        return False
+
+    def observe(self, state: PolicyState, time: float, velocity) -> PolicyState:
+        """The state after the velocity ``velocity`` measured at the tick ``time``
+        (every tick k dt, in order, before the check at the tick after it; pure).
+        Only the policies with a velocity channel take it (``observes_velocity``)."""
+        raise ValueError(f"a {type(self).__name__} has no velocity channel "
+                         "(uncertainty.velocity_sensor); it observes nothing per tick")
+
     # --- one check -------------------------------------------------------------------
 
     def _validated(self, state, time, measurement, obstacles):
@@ -206,8 +219,7 @@ class Policy:
             state.next_plan_tick if time == state.next_measurement_time
             else self._grid.first_tick_at_or_after(time + budget))
         plan_start = self._grid.time(plan_tick)
-        violation = not first and monitor.contradicts_tube(state.record_in_force(time),
-                                                           time, measured)
+        violation = not first and self._contradicted(state, time, measured)
         inflation = state.inflation * (s.monitor.violation_inflation if violation else 1.0)
         cover, initial_set = _covering_shape(state.initial_cover, carried_set(
             s, self._grid, state, measured, time, plan_start, inflation))
@@ -310,6 +322,32 @@ class Policy:
                 r.time + (r.budget if real is None else max(real, r.budget)))
         # certified_until is a tube sample (or a plan start): on the grid.
         return ready if certified is None else max(ready, round(certified / grid.dt))
+
+    # --- hooks of the policies with a velocity channel (drake_reach.two_rate) ---------
+
+    def _contradicted(self, state, time, measured) -> bool:
+        """Whether the check's measured set proves the tube in force wrong."""
+        return monitor.contradicts_tube(state.record_in_force(time), time, measured)
+
+    def _plan_tube(self, state, reading, plan, history) -> dict:
+        """The plan's tube and what its record keeps: tube, lag_bound, input_shape
+        (U, times the inflation), predicted_lag."""
+        s, r = self._settings, reading
+        lag_bound, input_shape, predicted = certify_lag(s.lag, s.tube, history, plan.inputs)
+        input_shape = r.inflation * np.asarray(input_shape, dtype=float)
+        tube = reach_tube(s.tube.model, r.initial_set, plan.inputs, s.tube.dt, input_shape,
+                          disturbance=monitor.inflated(s.tube.wind_bound, r.inflation),
+                          method=s.tube.method, start_time=r.plan_start, lag=predicted)
+        return dict(tube=tube, lag_bound=lag_bound, input_shape=input_shape,
+                    predicted_lag=predicted)
+
+    def _goals_to_plan(self, state, reading) -> np.ndarray:
+        """The goals the replanner aims at (the remaining goals)."""
+        return reading.goals
+
+    def _segment(self, plan_start, plan, certificate) -> InputSegment:
+        """What the player flies for a certified plan."""
+        return InputSegment(plan_start, self._settings.tube.dt, plan.inputs, hold_last=False)
 
     # --- helpers ---------------------------------------------------------------------
 
@@ -422,7 +460,8 @@ class SelfTriggeredPolicy(Policy):
         lag_state = (filter_state(dt, history, s.lag.model)
                      if s.lag.predicted else None)
         try:
-            plan = self._replanner.plan(r.initial_set.center, goals, r.plan_start,
+            plan = self._replanner.plan(r.initial_set.center,
+                                        self._goals_to_plan(state, r), r.plan_start,
                                         None if previous is None else previous.plan,
                                         commanded(state.segments, r.plan_start, dt),
                                         forecast=r.forecast, lag_state=lag_state)
@@ -434,18 +473,16 @@ class SelfTriggeredPolicy(Policy):
             # the t_r propagation): in flight an outcome, not bad input.
             return self._abort(state, r.record(), r,
                                "replanning failed: " + " ".join(str(error).split()))
-        certificate = self._certify(r, plan, history, goals, reapproach=missed >= 2)
+        certificate = self._certify(r, plan, history, goals, reapproach=missed >= 2,
+                                    state=state)
         return self._schedule(state, r, plan, certificate, history, progress, missed)
 
-    def _certify(self, reading, plan, history, goals, reapproach: bool) -> dict:
+    def _certify(self, reading, plan, history, goals, reapproach: bool, state=None) -> dict:
         """The plan's tube, decision and the steps to t_{s+1} (capped near goals)."""
         s, r = self._settings, reading
         dt = s.tube.dt
-        lag_bound, input_shape, predicted = certify_lag(s.lag, s.tube, history, plan.inputs)
-        input_shape = r.inflation * np.asarray(input_shape, dtype=float)
-        tube = reach_tube(s.tube.model, r.initial_set, plan.inputs, dt, input_shape,
-                          disturbance=monitor.inflated(s.tube.wind_bound, r.inflation),
-                          method=s.tube.method, start_time=r.plan_start, lag=predicted)
+        parts = self._plan_tube(state, r, plan, history)
+        tube = parts["tube"]
         decision = next_check(tube, plan.planned_positions, s.task.obstacles,
                               s.task.deviation_bound, vehicle_radius=s.task.vehicle_radius,
                               liveness=s.mode == "safety-liveness",
@@ -464,9 +501,7 @@ class SelfTriggeredPolicy(Policy):
         if reapproach:
             steps = goal_caps.cap_for_confirmation(steps, tube, s.tube.sensor_shape,
                                                    s.task.goal_tolerance)
-        return dict(tube=tube, decision=decision, steps=steps, forced=forced,
-                    failure=failure, lag_bound=lag_bound, input_shape=input_shape,
-                    predicted_lag=predicted,
+        return dict(parts, decision=decision, steps=steps, forced=forced, failure=failure,
                     certified_until=max(decision.next_time, r.plan_start))
 
     def _schedule(self, state, reading, plan, certificate, history, progress,
@@ -501,13 +536,14 @@ class SelfTriggeredPolicy(Policy):
                           lag_bound=certificate["lag_bound"],
                           input_shape=certificate["input_shape"],
                           predicted_lag=certificate["predicted_lag"],
-                          certified_until=certificate["certified_until"], failure=failure)
+                          certified_until=certificate["certified_until"], failure=failure,
+                          velocity_tube=certificate.get("velocity_tube"))
         failures = state.failures + 1 if failure else 0
         if failures >= s.timing.max_failed_checks:
             return self._abort(state, record, r, (
                 f"{failures} checks in a row could not be certified (last: {failure})"),
                 real=real)
-        segment = InputSegment(r.plan_start, s.tube.dt, plan.inputs, hold_last=False)
+        segment = self._segment(r.plan_start, plan, certificate)
         segments = tuple(seg for seg in state.segments
                          if seg.end_time > r.time + _GRID_TOLERANCE) + (segment,)
         return replace(state, next_measurement_time=next_measurement,
@@ -540,12 +576,17 @@ class SelfTriggeredPolicy(Policy):
 
 def make_policy(settings, clock: ComputeClock | None = None) -> Policy:
     """The policy that flies ``settings.mode``: a ``SelfTriggeredPolicy`` for
-    "safety" and "safety-liveness", the baselines' ``OpenLoopPolicy`` and
-    ``PeriodicPolicy`` for "open-loop" and "periodic"."""
+    "safety" and "safety-liveness" (with a velocity channel,
+    ``settings.sensing``, ``two_rate``'s ``VelocityMonitoredPolicy`` or, for
+    two-rate sensing, ``TwoRatePolicy``), the baselines' ``OpenLoopPolicy`` and
+    ``PeriodicPolicy`` for "open-loop" and "periodic" (which measure no velocity
+    per tick)."""
     from drake_reach.baselines import OpenLoopPolicy, PeriodicPolicy
+    from drake_reach.two_rate import policy_kind
 
     kinds = {"open-loop": OpenLoopPolicy, "periodic": PeriodicPolicy}
-    kind = kinds.get(getattr(settings, "mode", None), SelfTriggeredPolicy)
+    kind = kinds.get(getattr(settings, "mode", None)) or policy_kind(settings,
+                                                                     SelfTriggeredPolicy)
     return kind(settings=settings, clock=clock)
 
 

@@ -226,8 +226,12 @@ def _check_first_plan(scenario, jerk: float) -> None:
 
 
 def _check(scenario, mode: str, jerk_limit, lag) -> None:
+    from drake_reach.sensing import check_flight
+    from drake_reach.settings import lag_model
+
     u = scenario.uncertainty
     check_schedule(scenario)
+    check_flight(scenario, mode, lag_model(scenario) if lag is None else lag)
     radius = float(np.sqrt(max(np.linalg.eigvalsh(u.input)[0], 0.0)))
     if radius <= 0.0:
         raise ValueError(

@@ -56,14 +56,18 @@ REASON_ABORTED = 8
 #: deadline: this check overran the compute time it was scheduled with; its plan
 #: was dropped and the next check comes as soon as the computation is over.
 REASON_DEADLINE = 9
-# Codes 10 and up are free for new reasons; add them to REASON_NAMES too.
+#: monitor: a per-tick measurement of the velocity channel contradicted the tube
+#: in force (its velocity set, or the U its realized input error must stay in), so
+#: the next check was moved to the next tick (``CheckRecord.monitor_alarm``).
+REASON_MONITOR = 10
+# Codes 11 and up are free for new reasons; add them to REASON_NAMES too.
 
 #: Code -> name.
 REASON_NAMES = {REASON_NONE: "none", REASON_COLLISION: "collision",
                 REASON_DEVIATION: "deviation", REASON_HORIZON: "horizon",
                 REASON_GOAL: "goal", REASON_FORCED: "forced", REASON_RATE: "rate",
                 REASON_END: "end", REASON_ABORTED: "aborted",
-                REASON_DEADLINE: "deadline"}
+                REASON_DEADLINE: "deadline", REASON_MONITOR: "monitor"}
 #: Name -> code.
 REASON_CODES = {name: code for code, name in REASON_NAMES.items()}
 
@@ -127,6 +131,16 @@ class CheckRecord:
             in this check's forecast, or None without moving obstacles.
         obstacle_forecast: the moving obstacles' reach sets from this check's
             measurement of them (``ObstacleForecast``), or None.
+        velocity_tube: with two-rate sensing, the closed velocity loop's tube
+            (``velocity_loop.VelocityLoopTube``: ``tube`` is its ``ReachTube``, its
+            velocity sets are the per-tick monitor's), else None.
+        input_violations: controller ticks of this plan's certified time at which
+            the per-tick monitor found a window whose realized input error left
+            this tube's U (``tick_monitor``; 0 without a velocity channel).
+        velocity_violations: ticks of this plan's certified time at which the
+            velocity measurement contradicted this tube's velocity set.
+        monitor_alarm: "input" or "velocity" when such a tick moved the next check
+            to the tick after it (``reason`` "monitor"); None otherwise.
     """
 
     measurement_time: float
@@ -152,6 +166,10 @@ class CheckRecord:
     obstacle_violations: tuple = ()
     obstacle_inflation: tuple | None = None
     obstacle_forecast: ObstacleForecast | None = None
+    velocity_tube: object | None = None
+    input_violations: int = 0
+    velocity_violations: int = 0
+    monitor_alarm: str | None = None
 
     @property
     def plan_attempt(self):
@@ -165,12 +183,15 @@ class CheckRecord:
         or "horizon"; "goal" when it was moved earlier to the plan's arrival at a
         goal; "forced" when not even one step could be certified (or t_r did not
         fit); "deadline" when the check overran its compute budget and its plan
-        was dropped; "aborted" when it ended the mission; None when there is no
-        tube (open loop, closed loop, the mission's end)."""
+        was dropped; "monitor" when a per-tick measurement moved it to the next
+        tick (``monitor_alarm``); "aborted" when it ended the mission; None when
+        there is no tube (open loop, closed loop, the mission's end)."""
         if self.aborted:
             return "aborted"
         if self.plan is None and self.failure is not None:
             return "deadline"
+        if self.monitor_alarm is not None:
+            return "monitor"
         if self.decision is None:
             return None
         if self.forced:

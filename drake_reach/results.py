@@ -25,7 +25,8 @@ SUMMARY_KEYS = (
     "next_check_times_s", "outcome", "outcome_reason", "uncertified_time_s",
     "assumption_violations", "failed_checks", "input_bound_violations")
 #: Keys written when they apply (a scenario with moving obstacles).
-CONDITIONAL_SUMMARY_KEYS = ("obstacle_set_escapes", "obstacle_bound_violations")
+CONDITIONAL_SUMMARY_KEYS = ("obstacle_set_escapes", "obstacle_bound_violations",
+                            "input_violations", "velocity_violations")
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,8 +68,8 @@ class MissionResult:
             why the check before it scheduled it then (its ``next_check_reasons``).
         next_check_reasons: per check, why the next check is when it is: a name of
             ``drake_reach.records.REASON_NAMES`` ("collision", "deviation",
-            "horizon", "goal", "forced", "rate", "deadline", "aborted", "end",
-            "none").
+            "horizon", "goal", "forced", "rate", "deadline", "monitor",
+            "aborted", "end", "none").
         check_collision_times, check_deviation_times: (checks,) per check, t_c
             (eq. 4) and t_d (eq. 5) of its tube as absolute times; inf when the
             tube has none, NaN when the check made no tube.
@@ -109,6 +110,13 @@ class MissionResult:
             is the same assumption checked afterwards against the true track);
             the scheduler enlarged that obstacle's bound after each. None without
             moving obstacles.
+        input_violations: with a velocity channel (``uncertainty.velocity_sensor``),
+            the ticks at which the per-tick monitor found, in flight, a window whose
+            realized input error left the U of the tube in force
+            (``CheckRecord.input_violations``: ``input_bound_violations`` seen in
+            flight, from the measured velocities); None without one.
+        velocity_violations: likewise, the ticks whose velocity measurement
+            contradicted the velocity set of the tube in force; None without one.
     """
 
     scenario: Scenario
@@ -153,6 +161,8 @@ class MissionResult:
     obstacle_set_escapes: int | None = None
     obstacle_bound_violations: int | None = None
     obstacle_samples_checked: int = 0
+    input_violations: int | None = None
+    velocity_violations: int | None = None
 
     @property
     def tubes(self) -> list:
@@ -190,6 +200,8 @@ class MissionResult:
             "input_bound_violations": self.input_bound_violations,
             "obstacle_set_escapes": self.obstacle_set_escapes,
             "obstacle_bound_violations": self.obstacle_bound_violations,
+            "input_violations": self.input_violations,
+            "velocity_violations": self.velocity_violations,
         }
         return {key: values[key] for key in SUMMARY_KEYS} | {
             key: values[key] for key in CONDITIONAL_SUMMARY_KEYS if values[key] is not None}

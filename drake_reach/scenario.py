@@ -34,6 +34,7 @@ from drake_reach.validation import (_show, as_finite_array, as_in_range, as_posi
                                     as_shape_matrix, choice, did_you_mean, is_numeric,
                                     keyword_checked, largest_radius, number, numeric,
                                     read_only, text, unknown_key_message)
+from drake_reach import sensing as _sensing
 from drake_reach.vehicle_config import VEHICLE_PRESETS, ModelConfig, VehicleConfig
 
 __all__ = ["VEHICLE_PRESETS", "MEASURED", "DEFAULT_CLEARANCE", "VehicleConfig", "ModelConfig",
@@ -186,6 +187,7 @@ class UncertaintyConfig:
         wind: (2,) the mean wind velocity d in m/s.
         gust: (2, 2) shape of the gust bound: the wind stays in E(wind, gust).
         drag: (2,) the drag parameters (k_x, k_y) in 1/s of G = [I; diag(k)].
+        velocity_sensor: (2, 2) V per tick, or None (``drake_reach.sensing``).
     """
 
     sensor: np.ndarray
@@ -193,6 +195,7 @@ class UncertaintyConfig:
     wind: np.ndarray
     gust: np.ndarray = 0.0
     drag: np.ndarray = (0.0, 0.0)
+    velocity_sensor: np.ndarray | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "sensor", _shape("uncertainty.sensor", self.sensor, 4,
@@ -209,6 +212,7 @@ class UncertaintyConfig:
             as_in_range(f"uncertainty.drag[{index}]", coefficient, 0.0, MAX_DRAG, unit=" /s",
                         why="a velocity time constant of 0.1 s")
         object.__setattr__(self, "drag", read_only(drag))
+        object.__setattr__(self, "velocity_sensor", _sensing.sensor_shape(self.velocity_sensor))
         speed = float(np.linalg.norm(self.wind)) + largest_radius(self.gust)
         if speed > MAX_SPEED:
             raise ValueError(f"uncertainty.wind and uncertainty.gust together reach "
@@ -256,6 +260,7 @@ class ScheduleConfig:
             predicted lag behind the commands, and eta_u covers the injected noise
             and the prediction's margin) or ``"bounded"`` (eta_u covers the whole
             lag, as a noise; docs/vehicle.md).
+        sensing, velocity_gain: see ``drake_reach.sensing``.
     """
 
     horizon: float
@@ -265,6 +270,8 @@ class ScheduleConfig:
     rate: float = 40.0
     monitor: str = "respond"
     cascade_lag: str = "predicted"
+    sensing: str = "position"
+    velocity_gain: float = _sensing.DEFAULT_VELOCITY_GAIN
 
     def __post_init__(self):
         reach_sets = self.reach_sets
@@ -296,6 +303,7 @@ class ScheduleConfig:
             why="every periodic check replans"))
         choice("schedule.monitor", self.monitor, MONITOR_RESPONSES)
         choice("schedule.cascade_lag", self.cascade_lag, CASCADE_LAG_MODELS)
+        _sensing.check_schedule(self)
 
     @property
     def dt(self) -> float:
@@ -431,6 +439,7 @@ class Scenario:
         for index, goal in enumerate(self.mission.goals):
             self._check_free(f"mission.goals[{index}]", goal)
         self._check_goal_tolerance()
+        _sensing.check_scenario(self.schedule, self.uncertainty)
         overrun, horizon = self.faults.compute_overrun, self.schedule.horizon
         if overrun > horizon:
             raise ValueError(f"faults.compute_overrun must be at most schedule.horizon = "
@@ -554,9 +563,10 @@ _TABLES = {
                                 "lag_delay")),
     "mission": (MissionConfig, ("start", "goals", "altitude", "max_speed", "goal_tolerance"),
                 ("clearance", "jerk_limit")),
-    "uncertainty": (UncertaintyConfig, ("sensor", "input", "wind"), ("gust", "drag")),
-    "schedule": (ScheduleConfig, ("horizon", "reach_sets", "deviation"),
-                 ("compute_time", "rate", "monitor", "cascade_lag")),
+    "uncertainty": (UncertaintyConfig, ("sensor", "input", "wind"),
+                    ("gust", "drag", "velocity_sensor")),
+    "schedule": (ScheduleConfig, ("horizon", "reach_sets", "deviation"), (
+        "compute_time", "rate", "monitor", "cascade_lag", "sensing", "velocity_gain")),
     "faults": (FaultsConfig, (), ("wind_scale", "input_noise_scale", "compute_overrun",
                                   "adversarial", "obstacle_speed_scale")),
 }

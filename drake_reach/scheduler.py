@@ -34,6 +34,7 @@ class SelfTriggeredScheduler(LeafSystem):
         input_ports:
         - measurement
         - obstacle_measurement (only with moving obstacles)
+        - velocity_measurement (only with a velocity channel)
         output_ports:
         - plan
         - schedule
@@ -45,6 +46,13 @@ class SelfTriggeredScheduler(LeafSystem):
     player through ``plan``, a tuple of ``InputSegment``s (the one in force and
     the new one, which starts at t_{s+1}). The policy's ``PolicyState`` is this
     system's abstract state; nothing else is kept.
+
+    With a velocity channel (``policy.observes_velocity``: two-rate sensing or
+    the per-tick monitor, ``drake_reach.two_rate``) ``velocity_measurement`` (2)
+    is the velocity sensor's held sample. Every tick k dt (k >= 1) hands the
+    sample of tick k - 1 to ``policy.observe`` first (a simultaneous update reads
+    the sensor's value from before this tick), then makes the check if one is
+    due now; a contradiction at tick k - 1 can so be checked at tick k.
 
     Events. The first check is an initialization event at t = 0. The later ones
     fire from periodic unrestricted updates on the grids the policy's measurement
@@ -80,6 +88,9 @@ class SelfTriggeredScheduler(LeafSystem):
         if policy.moving_obstacle_count:
             self._obstacle_measurement = self.DeclareVectorInputPort(
                 "obstacle_measurement", 2 * policy.moving_obstacle_count)
+        self._velocity_measurement = None
+        if policy.observes_velocity:
+            self._velocity_measurement = self.DeclareVectorInputPort("velocity_measurement", 2)
         self._state_index = self.DeclareAbstractState(
             AbstractValue.Make(policy.initial_state()))
         self.DeclareAbstractOutputPort(
@@ -144,21 +155,42 @@ class SelfTriggeredScheduler(LeafSystem):
 
     def _on_tick(self, context, state):
         current = self.policy_state(context)
-        if current.done or current.next_measurement_time != context.get_time():
+        if current.done:
             return EventStatus.DidNothing()
-        return self._on_check(context, state)
+        observed = self._observed(context, current)
+        if observed.next_measurement_time == context.get_time():
+            return self._on_check(context, state, observed)
+        if observed is current:
+            return EventStatus.DidNothing()
+        self._store(state, current, observed)
+        return EventStatus.Succeeded()
 
-    def _on_check(self, context, state):
+    def _observed(self, context, current):
+        # The velocity sample of the tick before this one, if there is a channel.
+        if self._velocity_measurement is None:
+            return current
+        grid = self._policy.grid
+        tick = grid.tick_of(context.get_time())
+        if tick is None or tick < 1:
+            return current
+        return self._policy.observe(current, grid.time(tick - 1),
+                                    self._velocity_measurement.Eval(context))
+
+    def _store(self, state, old, new):
+        state.get_mutable_abstract_state(self._state_index).set_value(new)
+        if new.rows and (not old.rows or new.rows[-1] is not old.rows[-1]):
+            state.get_mutable_discrete_state(self._schedule_index).set_value(
+                np.array(new.rows[-1][1:], dtype=float))
+
+    def _on_check(self, context, state, current=None):
         # Lines 9-17 (the first check: lines 1-5), at t = t_{s+1} - t_r.
-        current = self.policy_state(context)
+        before = self.policy_state(context)
+        current = before if current is None else current
         obstacles = (None if self._obstacle_measurement is None
                      else self._obstacle_measurement.Eval(context))
         new = self._policy.advance(current, context.get_time(),
                                    self._measurement.Eval(context), obstacles)
-        state.get_mutable_abstract_state(self._state_index).set_value(new)
-        if len(new.rows) > len(current.rows):
-            state.get_mutable_discrete_state(self._schedule_index).set_value(
-                np.array(new.rows[-1][1:], dtype=float))
+        self._store(state, before, new)
         if new.done:
             return EventStatus.ReachedTermination(self, new.outcome_reason or "mission over")
         return EventStatus.Succeeded()

@@ -16,7 +16,8 @@ scheduler knows.
     ├── lag: LagSettings     how the cascade's lag enters the tubes (attitude_lag)
     ├── timing               t_r, the compute budget, goal lead, stall detection, rate
     ├── monitor              the assumption monitor's inflation ladder
-    └── moving               the moving obstacles and their bounds, or None
+    ├── moving               the moving obstacles and their bounds, or None
+    └── sensing              position or two-rate; the velocity channel, if any
 
 Change one value of a copy with ``replace_setting(settings, "timing.goal_lead_time",
 0.0)`` (``analysis/ablation.py`` does).
@@ -37,6 +38,7 @@ from drake_reach.online_simulation import DEFAULT_GAINS, gain_vectors
 from drake_reach.planning import FALLBACK_LADDER
 from drake_reach.reach_tube import DEFAULT_METHOD, METHODS
 from drake_reach.scenario import CASCADE_LAG_MODELS, MEASURED, Scenario
+from drake_reach.sensing import DEFAULT_VELOCITY_GAIN
 
 #: The scheduling modes of Table I.
 MODES = ("open-loop", "safety", "safety-liveness", "periodic")
@@ -249,6 +251,31 @@ class MovingObstacleSettings:
 
 
 @dataclass(frozen=True, eq=False)
+class SensingSettings:
+    """What is measured every tick besides the checks (``drake_reach.sensing``).
+
+    Args:
+        mode: "position" (the paper's) or "two-rate" (the velocity loop closed at
+            every tick, the tubes ``velocity_loop.velocity_loop_tube``'s).
+        velocity_sensor: V (2, 2), the per-tick velocity measurement's error
+            shape; None for no velocity channel (then no per-tick monitor).
+        gain: K_v of the velocity loop, 1/s.
+        window: the longest window of the per-tick input monitor, s
+            (``tick_monitor``): its sensor term is 2 r_V / window.
+    """
+
+    mode: str = "position"
+    velocity_sensor: np.ndarray | None = None
+    gain: float = DEFAULT_VELOCITY_GAIN
+    window: float = 2.0
+
+    @property
+    def channel(self) -> bool:
+        """Whether the velocity is measured every tick."""
+        return self.velocity_sensor is not None
+
+
+@dataclass(frozen=True, eq=False)
 class PolicySettings:
     """Everything Algorithm 1 needs to know, in SI units (see the module docstring)."""
 
@@ -260,6 +287,7 @@ class PolicySettings:
     timing: TimingSettings = TimingSettings()
     monitor: MonitorSettings = MonitorSettings()
     moving: MovingObstacleSettings | None = None
+    sensing: SensingSettings = SensingSettings()
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -398,13 +426,15 @@ def policy_settings(scenario: Scenario, mode: str, *, cascade_gains=None) -> Pol
             stall_time=max(TimingSettings.stall_time, 2.0 * schedule.horizon)),
         monitor=(MonitorSettings() if schedule.monitor == "respond"
                  else MonitorSettings(violation_inflation=1.0)),
-        moving=_moving_settings(scenario))
+        moving=_moving_settings(scenario),
+        sensing=SensingSettings(mode=schedule.sensing, velocity_sensor=u.velocity_sensor,
+                                gain=schedule.velocity_gain))
 
 
 #: The tables of ``PolicySettings`` (its dataclass-valued fields) and their types.
 SETTING_TABLES = {"tube": TubeSettings, "task": TaskSettings, "planner": PlannerSettings,
                   "lag": LagSettings, "timing": TimingSettings, "monitor": MonitorSettings,
-                  "moving": MovingObstacleSettings}
+                  "moving": MovingObstacleSettings, "sensing": SensingSettings}
 
 
 def check_setting_path(path: str) -> None:

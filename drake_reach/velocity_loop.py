@@ -65,12 +65,13 @@ import numpy as np
 from drake_reach.attitude_lag import PredictedLag, filter_state, predict_lag
 from drake_reach.ellipsoid import Ellipsoid
 from drake_reach.linear_model import LinearModel, expm
+from drake_reach.sensing import DEFAULT_VELOCITY_GAIN
 from drake_reach.reach_tube import ReachTube, noise_gramian, reach_tube
+from drake_reach.segments import _TIME_TOLERANCE, InputSegment
 from drake_reach.validation import as_finite_array, as_positive, as_shape_matrix
 
-#: K_v, 1/s: the velocity loop's bandwidth, a quarter of the cascade's omega_n =
-#: 20 rad/s (the loop's phase margin stays near 60 degrees with the lag and the ZOH).
-DEFAULT_GAIN = 5.0
+#: K_v, 1/s: the velocity loop's bandwidth (``sensing.DEFAULT_VELOCITY_GAIN``).
+DEFAULT_GAIN = DEFAULT_VELOCITY_GAIN
 
 #: The cascade's nonlinear residual as a fraction of the linear lag, for the
 #: feedback's part (``mission.LAG_MARGIN - 1``, the plan's fraction).
@@ -141,6 +142,46 @@ class VelocityLoop:
                           np.float64(-1.0 if self.attitude_frequency is None
                                      else self.attitude_frequency).tobytes(),
                           np.float64(self.residual_fraction).tobytes()))
+
+
+@dataclass(frozen=True, eq=False)
+class LoopSegment(InputSegment):
+    """A plan's inputs with the velocity loop around them: at tick k the vehicle
+    flies ``u_k = u_plan_k + K_v (v_nom_k - v_meas_k)`` (``command``), held on
+    [t_k, t_{k+1}); past the last input, zero and no feedback (as ``InputSegment``).
+
+    Args:
+        start_time, dt, inputs, hold_last: as ``InputSegment`` (hold_last False).
+        nominal_velocities: (N, 2) v_nom_k, the tube's centres' velocities at the
+            ticks of the N inputs (``VelocityLoopTube.nominal_velocities[:N]``).
+        gain: K_v, 1/s.
+    """
+
+    nominal_velocities: np.ndarray = None
+    gain: float = 0.0
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.hold_last:
+            raise ValueError("hold_last must be False for a LoopSegment (no nominal "
+                             "velocity past the plan)")
+        nominal = as_finite_array("nominal_velocities", self.nominal_velocities,
+                                  shape=(len(self.inputs), 2))
+        nominal.setflags(write=False)
+        object.__setattr__(self, "nominal_velocities", nominal)
+        object.__setattr__(self, "gain", as_positive("gain", self.gain))
+
+    def nominal_at(self, time: float) -> np.ndarray | None:
+        """v_nom of the step held at ``time`` (>= start_time), or None past the end."""
+        step = math.floor((time - self.start_time) / self.dt + _TIME_TOLERANCE / self.dt)
+        return self.nominal_velocities[max(step, 0)] if step < len(self.inputs) else None
+
+    def command(self, time: float, measured_velocity) -> np.ndarray:
+        """The command held from the tick ``time`` on, for the velocity measured then."""
+        planned, nominal = self.input_at(time), self.nominal_at(time)
+        if nominal is None:
+            return planned
+        return planned + self.gain * (nominal - np.asarray(measured_velocity, dtype=float))
 
 
 def velocity_contradicts(velocity_set: Ellipsoid, measured_velocity, sensor_shape,

@@ -71,8 +71,12 @@ class VelocitySensor(LeafSystem):
         self._state_input = self.DeclareVectorInputPort("state", 12)
         self._held = self.DeclareDiscreteState(BasicVector(np.zeros(2)))
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
+        # Offset 0, as the player's and the scheduler's ticks: their events then
+        # fall at the same instants k * period bit for bit (an offset of one
+        # period gives period + (k - 1) period, which can be an ulp earlier and
+        # so be handled before a simultaneous consumer's update).
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._period, offset_sec=self._period, update=self._sample)
+            period_sec=self._period, offset_sec=0.0, update=self._sample)
         self.DeclareStateOutputPort("velocity_measurement", self._held)
 
     @property
