@@ -117,6 +117,7 @@ REASON_COLORS = {
     "forced": "magenta",
     "deadline": "tab:brown",
     "rate": "dimgray",
+    "monitor": "tab:cyan",
 }
 
 

@@ -261,13 +261,14 @@ class SensingSettings:
             shape; None for no velocity channel (then no per-tick monitor).
         gain: K_v of the velocity loop, 1/s.
         window: the longest window of the per-tick input monitor, s
-            (``tick_monitor``): its sensor term is 2 r_V / window.
+            (``tick_monitor``: its sensor term in the step mean is 2 r_V /
+            window); None for the horizon T (every window inside one plan).
     """
 
     mode: str = "position"
     velocity_sensor: np.ndarray | None = None
     gain: float = DEFAULT_VELOCITY_GAIN
-    window: float = 2.0
+    window: float | None = None
 
     @property
     def channel(self) -> bool:

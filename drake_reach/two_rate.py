@@ -110,7 +110,9 @@ class VelocityMonitoredPolicy(SelfTriggeredPolicy):
         self._lagged = LaggedVelocity(s.tube.model, s.tube.dt, lag)
         self._history = history_steps(s.tube.dt, lag) if lag is not None else math.ceil(
             1.0 / s.tube.dt - 1e-9)
-        self._window_steps = max(1, round(s.sensing.window / s.tube.dt))
+        window = s.sensing.window
+        self._window_steps = (s.tube.horizon_steps if window is None
+                              else max(1, round(window / s.tube.dt)))
 
     @property
     def observes_velocity(self) -> bool:
@@ -151,14 +153,14 @@ class VelocityMonitoredPolicy(SelfTriggeredPolicy):
         measured = as_finite_array("velocity", velocity, shape=(2,))
         records = list(state.records)
         alarms = []
-        window = ticks.window_record
-        if ticks.bounds is not None and _certified(records[window], time) and (
-                window_violated(ticks.bounds, measured, ticks.predictions)):
-            alarms.append(("input", window))
         index = _in_force(records, time)
         if index is not None and _certified(records[index], time) and (
                 self._velocity_contradicted(records[index], time, measured)):
             alarms.append(("velocity", index))
+        window = ticks.window_record
+        if ticks.bounds is not None and _certified(records[window], time) and (
+                window_violated(ticks.bounds, measured, ticks.predictions)):
+            alarms.append(("input", window))
         for kind, where in alarms:
             name = f"{kind}_violations"
             records[where] = replace(records[where], **{name: getattr(records[where], name) + 1})
@@ -171,14 +173,9 @@ class VelocityMonitoredPolicy(SelfTriggeredPolicy):
 
     # --- the pieces of observe --------------------------------------------------------
 
-    def _velocity_set(self, record, k: int) -> Ellipsoid:
-        """The tube's set of v(t_k): the velocity block of its state set."""
-        tube = record.tube
-        return Ellipsoid(tube.centers[k, 2:4], tube.shapes[k, 2:4, 2:4])
-
     def _velocity_contradicted(self, record, time, measured) -> bool:
         k = int(round((time - record.tube.times[0]) / record.tube.dt))
-        return velocity_contradicts(self._velocity_set(record, k), measured,
+        return velocity_contradicts(velocity_set(record, k), measured,
                                     self.settings.sensing.velocity_sensor)
 
     def _next_ticks(self, state, ticks, records, index, time, measured) -> TickState:
@@ -265,9 +262,6 @@ class TwoRatePolicy(VelocityMonitoredPolicy):
         """The ``velocity_loop.VelocityLoop`` the vehicle closes."""
         return self._loop
 
-    def _velocity_set(self, record, k: int) -> Ellipsoid:
-        return record.velocity_tube.velocity_set(k)
-
     def _plan_tube(self, state, reading, plan, history) -> dict:
         """The closed loop's tube: the lag of the commands flown (plan and
         feedback, ``feedback_lag``), U from it as ``certify_lag`` makes it, and
@@ -322,6 +316,16 @@ class TwoRatePolicy(VelocityMonitoredPolicy):
         nominal = certificate["velocity_tube"].nominal_velocities[:len(plan.inputs)]
         return LoopSegment(plan_start, self.settings.tube.dt, plan.inputs,
                            nominal_velocities=nominal, gain=self._loop.gain)
+
+
+def velocity_set(record, k: int) -> Ellipsoid:
+    """The set of v(t_k) the tube of ``record`` promises at its sample k: the
+    closed loop's velocity set with two-rate sensing, else the velocity block of
+    the tube's state set."""
+    if record.velocity_tube is not None:
+        return record.velocity_tube.velocity_set(k)
+    tube = record.tube
+    return Ellipsoid(tube.centers[k, 2:4], tube.shapes[k, 2:4, 2:4])
 
 
 def drift_rate(records, time: float, measurement) -> np.ndarray:

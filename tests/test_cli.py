@@ -364,9 +364,16 @@ def test_graph_help_counts_the_loggers_the_diagram_has(capsys):
 def test_json_help_names_every_key_a_summary_writes(capsys):
     from drake_reach.mission import simulate
 
+    from drake_reach.scenario import load_scenario
+
     always, sometimes = cli.cli_support.summary_keys()
     written = [set(simulate(name, "open-loop", 0).summary()) for name in ("line", "crossing")]
-    assert written[0] == set(always) and written[1] == set(always) | set(sometimes)
+    # A velocity channel's counts (two_rate) come with the checks that use it.
+    monitored = load_scenario("line").replace(uncertainty={"velocity_sensor": 1e-4})
+    written.append(set(simulate(monitored, "safety", 0).summary()))
+    moving = {"obstacle_set_escapes", "obstacle_bound_violations"}
+    assert written[0] == set(always) and written[1] == set(always) | moving
+    assert written[2] == set(always) | (set(sometimes) - moving)
     assert tuple(cli.SUMMARY_KEYS) == tuple(always)
     assert cli.main(["simulate", "--help"]) == 0
     text = "".join(capsys.readouterr().out.split())     # argparse wraps anywhere
