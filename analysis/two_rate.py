@@ -234,11 +234,13 @@ def latency_study(seeds, cache) -> list[str]:
              "outside the tube to the first check that found an assumption broken (median "
              "/ max over the flights with an escape). *contradiction to check*: ticks from "
              "the first tick whose velocity measurement contradicts the tube (recomputed "
-             "from the log) to that check. *first interval*: flights whose first alarm "
-             "came no later than the end of the first plan's certified interval.", "",
+             "from the log) to that check. *before the first check*: flights whose first "
+             "alarm came inside the first plan's certified interval, before the check "
+             "that ends it (position sensing finds a fault at a check or never).", "",
              "| fault | sensing | flights with an escape | escape to alarm (ticks) | "
              "flights with a velocity contradiction | contradiction to check (ticks) | "
-             "flagged in flight | first interval | collisions | promise broken | checks | "
+             "flagged in flight | before the first check | collisions | promise broken | "
+             "checks | "
              "outcomes |", "|---|---|---:|---|---:|---|---:|---:|---:|---:|---:|---|"]
     faults = dict(FAULTS)
     faults["cascade at half frequency"] = mismatch_overrides("half_frequency")
@@ -257,7 +259,7 @@ def latency_study(seeds, cache) -> list[str]:
                 f"{_ticks(rows, 'first_escape', 'first_alarm')} | "
                 f"{sum(math.isfinite(r['first_contradiction']) for r in rows)} | "
                 f"{_ticks(rows, 'first_contradiction', 'first_alarm')} | {flagged} | "
-                f"{sum(r['first_alarm'] <= r['first_interval'] + 1e-9 for r in rows)} | "
+                f"{sum(r['first_alarm'] < r['first_interval'] - 1e-9 for r in rows)} | "
                 f"{sum(r['collided'] for r in rows)} | "
                 f"{sum(r['promise_broken'] for r in rows)} | "
                 f"{_mean([r['checks'] for r in rows])} | {outcomes} |")

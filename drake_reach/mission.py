@@ -135,8 +135,9 @@ def add_velocity_channel(builder, scenario: Scenario, seed: int, quadrotor, sche
     """Adds the ``VelocitySensor`` (``uncertainty.velocity_sensor``, every tick)
     fed by the plant's state and feeding the scheduler's ``velocity_measurement``,
     and with ``two_rate`` the ``VelocityFeedback`` after the player (its
-    ``acceleration`` output then goes where the player's would). Returns (sensor,
-    feedback or None)."""
+    ``acceleration`` output then goes where the player's would). Returns ({name: the
+    sensor, the feedback or None} by their ``MissionParts`` names, the port of the command
+    before the actuator noise."""
     from drake_reach.velocity_feedback import VelocityFeedback
     from drake_reach.velocity_sensor import VelocitySensor
 
@@ -146,15 +147,16 @@ def add_velocity_channel(builder, scenario: Scenario, seed: int, quadrotor, sche
     builder.Connect(quadrotor.GetOutputPort("state"), sensor.GetInputPort("state"))
     builder.Connect(sensor.GetOutputPort("velocity_measurement"),
                     scheduler.GetInputPort("velocity_measurement"))
-    feedback = None
+    feedback, planned = None, player.GetOutputPort("acceleration")
     if two_rate:
         feedback = builder.AddNamedSystem("velocity_feedback", VelocityFeedback(dt=scenario.dt))
+        planned = feedback.GetOutputPort("acceleration")
         builder.Connect(player.GetOutputPort("acceleration"),
                         feedback.GetInputPort("acceleration"))
         builder.Connect(scheduler.GetOutputPort("plan"), feedback.GetInputPort("plan"))
         builder.Connect(sensor.GetOutputPort("velocity_measurement"),
                         feedback.GetInputPort("velocity_measurement"))
-    return sensor, feedback
+    return dict(velocity_sensor=sensor, velocity_feedback=feedback), planned
 
 
 def _mission_seeds(seed) -> dict:
@@ -367,14 +369,10 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
     builder.Connect(sensor.GetOutputPort("measurement"),
                     scheduler.GetInputPort("measurement"))
     builder.Connect(scheduler.GetOutputPort("plan"), player.GetInputPort("plan"))
-    planned = player.GetOutputPort("acceleration")
-    channel = {}
+    channel, planned = {}, player.GetOutputPort("acceleration")
     if policy.observes_velocity:
-        channel["velocity_sensor"], channel["velocity_feedback"] = add_velocity_channel(
-            builder, scenario, seed, quadrotor, scheduler, player,
-            two_rate=settings.sensing.mode == "two-rate")
-        if channel["velocity_feedback"] is not None:
-            planned = channel["velocity_feedback"].GetOutputPort("acceleration")
+        channel, planned = add_velocity_channel(builder, scenario, seed, quadrotor, scheduler,
+                                                player, settings.sensing.mode == "two-rate")
     builder.Connect(planned, command.get_input_port(0))
     builder.Connect(actuator_noise.get_output_port(), command.get_input_port(1))
     builder.Connect(command.get_output_port(), cascade.GetInputPort("acceleration_command"))

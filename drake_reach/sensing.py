@@ -105,11 +105,11 @@ def check_flight(scenario, mode: str, lag) -> None:
         raise ValueError(f"model.lag_damping must be 1 and model.lag_delay 0 {prefix} (the "
                          f"closed loop's tube is for a critically damped lag), got "
                          f"{lag.damping:g} and {lag.delay:g} s")
-    noise = schedule.velocity_gain * largest_radius(u.velocity_sensor)
+    radius = largest_radius(u.velocity_sensor)
+    noise = schedule.velocity_gain * radius
     if noise > MAX_FEEDBACK_NOISE:
         raise ValueError(
-            f"uncertainty.velocity_sensor has a semi-axis of {largest_radius(u.velocity_sensor):.3g} "
-            f"m/s: at schedule.velocity_gain = {schedule.velocity_gain:g} /s the feedback "
+            f"uncertainty.velocity_sensor has a semi-axis of {radius:.3g} m/s: at schedule.velocity_gain = {schedule.velocity_gain:g} /s the feedback "
             f"carries {noise:.3g} m/s^2 of sensor error, more than the {MAX_FEEDBACK_NOISE:g} "
             "m/s^2 the cascade's residual model covers (analysis/results/"
             "feedback_residual.md); use a better sensor or a lower gain")

@@ -49,6 +49,25 @@ def test_make_policy_picks_the_sensing(overrides, kind):
     assert not make_policy(_settings(overrides, mode="periodic")).observes_velocity
 
 
+def test_the_two_rate_core_imports_no_systems_framework():
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np; from drake_reach.experiments import apply_overrides; "
+            "from drake_reach.scenario import load_scenario; "
+            "from drake_reach.settings import policy_settings; "
+            "from drake_reach.policy import make_policy; "
+            "s = apply_overrides(load_scenario('line'), {'schedule.sensing': 'two-rate', "
+            "'uncertainty.velocity_sensor': 1e-4}); p = make_policy(policy_settings(s, "
+            "'safety')); state = p.advance(p.initial_state(), 0.0, np.zeros(4)); "
+            "state = p.observe(state, 0.0, np.zeros(2)); "
+            "bad = [m for m in sys.modules if m.startswith('pydrake.systems')]; "
+            "print(type(p).__name__, bad); sys.exit(1 if bad or type(p).__name__ != "
+            "'TwoRatePolicy' else 0)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
 def test_a_policy_without_a_channel_observes_nothing():
     policy = make_policy(_settings({}))
     with pytest.raises(ValueError, match="has no velocity channel"):
