@@ -31,7 +31,7 @@ import numpy as np
 from drake_reach.attitude_lag import RESIDUAL_FLOOR, filter_state, lagged_discretization
 from drake_reach.attitude_lag import predict_lag
 from drake_reach.ellipsoid import Ellipsoid
-from drake_reach.mission import LAG_MARGIN, input_budget, scheduler_settings
+from drake_reach.settings import LAG_MARGIN, input_budget, policy_settings
 from drake_reach.online_simulation import DEFAULT_GAINS, replan
 from drake_reach.planning import FALLBACK_LADDER, remaining_goals
 from drake_reach.reach_tube import reach_tube
@@ -120,6 +120,20 @@ def _tube(settings, scenario, sensing, loop, initial, plan, planned, flown, star
                       disturbance=s.wind_bound, method="position_trace", start_time=start,
                       lag=lag)
     return tube, radius
+
+
+def scheduler_settings(scenario, mode):
+    """The settings this prototype reads, flat (from ``settings.policy_settings``)."""
+    from types import SimpleNamespace
+
+    s = policy_settings(scenario, mode)
+    return SimpleNamespace(
+        model=s.tube.model, dt=s.tube.dt, horizon_steps=s.tube.horizon_steps,
+        sensor_shape=s.tube.sensor_shape, wind_bound=s.tube.wind_bound, goals=s.task.goals,
+        obstacles=s.task.obstacles, goal_tolerance=s.task.goal_tolerance,
+        deviation_bound=s.task.deviation_bound, vehicle_radius=s.task.vehicle_radius,
+        max_speed=s.planner.max_speed, clearance=s.planner.clearance,
+        jerk_limit=s.planner.jerk_limit)
 
 
 def fly(scenario_name="square", sensing="position", velocity_sensor=1e-4,
