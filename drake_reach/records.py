@@ -56,16 +56,21 @@ REASON_ABORTED = 8
 #: deadline: this check overran the compute time it was scheduled with; its plan
 #: was dropped and the next check comes as soon as the computation is over.
 REASON_DEADLINE = 9
+#: monitor: a per-tick measurement of the velocity channel contradicted the tube
+#: in force (its velocity set, or the U its realized input error must stay in), so
+#: the next check was moved to the next tick (``CheckRecord.monitor_alarm``).
+REASON_MONITOR = 10
 #: stop: moved earlier so that the plan's stop from there is certified to rest.
 REASON_STOP = 11
-# Codes 10 and 12 up are free for new reasons; add them to REASON_NAMES too.
+# Codes 12 and up are free for new reasons; add them to REASON_NAMES too.
 
 #: Code -> name.
 REASON_NAMES = {REASON_NONE: "none", REASON_COLLISION: "collision",
                 REASON_DEVIATION: "deviation", REASON_HORIZON: "horizon",
                 REASON_GOAL: "goal", REASON_FORCED: "forced", REASON_RATE: "rate",
                 REASON_END: "end", REASON_ABORTED: "aborted",
-                REASON_DEADLINE: "deadline", REASON_STOP: "stop"}
+                REASON_DEADLINE: "deadline", REASON_MONITOR: "monitor",
+                REASON_STOP: "stop"}
 #: Name -> code.
 REASON_CODES = {name: code for code, name in REASON_NAMES.items()}
 
@@ -138,6 +143,16 @@ class CheckRecord:
             measurement where that one is better.
         contingency: this record is a stop, not a check: ``plan`` brakes the
             vehicle to rest from the branch point of the plan it was made for.
+        velocity_tube: with two-rate sensing, the closed velocity loop's tube
+            (``velocity_loop.VelocityLoopTube``: ``tube`` is its ``ReachTube``, its
+            velocity sets are the per-tick monitor's), else None.
+        input_violations: controller ticks of this plan's certified time at which
+            the per-tick monitor found a window whose realized input error left
+            this tube's U (``tick_monitor``; 0 without a velocity channel).
+        velocity_violations: ticks of this plan's certified time at which the
+            velocity measurement contradicted this tube's velocity set.
+        monitor_alarm: "input" or "velocity" when such a tick moved the next check
+            to the tick after it (``reason`` "monitor"); None otherwise.
     """
 
     measurement_time: float
@@ -166,6 +181,10 @@ class CheckRecord:
     stops: tuple = ()
     contingency: bool = False
     stop_reserved: bool = False
+    velocity_tube: object | None = None
+    input_violations: int = 0
+    velocity_violations: int = 0
+    monitor_alarm: str | None = None
 
     @property
     def plan_attempt(self):
@@ -180,12 +199,15 @@ class CheckRecord:
         goal; "stop" when it was moved earlier so that the plan's stop branching
         there is certified to rest (``TimingSettings.stop_reserve``); "forced" when not even one step could be certified (or t_r did not
         fit); "deadline" when the check overran its compute budget and its plan
-        was dropped; "aborted" when it ended the mission; None when there is no
-        tube (open loop, closed loop, the mission's end)."""
+        was dropped; "monitor" when a per-tick measurement moved it to the next
+        tick (``monitor_alarm``); "aborted" when it ended the mission; None when
+        there is no tube (open loop, closed loop, the mission's end)."""
         if self.aborted:
             return "aborted"
         if self.failure is not None and self.failure.startswith(DEADLINE_FAILURE):
             return "deadline"
+        if self.monitor_alarm is not None:
+            return "monitor"
         if self.decision is None:
             return None
         if self.forced:
