@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import argparse
 import os
-from pathlib import Path
 
 #: The mission modes (issue 5, section 3) and what each one does.
 MODES = {

@@ -209,13 +209,26 @@ def step_input_noise(grid, dt: float, times, states, player_times, player_comman
                      drag_acceleration) -> tuple[np.ndarray, np.ndarray]:
     """(step means of eta_u, held commands) over the steps [t_k, t_k + dt], t_k in
     ``grid``: ``(v(t_k + dt) - v(t_k)) / dt - u_k - k d`` from the logged velocity
-    (states[:, 6:8]) and the player's command read mid-step (it holds u_k on
-    [t_k, t_k + dt)). ``drag_acceleration`` is k d per step (steps, 2) or (2,)."""
+    (states[:, 6:8]) and the player's command held on the step (``held_values``).
+    ``drag_acceleration`` is k d per step (steps, 2) or (2,)."""
     begin = np.stack([np.interp(grid, times, states[:, 6 + i]) for i in range(2)], 1)
     finish = np.stack([np.interp(grid + dt, times, states[:, 6 + i]) for i in range(2)], 1)
-    command = np.stack([np.interp(grid + 0.5 * dt, player_times, player_commands[:, i])
-                        for i in range(2)], 1)
+    command = held_values(grid, dt, player_times, player_commands)
     return (finish - begin) / dt - command - drag_acceleration, command
+
+
+def held_values(grid, dt: float, log_times, log_values) -> np.ndarray:
+    """(len(grid), n) the value a zero-order hold latched at t_k holds over the step
+    [t_k, t_k + dt), t_k in ``grid``, from its log: the last sample at or before
+    t_k + dt. A logger samples at the end of every integrator step, before the
+    updates at that instant, and the steps end at every tick, so the sample at
+    t_k + dt still holds u_k (the one at t_k holds u_{k-1}: interpolating between
+    the two, as a mid-step read does when the integrator's steps are whole ticks,
+    averages two commands)."""
+    log_times = np.asarray(log_times, dtype=float)
+    ends = np.asarray(grid, dtype=float) + dt
+    index = np.searchsorted(log_times, ends + 1e-9 * dt, side="right") - 1
+    return np.asarray(log_values, dtype=float)[np.clip(index, 0, len(log_times) - 1)]
 
 
 def model_acceleration(scenario: Scenario, grid, dt: float, times, states,
@@ -288,8 +301,7 @@ def input_bound_violations(scenario: Scenario, records, times, states, player_ti
         if steps < 1 or record.input_shape is None:
             continue
         grid = start + dt * np.arange(steps)
-        wind = np.stack([np.interp(grid + 0.5 * dt, wind_times, winds[:, i])
-                         for i in range(2)], 1)
+        wind = held_values(grid, dt, wind_times, winds)
         noise, _ = step_input_noise(grid, dt, times, states, player_times, player_commands,
                                     model_acceleration(scenario, grid, dt, times, states,
                                                        wind))
@@ -314,8 +326,7 @@ def _flown_lag_means(scenario: Scenario, end: float, player_times, player_comman
 
     dt = scenario.dt
     grid = dt * np.arange(max(1, int(math.floor(end / dt + 1e-6))))
-    commands = np.stack([np.interp(grid + 0.5 * dt, player_times, player_commands[:, i])
-                         for i in range(2)], 1)
+    commands = held_values(grid, dt, player_times, player_commands)
     return predict_lag(planning_model(scenario), dt, np.zeros((0, 2)), commands,
                        lag_model(scenario)).step_means
 

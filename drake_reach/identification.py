@@ -129,8 +129,10 @@ def flight_log_from_samples(dt: float, state_times, states, command_times,
 
     The velocity at t_k is interpolated linearly from ``states[:, 6:8]`` (exact when
     the log has a sample at every tick, as the mission's per-step logs do); the
-    command of step k is the last command sample strictly inside (t_k, t_{k+1}),
-    because a log sampled at a tick records the value from before that tick's update.
+    command of step k is the last command sample in (t_k, t_{k+1}]: a log sampled
+    at a tick records the value from before that tick's update, so the sample at
+    t_{k+1} still holds step k's (``evaluation.held_values``; with integrator steps
+    of one tick it is the only one).
     The grid starts at the first state sample and ends at the last tick both logs cover.
 
     Args:
@@ -149,14 +151,14 @@ def flight_log_from_samples(dt: float, state_times, states, command_times,
     ticks = start + np.arange(count + 1) * dt
     velocities = np.stack([np.interp(ticks, state_times, states[:, i]) for i in (6, 7)],
                           axis=1)
-    # The last command sample inside (t_k, t_{k+1}); samples within 1e-9 dt of a tick
+    # The last command sample in (t_k, t_{k+1}]; samples within 1e-9 dt of a tick
     # (round-off) count as at the tick, where they show the previous step's command.
     tolerance = 1e-9 * dt
-    last = np.searchsorted(command_times, ticks[1:] - tolerance, side="left") - 1
+    last = np.searchsorted(command_times, ticks[1:] + tolerance, side="right") - 1
     if np.any(last < 0) or np.any(
             command_times[np.maximum(last, 0)] <= ticks[:-1] + tolerance):
-        raise ValueError("commands must have a sample strictly inside every step "
-                         "(t_k, t_k+1) of the grid")
+        raise ValueError("commands must have a sample in every step (t_k, t_k+1] of "
+                         "the grid")
     return FlightLog(dt=dt, commands=commands[last], velocities=velocities)
 
 

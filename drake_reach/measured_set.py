@@ -107,3 +107,23 @@ def _records_in_force(state, grid, time: float, plan_start: float) -> list:
         return []
     start = grid.tick_of(time)
     return [state.record_in_force(grid.time(start + k)) for k in range(steps)]
+
+
+def covering_shape(cover, initial: Ellipsoid):
+    """(cover, ``initial`` with its shape replaced by ``cover`` where that contains it).
+
+    Every new initial shape is a new tube configuration whose shapes cost an SDP
+    per step. A larger initial set gives a larger, still sound tube (every
+    Minkowski outer bound of a superset bounds the subset), so a shape inflated by
+    0.1% is reused for as long as it contains the exact one.
+    """
+    shape = initial.shape
+    if cover is not None:
+        factor = np.linalg.cholesky(cover)
+        relative = np.linalg.solve(factor, np.linalg.solve(factor, shape).T)
+        if np.linalg.eigvalsh(0.5 * (relative + relative.T))[-1] <= 1.0:
+            return cover, Ellipsoid(initial.center, cover)
+    # A new cover: 0.1% larger, and positive definite so that it can be factored.
+    scale = max(float(np.max(np.abs(shape))), 1e-300)
+    cover = 1.001 * shape + 1e-12 * scale * np.eye(len(shape))
+    return cover, Ellipsoid(initial.center, cover)

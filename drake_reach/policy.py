@@ -33,7 +33,7 @@ same calls on a state the policy object keeps for a plain loop.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
@@ -41,55 +41,23 @@ from drake_reach.attitude_lag import filter_state
 from drake_reach.ellipsoid import Ellipsoid
 from drake_reach import goal_caps, monitor
 from drake_reach.lag_certificate import certify_lag, command_history, commanded
-from drake_reach.measured_set import carried_set
+from drake_reach.measured_set import carried_set, covering_shape
 from drake_reach.planning import NoFeasibleTrajectoryError, PlanningError, remaining_goals
 from drake_reach.segments import InputSegment
-from drake_reach.policy_state import PolicyState, Step
+from drake_reach.policy_state import PolicyState, Reading, Step
 from drake_reach.reach_tube import reach_tube
 from drake_reach.contingency import (better_stop, certified_to_rest, contingency_stop,
                                      fresh_stop, reserved_stop, stop_segment, stop_sentence)
-from drake_reach.records import DEADLINE_FAILURE, CheckRecord, schedule_row
+from drake_reach.records import DEADLINE_FAILURE, schedule_row
 from drake_reach.replanning import Replanner
 from drake_reach.scheduling import next_check
+from drake_reach.settings import settings_for
 from drake_reach.timing import ComputeClock, ControllerGrid, measured_budget
 from drake_reach.validation import as_finite_array
 
 # Plan start times live on the controller grid; comparisons of times computed two
 # ways (a tick, a tube sample) allow for their round-off.
 _GRID_TOLERANCE = 1e-9
-
-
-@dataclass(frozen=True, eq=False)
-class _Reading:
-    # One check's measurement and what follows from it before any planning.
-    time: float
-    y: np.ndarray
-    first: bool
-    budget: float
-    plan_tick: int
-    plan_start: float
-    violation: bool
-    inflation: float
-    initial_set: Ellipsoid
-    cover: np.ndarray
-    goals: np.ndarray
-    previous: CheckRecord | None
-    forecast: object | None
-    obstacle_violations: tuple
-    obstacle_inflation: tuple | None
-    clock: object
-
-    def record(self, **fields) -> CheckRecord:
-        values = dict(measurement_time=self.time, measurement=self.y,
-                      plan_start_time=self.plan_start, initial_set=self.initial_set,
-                      plan=None, tube=None, decision=None, next_time=math.inf,
-                      forced=False, compute_time=self.clock.wall(),
-                      assumption_violation=self.violation, inflation=self.inflation,
-                      budget=self.budget, obstacle_violations=self.obstacle_violations,
-                      obstacle_inflation=self.obstacle_inflation,
-                      obstacle_forecast=self.forecast)
-        values.update(fields)
-        return CheckRecord(**values)
 
 
 class Policy:
@@ -105,7 +73,7 @@ class Policy:
 
     def __init__(self, scenario=None, mode: str | None = None, *, settings=None,
                  clock: ComputeClock | None = None):
-        settings = _settings_for(scenario, mode, settings)
+        settings = settings_for(scenario, mode, settings)
         if settings.mode not in self.MODES:
             raise ValueError(f"mode must be one of {', '.join(self.MODES)} for a "
                              f"{type(self).__name__}, got {settings.mode!r} "
@@ -206,7 +174,7 @@ class Policy:
                              f"obstacles, got {np.shape(obstacles)}")
         return time, y, obstacles
 
-    def _read(self, state, time, y, obstacles) -> _Reading:
+    def _read(self, state, time, y, obstacles) -> Reading:
         # The measurement, the monitor's verdict and the tube's initial set.
         s = self._settings
         clock = self._clock.start(s.timing.compute_time)
@@ -223,13 +191,13 @@ class Policy:
         plan_start = self._grid.time(plan_tick)
         violation = not first and self._contradicted(state, time, measured)
         inflation = state.inflation * (s.monitor.violation_inflation if violation else 1.0)
-        cover, initial_set = _covering_shape(state.initial_cover, carried_set(
+        cover, initial_set = covering_shape(state.initial_cover, carried_set(
             s, self._grid, state, measured, time, plan_start, inflation))
         previous = state.last_flown()
         # (No plan flown yet: the first check's plan was not certified, its stop holds.)
         goals = state.goals if previous is None else remaining_goals(
             state.goals, previous.plan, plan_start, y[:2], s.task.goal_tolerance)
-        return _Reading(time=time, y=y, first=first, budget=budget, plan_tick=plan_tick,
+        return Reading(time=time, y=y, first=first, budget=budget, plan_tick=plan_tick,
                         plan_start=plan_start, violation=violation, inflation=inflation,
                         initial_set=initial_set, cover=cover, goals=goals,
                         previous=previous, forecast=forecast,
@@ -710,42 +678,3 @@ def _sensor_radius(settings) -> float:
     """The largest position error of the sensor (the radius of N_x's position block)."""
     block = np.asarray(settings.tube.sensor_shape)[:2, :2]
     return float(np.sqrt(max(np.linalg.eigvalsh(block)[-1], 0.0)))
-
-
-def _settings_for(scenario, mode, settings):
-    """The policy's settings from (scenario, mode) or as given."""
-    if settings is None:
-        if scenario is None or mode is None:
-            raise ValueError("give a scenario and a mode, or settings")
-        from drake_reach.scenario import load_scenario
-        from drake_reach.settings import policy_settings
-
-        return policy_settings(load_scenario(scenario), mode)
-    from drake_reach.settings import PolicySettings
-
-    if not isinstance(settings, PolicySettings):
-        raise ValueError(f"settings must be a PolicySettings, got {settings!r}")
-    if scenario is not None or (mode is not None and mode != settings.mode):
-        raise ValueError(f"give settings alone (its mode is {settings.mode!r}), got "
-                         f"scenario={scenario!r}, mode={mode!r} too")
-    return settings
-
-
-def _covering_shape(cover, initial: Ellipsoid):
-    """(cover, ``initial`` with its shape replaced by ``cover`` where that contains it).
-
-    Every new initial shape is a new tube configuration whose shapes cost an SDP
-    per step. A larger initial set gives a larger, still sound tube (every
-    Minkowski outer bound of a superset bounds the subset), so a shape inflated by
-    0.1% is reused for as long as it contains the exact one.
-    """
-    shape = initial.shape
-    if cover is not None:
-        factor = np.linalg.cholesky(cover)
-        relative = np.linalg.solve(factor, np.linalg.solve(factor, shape).T)
-        if np.linalg.eigvalsh(0.5 * (relative + relative.T))[-1] <= 1.0:
-            return cover, Ellipsoid(initial.center, cover)
-    # A new cover: 0.1% larger, and positive definite so that it can be factored.
-    scale = max(float(np.max(np.abs(shape))), 1e-300)
-    cover = 1.001 * shape + 1e-12 * scale * np.eye(len(shape))
-    return cover, Ellipsoid(initial.center, cover)

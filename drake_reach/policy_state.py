@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from drake_reach.ellipsoid import Ellipsoid
 from drake_reach.segments import active_segment
 from drake_reach.records import CheckRecord, flown_plans
 
@@ -82,7 +83,7 @@ class PolicyState:
         missed_arrivals: checks at the final goal's arrival that could not
             confirm it.
         initial_cover: the shape that covers the tubes' initial sets
-            (``_covering_shape``).
+            (``measured_set.covering_shape``).
         compute_time: total wall time of the checks, s.
         contingency: the certified stop of the plan in force (``drake_reach.
             contingency``), in the player's segments from its branch on, or None.
@@ -154,3 +155,40 @@ class PolicyState:
             decision=None if record is None else record.decision,
             done=self.done, outcome=self.outcome, outcome_reason=self.outcome_reason,
             record=record, segments=self.segments)
+
+
+@dataclass(frozen=True, eq=False)
+class Reading:
+    """One check's measurement and what follows from it before any planning (the
+    policy's working value inside one ``advance``; ``record`` makes its
+    ``CheckRecord``)."""
+
+    time: float
+    y: np.ndarray
+    first: bool
+    budget: float
+    plan_tick: int
+    plan_start: float
+    violation: bool
+    inflation: float
+    initial_set: Ellipsoid
+    cover: np.ndarray
+    goals: np.ndarray
+    previous: CheckRecord | None
+    forecast: object | None
+    obstacle_violations: tuple
+    obstacle_inflation: tuple | None
+    clock: object
+
+    def record(self, **fields) -> CheckRecord:
+        """This check's ``CheckRecord``, with ``fields`` set."""
+        values = dict(measurement_time=self.time, measurement=self.y,
+                      plan_start_time=self.plan_start, initial_set=self.initial_set,
+                      plan=None, tube=None, decision=None, next_time=math.inf,
+                      forced=False, compute_time=self.clock.wall(),
+                      assumption_violation=self.violation, inflation=self.inflation,
+                      budget=self.budget, obstacle_violations=self.obstacle_violations,
+                      obstacle_inflation=self.obstacle_inflation,
+                      obstacle_forecast=self.forecast)
+        values.update(fields)
+        return CheckRecord(**values)

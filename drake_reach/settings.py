@@ -481,3 +481,20 @@ def replace_setting(settings: PolicySettings, path: str, value) -> PolicySetting
     if inner is None:
         raise ValueError(f"settings: {path!r}: these settings have no {table!r} table")
     return dataclasses.replace(settings, **{table: dataclasses.replace(inner, **{name: value})})
+
+
+def settings_for(scenario, mode, settings) -> PolicySettings:
+    """A policy's settings: ``policy_settings(scenario, mode)``, or ``settings``
+    (a ``PolicySettings``) as given; both at once is an error."""
+    if settings is None:
+        if scenario is None or mode is None:
+            raise ValueError("give a scenario and a mode, or settings")
+        from drake_reach.scenario import load_scenario
+
+        return policy_settings(load_scenario(scenario), mode)
+    if not isinstance(settings, PolicySettings):
+        raise ValueError(f"settings must be a PolicySettings, got {settings!r}")
+    if scenario is not None or (mode is not None and mode != settings.mode):
+        raise ValueError(f"give settings alone (its mode is {settings.mode!r}), got "
+                         f"scenario={scenario!r}, mode={mode!r} too")
+    return settings

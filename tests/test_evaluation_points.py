@@ -205,3 +205,19 @@ def test_a_square_flight_checks_more_points_between_samples_than_its_steps():
     # RK3 flights' logs gave about 3,000 on this flight).
     assert len(result.times) < 1.5 * result.mission_time / DT
     assert result.tube_samples_checked > 4000
+
+
+def test_held_values_read_each_steps_command_from_logs_at_the_ticks_or_between():
+    # A zero-order hold logged as Drake's per-step loggers log it: a sample at a
+    # tick holds the value from before that tick's update. With integrator steps
+    # of one tick there is no sample inside a step, and a mid-step read would
+    # average two commands.
+    from drake_reach.evaluation import held_values
+
+    dt = 0.025
+    held = np.array([[0.0, 1.0], [2.0, -1.0], [5.0, 3.0], [-4.0, 0.5]])
+    grid = dt * np.arange(len(held))
+    for per_step in (1, 3):
+        times = dt * np.arange(len(held) * per_step + 1) / per_step
+        step = np.maximum(np.ceil(times / dt - 1e-9).astype(int) - 1, 0)
+        np.testing.assert_array_equal(held_values(grid, dt, times, held[step]), held)

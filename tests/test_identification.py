@@ -214,5 +214,9 @@ def test_a_flight_log_from_dense_logs_reads_the_commands_of_each_step():
     assert np.array_equal(log.commands, commands)
     ticks = np.arange(len(commands) + 1) * DT
     assert np.allclose(log.velocities, np.stack([np.sin(ticks), np.cos(ticks)], axis=1))
-    with pytest.raises(ValueError, match="strictly inside every step"):
-        flight_log_from_samples(DT, sub, states, sub[::4], logged[::4])
+    # Samples at the ticks only (integrator steps of one tick): the one at t_{k+1}
+    # still holds step k's command.
+    ticks_only = flight_log_from_samples(DT, sub, states, sub[::4], logged[::4])
+    assert np.array_equal(ticks_only.commands, commands)
+    with pytest.raises(ValueError, match=r"a sample in every step \(t_k, t_k\+1\]"):
+        flight_log_from_samples(DT, sub, states, sub[::8], logged[::8])

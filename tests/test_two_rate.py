@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from drake_reach import make_policy
+from drake_reach.evaluation import held_values
 from drake_reach.experiments import apply_overrides
 from drake_reach.policy import SelfTriggeredPolicy
 from drake_reach.records import REASON_MONITOR
@@ -203,10 +204,9 @@ def test_the_policy_knows_the_commands_flown_bit_for_bit(two_rate_flight):
     dt = result.scenario.dt
     flown = state.ticks.flown
     first = state.ticks.tick - len(flown)
-    for k, command in enumerate(flown, start=first):
-        inside = np.flatnonzero((result.player_times > k * dt + 1e-9)
-                                & (result.player_times < (k + 1) * dt - 1e-9))
-        assert len(inside) and np.all(result.player_commands[inside] == command), k
+    held = held_values(dt * np.arange(first, first + len(flown)), dt, result.player_times,
+                       result.player_commands)
+    np.testing.assert_array_equal(held, flown)
     # The feedback moved them off the plan: they are not the player's inputs.
     assert np.max(np.abs(np.diff(flown, axis=0))) > 0.0
 
@@ -224,9 +224,8 @@ def _replayed_alarm(result, record_index, tick):
     sensor = VelocitySensor(shape=1e-4, period=dt, seed=_velocity_sensor_seed(result.seed))
     measured = [result.states[np.flatnonzero(np.abs(result.times - k * dt) < 1e-9)[-1], 6:8]
                 + sensor.noise(k) for k in range(tick + 1)]
-    commands = [result.player_commands[np.flatnonzero(
-        (result.player_times > k * dt + 1e-9) & (result.player_times < (k + 1) * dt - 1e-9))[0]]
-        for k in range(tick)]
+    commands = held_values(dt * np.arange(tick), dt, result.player_times,
+                           result.player_commands)
     record = result.records[record_index]
     model = planning_model(scenario)
     lagged = LaggedVelocity(model, dt, lag_model(scenario))
