@@ -37,6 +37,7 @@ import tomllib
 import numpy as np
 
 import drake_reach
+from drake_reach.cli_support import mission_status
 from drake_reach.evaluation import between_sample_escapes, certified_windows, sample_escapes
 from drake_reach.experiments import apply_overrides
 from drake_reach.mission import _velocity_sensor_seed
@@ -151,7 +152,7 @@ def fly(name: str, seed: int, overrides: dict) -> dict:
         first_interval=first.certified_until if first.certified_until is not None else 0.0,
         first_escape=first_escape(r), first_contradiction=first_contradiction(r),
         promise_broken=promise_broken(r),
-        exit_status=0 if r.outcome == "goal" and not r.collided else 3,
+        exit_status=mission_status(r.summary())[0],
         dt=scenario.dt, wall=wall)
 
 
@@ -271,8 +272,10 @@ def mismatch_study(seeds, cache) -> list[str]:
     lines = ["## Vehicles that are not the model (issue 20 item 3)", "",
              f"Seeds 0-{len(seeds) - 1}; the [vehicle]/[model] tables of "
              "analysis/scenarios/square_*.toml on square, experiment and passby. *flagged*: "
-             "an assumption, input or velocity violation seen in flight. *exit*: 0 for "
-             "outcome goal without a collision, as the CLI decides today.", "",
+             "an assumption, input or velocity violation seen in flight. *exit*: "
+             "`drake-reach simulate`'s status (`cli_support.mission_status`: 0 only for "
+             "the goal reached without a collision, a tube escape or an excursion beyond "
+             "lambda_d).", "",
              "| vehicle | scenario | sensing | flagged in flight | first alarm (s, median) | "
              "collisions | min clearance (mm) | promise broken | broken with exit 0 | "
              "checks | input bound violations (post-flight, mean) | goals |",

@@ -26,7 +26,8 @@ OPTIONAL_KEYS = (
     "mission.jerk_limit", "mission.clearance",
     "faults.wind_scale", "faults.input_noise_scale", "faults.compute_overrun",
     "faults.adversarial", "faults.obstacle_speed_scale",
-    "schedule.monitor", "schedule.cascade_lag",
+    "schedule.monitor", "schedule.cascade_lag", "schedule.stop_reserve",
+    "schedule.sensing", "schedule.velocity_gain", "uncertainty.velocity_sensor",
 )
 
 
