@@ -23,7 +23,8 @@ SUMMARY_KEYS = (
     "real_time_factor", "wall_time_s", "liveness_violation_time_s", "check_reasons",
     "next_check_reasons", "check_collision_times_s", "check_deviation_times_s",
     "next_check_times_s", "outcome", "outcome_reason", "uncertified_time_s",
-    "assumption_violations", "failed_checks", "input_bound_violations")
+    "assumption_violations", "failed_checks", "input_bound_violations",
+    "clearance_resolution_m")
 #: Keys written when they apply (a scenario with moving obstacles).
 CONDITIONAL_SUMMARY_KEYS = ("obstacle_set_escapes", "obstacle_bound_violations",
                             "input_violations", "velocity_violations")
@@ -209,6 +210,7 @@ class MissionResult:
             "assumption_violations": self.assumption_violations,
             "failed_checks": self.failed_checks,
             "input_bound_violations": self.input_bound_violations,
+            "clearance_resolution_m": self.clearance_resolution,
             "obstacle_set_escapes": self.obstacle_set_escapes,
             "obstacle_bound_violations": self.obstacle_bound_violations,
             "input_violations": self.input_violations,
