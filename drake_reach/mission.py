@@ -261,6 +261,7 @@ class MissionParts:
 
 
 def _check_wind(wind):
+    """``wind``, a System with one 2-vector output and no inputs (else ValueError)."""
     from pydrake.systems.framework import System
 
     if not isinstance(wind, System):
@@ -270,6 +271,7 @@ def _check_wind(wind):
         raise ValueError(f"wind must have one 2-vector output port, got output sizes {sizes}")
     if wind.num_input_ports() != 0:
         raise ValueError(f"wind must have no input ports, got {wind.num_input_ports()}")
+    return wind
 
 
 @dataclass(frozen=True, eq=False)
@@ -366,7 +368,7 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
     ``AddToBuilder`` convention); returns the blocks by name.
 
     Adds the plant, the wind source, the cascade, the player, the scheduler, the
-    sensor, the actuator noise and its adder, and (``loggers``) four loggers; all
+    sensor, the actuator noise and its adder, and (``loggers``) the loggers; all
     are named after their ``MissionParts`` attribute. Anything else (more
     loggers, a visualizer) the caller connects to ``parts.<block>`` ports before
     ``builder.Build()``. Simulate with ``configure_simulator`` and read the
@@ -401,92 +403,118 @@ def add_mission(builder, scenario: Scenario | str, mode: str, *, seed: int = 0,
             ``[model]`` either way: for RotorPy, give it the identified one
             (``vehicle_model.with_model``, docs/vehicle_rotorpy.md).
 
-    The plant is the scenario's ``[vehicle]``; its cascade is designed for the
-    vehicle the ``[model]`` describes (mass, inertia, thrust coefficient) at the
-    ``[vehicle]``'s attitude frequency, as a flight controller is designed from
-    nominal parameters: a ``[vehicle]`` heavier or with more inertia than its
-    ``[model]`` is flown by a cascade that does not know it.
+    The plant is the scenario's ``[vehicle]``, flown by a cascade designed for its
+    ``[model]`` (``_cascade_gains_for``).
     """
-    from pydrake.systems.primitives import Adder, LogVectorOutput
-
-    from drake_reach.cascade import CascadeGains
-    from drake_reach.player import OpenLoopInputPlayer
-    from drake_reach.policy import make_policy
-    from drake_reach.scheduler import SelfTriggeredScheduler
-    from drake_reach.sensor import EllipsoidalSensor
-
     scenario = load_scenario(scenario)
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}; got {mode!r}")
     seeds = _mission_seeds(seed)
     built_in_wind, noise = disturbance_sources(scenario, seeds, scenario.dt)
-    if wind is None:
-        wind = built_in_wind
-    else:
-        _check_wind(wind)
-    u = scenario.uncertainty
-    dt = scenario.dt
-    if _check_vehicle_name(vehicle) == "rotorpy":
-        if cascade_gains is not None:
-            raise ValueError(f"cascade_gains is for the quadrotor's cascade; vehicle "
-                             f"'rotorpy' flies RotorPy's SE3Control, got {cascade_gains!r}")
-    elif cascade_gains is None:
-        cascade_gains = CascadeGains(attitude_frequency=scenario.vehicle.attitude_frequency)
-    elif not isinstance(cascade_gains, CascadeGains):
-        raise ValueError(f"cascade_gains must be a CascadeGains, got {cascade_gains!r}")
+    wind = built_in_wind if wind is None else _check_wind(wind)
+    cascade_gains = _cascade_gains_for(scenario, _check_vehicle_name(vehicle), cascade_gains)
     settings = _mission_settings(scenario, mode, settings, cascade_gains, tracking_gains)
 
     blocks = add_vehicle(builder, scenario, vehicle, wind, cascade_gains)
-    quadrotor, wind, cascade = blocks.plant, blocks.wind, blocks.cascade
-    player = builder.AddNamedSystem("player", OpenLoopInputPlayer(dt=dt))
-    # [faults] compute_overrun is the vehicle's computer running late, not
-    # something the scheduler knows: it is injected into the clock it reads.
-    policy = make_policy(settings, clock=ComputeClock(
-        overrun=scenario.faults.compute_overrun))
-    scheduler = builder.AddNamedSystem("scheduler", SelfTriggeredScheduler(policy=policy))
-    sensor = builder.AddNamedSystem("sensor",
-                                    EllipsoidalSensor(u.sensor, seed=seeds["sensor"]))
-    # Actuator noise is held for one controller step, like the commands.
-    actuator_noise = builder.AddNamedSystem("actuator_noise", noise)
-    command = builder.AddNamedSystem("acceleration_command", Adder(2, 2))
-
-    for source in (wind, actuator_noise):
-        if source.num_input_ports():   # worst-case sources aim at the nearest obstacle
-            builder.Connect(blocks.state, source.get_input_port())
-    builder.Connect(blocks.state, sensor.GetInputPort("state"))
-    builder.Connect(sensor.GetOutputPort("measurement"),
-                    scheduler.GetInputPort("measurement"))
-    builder.Connect(scheduler.GetOutputPort("plan"), player.GetInputPort("plan"))
+    player, scheduler, sensor, actuator_noise, command = _add_scheduling(
+        builder, scenario, settings, seeds, noise)
+    _connect_loop(builder, blocks, (blocks.wind, actuator_noise), sensor, scheduler, player)
     channel, planned = {}, player.GetOutputPort("acceleration")
-    if policy.observes_velocity:
+    if scheduler.policy.observes_velocity:
         channel, planned = add_velocity_channel(builder, scenario, seed, blocks.state, scheduler,
                                                 player, settings.sensing.mode == "two-rate")
     builder.Connect(planned, command.get_input_port(0))
     builder.Connect(actuator_noise.get_output_port(), command.get_input_port(1))
     builder.Connect(command.get_output_port(), blocks.command)
 
-    logs = {}
-    if loggers:
-        # Logged at every integrator step (no extra periodic events; the steps
-        # include every controller tick, where the tube has its samples).
-        for name, port in (("state_log", quadrotor.GetOutputPort("state")),
-                           ("player_log", planned),
-                           ("command_log", command.get_output_port()),
-                           ("saturation_log", blocks.saturation),
-                           # The true wind, for the realized eta_u (its drag term).
-                           ("wind_log", wind.get_output_port(0))):
-            logs[name] = LogVectorOutput(port, builder)
-            logs[name].set_name(name)
+    logs = _add_loggers(builder, blocks, planned, command) if loggers else {}
     if scenario.has_moving_obstacles:
         # Only then: a static mission's Diagram is the same as without this feature.
         (logs["obstacle_source"], logs["obstacle_sensor"],
-         logs["obstacle_log"]) = add_moving_obstacles(builder, scenario, seed, quadrotor,
+         logs["obstacle_log"]) = add_moving_obstacles(builder, scenario, seed, blocks.plant,
                                                       scheduler, loggers)
     return MissionParts(
-        scenario=scenario, mode=mode, seed=int(seed), quadrotor=quadrotor, wind=wind,
-        actuator_noise=actuator_noise, acceleration_command=command, cascade=cascade,
-        player=player, scheduler=scheduler, sensor=sensor, vehicle=vehicle, **logs,
-        **channel)
+        scenario=scenario, mode=mode, seed=int(seed), quadrotor=blocks.plant,
+        wind=blocks.wind, actuator_noise=actuator_noise, acceleration_command=command,
+        cascade=blocks.cascade, player=player, scheduler=scheduler, sensor=sensor,
+        vehicle=vehicle, **logs, **channel)
+
+
+def _add_scheduling(builder, scenario: Scenario, settings, seeds: dict, noise):
+    """Adds (player, scheduler, sensor, actuator noise, acceleration-command adder),
+    not yet connected."""
+    from pydrake.systems.primitives import Adder
+
+    from drake_reach.player import OpenLoopInputPlayer
+    from drake_reach.policy import make_policy
+    from drake_reach.scheduler import SelfTriggeredScheduler
+    from drake_reach.sensor import EllipsoidalSensor
+
+    player = builder.AddNamedSystem("player", OpenLoopInputPlayer(dt=scenario.dt))
+    # [faults] compute_overrun is the vehicle's computer running late, not
+    # something the scheduler knows: it is injected into the clock it reads.
+    policy = make_policy(settings, clock=ComputeClock(
+        overrun=scenario.faults.compute_overrun))
+    scheduler = builder.AddNamedSystem("scheduler", SelfTriggeredScheduler(policy=policy))
+    sensor = builder.AddNamedSystem("sensor", EllipsoidalSensor(scenario.uncertainty.sensor,
+                                                                seed=seeds["sensor"]))
+    # Actuator noise is held for one controller step, like the commands.
+    actuator_noise = builder.AddNamedSystem("actuator_noise", noise)
+    command = builder.AddNamedSystem("acceleration_command", Adder(2, 2))
+    return player, scheduler, sensor, actuator_noise, command
+
+
+def _connect_loop(builder, blocks, sources, sensor, scheduler, player) -> None:
+    """The vehicle's state to the sensor and to the sources that aim at it
+    (worst-case disturbances aim at the nearest obstacle), the measurement to the
+    scheduler, its plan to the player."""
+    for source in sources:
+        if source.num_input_ports():
+            builder.Connect(blocks.state, source.get_input_port())
+    builder.Connect(blocks.state, sensor.GetInputPort("state"))
+    builder.Connect(sensor.GetOutputPort("measurement"),
+                    scheduler.GetInputPort("measurement"))
+    builder.Connect(scheduler.GetOutputPort("plan"), player.GetInputPort("plan"))
+
+
+def _cascade_gains_for(scenario: Scenario, vehicle: str, cascade_gains):
+    """The quadrotor cascade's ``CascadeGains`` (the scenario's by default); None
+    for RotorPy, which flies its own controller.
+
+    The cascade is designed for the vehicle the ``[model]`` describes (mass,
+    inertia, thrust coefficient) at the ``[vehicle]``'s attitude frequency, as a
+    flight controller is designed from nominal parameters: a ``[vehicle]``
+    heavier or with more inertia than its ``[model]`` is flown by a cascade that
+    does not know it."""
+    from drake_reach.cascade import CascadeGains
+
+    if vehicle == "rotorpy":
+        if cascade_gains is not None:
+            raise ValueError(f"cascade_gains is for the quadrotor's cascade; vehicle "
+                             f"'rotorpy' flies RotorPy's SE3Control, got {cascade_gains!r}")
+        return None
+    if cascade_gains is None:
+        return CascadeGains(attitude_frequency=scenario.vehicle.attitude_frequency)
+    if not isinstance(cascade_gains, CascadeGains):
+        raise ValueError(f"cascade_gains must be a CascadeGains, got {cascade_gains!r}")
+    return cascade_gains
+
+
+def _add_loggers(builder, blocks, planned, command) -> dict:
+    """The loggers ``evaluate_mission`` reads, by their ``MissionParts`` names:
+    logged at every integrator step (no extra periodic events; the steps include
+    every controller tick, where the tube has its samples)."""
+    from pydrake.systems.primitives import LogVectorOutput
+
+    logs = {}
+    for name, port in (("state_log", blocks.state), ("player_log", planned),
+                       ("command_log", command.get_output_port()),
+                       ("saturation_log", blocks.saturation),
+                       # The true wind, for the realized eta_u (its drag term).
+                       ("wind_log", blocks.wind.get_output_port(0))):
+        logs[name] = LogVectorOutput(port, builder)
+        logs[name].set_name(name)
+    return logs
 
 
 def build_mission_diagram(scenario: Scenario | str, mode: str, seed: int = 0, *,

@@ -35,6 +35,7 @@ from drake_reach.validation import (_show, as_finite_array, as_in_range, as_posi
                                     keyword_checked, largest_radius, number, numeric,
                                     read_only, text, unknown_key_message)
 from drake_reach import sensing as _sensing
+from drake_reach.faults import FaultsConfig
 from drake_reach.vehicle_config import VEHICLE_PRESETS, ModelConfig, VehicleConfig
 
 __all__ = ["VEHICLE_PRESETS", "MEASURED", "DEFAULT_CLEARANCE", "VehicleConfig", "ModelConfig",
@@ -46,6 +47,11 @@ MEASURED = "measured"
 
 #: ``mission.clearance`` when a file leaves it out, in metres.
 DEFAULT_CLEARANCE = 0.1
+
+
+
+_text = text    # load_scenario's local ``text`` is a path
+
 
 # Ranges of the scenario values (docs/scenarios.md lists each with its reason).
 #: Positions (start, goals, obstacle centres) and lengths (radii, clearance,
@@ -73,12 +79,6 @@ MAX_REACH_SETS = 20_000
 #: Largest ``schedule.rate`` in Hz: every periodic check replans (about 3 ms of
 #: CPU), so 100 Hz already flies slower than real time; the paper's baseline is 40.
 MAX_RATE = 100.0
-#: Largest ``[faults]`` scale: a hundred times a declared bound is far beyond
-#: what any tube certifies; larger values only overflow.
-MAX_FAULT_SCALE = 100.0
-
-
-_text = text    # load_scenario's local ``text`` is a path
 
 
 def _one_line(error: Exception) -> str:
@@ -317,58 +317,6 @@ class ScheduleConfig:
     def dt(self) -> float:
         """The controller step ``horizon / reach_sets`` in seconds."""
         return self.horizon / self.reach_sets
-
-
-@keyword_checked("faults.")
-@dataclass(frozen=True)
-class FaultsConfig:
-    """Fault injection and worst-case disturbances (TOML table ``[faults]``), for
-    testing what happens when the assumptions of Lemma 1 fail or are pushed to
-    their edge. The defaults inject nothing.
-
-    Args:
-        wind_scale: the true wind blows at this multiple of the declared mean wind
-            (and the gust bound's radius): above 1 the wind leaves the bound the
-            tubes assume.
-        input_noise_scale: the injected actuator noise at this multiple of its
-            share of U (its radius).
-        compute_overrun: seconds added to every real compute time t_r: a check
-            then misses the deadline it was scheduled with.
-        obstacle_speed_scale: the moving obstacles deviate from their nominal
-            velocity by up to this multiple of their ``velocity_bound``: above 1
-            they leave the bound the forecasts assume (the obstacle-side
-            assumption monitor sees it).
-        adversarial: worst-case disturbances instead of random ones (not a fault):
-            the wind on the boundary of the bound the tubes assume and the
-            actuator noise on the boundary of its share of U, pointed at the
-            obstacle nearest the vehicle or in a random direction, switching at
-            random times (``drake_reach.adversary``).
-    """
-
-    wind_scale: float = 1.0
-    input_noise_scale: float = 1.0
-    compute_overrun: float = 0.0
-    adversarial: bool = False
-    obstacle_speed_scale: float = 1.0
-
-    def __post_init__(self):
-        for key in ("wind_scale", "input_noise_scale", "obstacle_speed_scale"):
-            object.__setattr__(self, key, as_in_range(
-                f"faults.{key}", _scalar(f"faults.{key}", getattr(self, key), allow_zero=True),
-                0.0, MAX_FAULT_SCALE, why="far beyond what any tube certifies"))
-        # At most the horizon: checked by the Scenario, which knows it.
-        object.__setattr__(self, "compute_overrun", _scalar(
-            "faults.compute_overrun", self.compute_overrun, allow_zero=True))
-        if not isinstance(self.adversarial, (bool, np.bool_)):
-            raise ValueError(f"faults.adversarial must be true or false, got "
-                             f"{_show(self.adversarial)}")
-        object.__setattr__(self, "adversarial", bool(self.adversarial))
-
-    @property
-    def injected(self) -> bool:
-        """Whether any fault is injected (the assumptions of Lemma 1 may fail)."""
-        return (self.wind_scale > 1.0 or self.input_noise_scale > 1.0
-                or self.compute_overrun > 0.0 or self.obstacle_speed_scale > 1.0)
 
 
 @keyword_checked("")
