@@ -654,7 +654,71 @@ save(figure, "08_sweep.png")
 # ask for (20.0 checks at T = 1 s), while beyond the ~2.5 s that a tube lasts a
 # longer T changes little (9.0 at 2.5 s, 9.5 at 5 s).
 #
-# ## 10. Exercises
+# ## 10. Sensing the velocity every tick (the paper's future work)
+#
+# The paper ends with "the internal state of the system is monitored
+# periodically" as future work. A quadrotor has its velocity estimate (optical
+# flow, VIO) at the control rate for almost nothing; what the schedule saves is
+# the position fix. `uncertainty.velocity_sensor` (a shape like N_x's velocity
+# block: 1e-4 is 0.01 m/s) adds a velocity measurement every tick, and
+# `schedule.sensing` says what it is for: with `"position"` it only watches (the
+# per-tick monitor tests each measurement against the tube in force, and a
+# contradiction brings the next position check to the next tick, reason
+# "monitor"); with `"two-rate"` it also closes a velocity loop at the tick, and
+# the tubes are the closed loop's, which grow much more slowly between position
+# fixes (docs/reachability.md, section 10). Five flights of the square, seed 0:
+# both sensing modes as the scenario is, then a vehicle with a 0.3 /s velocity
+# drag that the model does not have (`[vehicle]` against `[model]`).
+
+# %%
+two_rate = square.replace(uncertainty={"velocity_sensor": 1e-4},
+                          schedule={"sensing": "two-rate"})
+watched = square.replace(uncertainty={"velocity_sensor": 1e-4})
+drag = {"vehicle": {"velocity_drag": [0.3, 0.3]}, "model": {"velocity_drag": [0.0, 0.0]}}
+sensing = {"position": flight, "two-rate": simulate(two_rate, "safety-liveness", seed=0),
+           "position, drag": simulate(square.replace(**drag), "safety-liveness", seed=0),
+           "position + monitor, drag": simulate(watched.replace(**drag), "safety-liveness",
+                                                seed=0),
+           "two-rate, drag": simulate(two_rate.replace(**drag), "safety-liveness", seed=0)}
+figure, axis = plt.subplots(figsize=(10, 4.0))
+for row, (name, result) in enumerate(sensing.items()):
+    times = np.asarray(result.check_times)
+    alarm = np.array([why == "monitor" for why in result.check_reasons])
+    axis.plot(times[~alarm], np.full((~alarm).sum(), row), "o", color="tab:blue",
+              label="position check" if row == 0 else None)
+    axis.plot(times[alarm], np.full(alarm.sum(), row), "X", color="tab:red", markersize=9,
+              label="check the monitor asked for" if row == 2 else None)
+    monitor = "every tick" if result.input_violations is not None else "none"
+    if result.input_violations is not None:
+        axis.plot([0.0, result.mission_time], [row, row], color="0.6", linewidth=4,
+                  zorder=0, label="velocity measured every tick" if row == 1 else None)
+    alarms = f"{alarm.sum()} (first at {times[alarm][0]:.3f} s)" if alarm.any() else "0"
+    print(f"{name}: {result.checks} checks, first at {times[1]:.3f} s, monitor: "
+          f"{monitor}, alarms {alarms}, tube escapes {result.tube_escapes}, "
+          f"excursions beyond lambda_d {result.liveness_violations}, max drift "
+          f"{100 * result.max_drift:.1f} cm, {result.outcome}")
+axis.set_yticks(range(len(sensing)), list(sensing))
+axis.invert_yaxis()
+axis.set_xlabel("time (s)")
+axis.set_title("position checks, and the velocity measured every tick (two-rate, monitor)")
+axis.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=3)
+save(figure, "09_sensing.png")
+
+# %% [markdown]
+# As the scenario is, two-rate sensing makes 5 position checks where position
+# sensing makes 10: the closed velocity loop keeps the tube narrow, so t_d comes
+# later (its first check is at 4.725 s against 2.525 s). The drag is the kind of
+# model error the tubes cannot see coming. With position sensing only, nothing is
+# measured before the first check at 2.525 s; the flight leaves its tube (327 tube
+# escapes, seen after the flight) and its corridor once (1 excursion beyond
+# lambda_d: `drake-reach simulate` exits 3). The monitor alone sees the drag at the
+# tick (the first alarm at 1.250 s), and the checks it asks for, with U and the
+# wind bound enlarged, keep the flight in its corridor (6 escapes, 0 excursions),
+# at a price of 37 checks. Two-rate sensing measures the same velocities and
+# also feeds them back: 0 escapes and 10 checks, the first at 1.700 s, where the
+# monitor found the drag.
+#
+# ## 11. Exercises
 #
 # 1. **Halve lambda_d: predict, then run.** Use r(t) from step 5 to predict how long
 #    one check now lasts and how many checks the square needs. Then run

@@ -74,6 +74,19 @@ def _check_quotes(out: str, prose: str, readme: str) -> None:
     _quotes(prose, f"off by up to {position} cm and {speed} cm/s",
             f"radius {total} m/s^2, of which the simulation injects {noise}",
             f"{kept} is kept for the lag", f"the {kept} m/s^2 kept")
+    rows = {name: found(r"(?m)^" + re.escape(name) + r": (\d+) checks, first at ([\d.]+) s, "
+                        r"monitor: [\w ]+, alarms (\d+)(?: \(first at ([\d.]+) s\))?, tube "
+                        r"escapes (\d+), excursions beyond lambda_d (\d+)")
+            for name in ("position", "two-rate", "position, drag", "position + monitor, drag",
+                         "two-rate, drag")}
+    plain, two, blind, watched, closed = rows.values()
+    _quotes(prose, f"two-rate sensing makes {two[0]} position checks where position sensing "
+            f"makes {plain[0]}", f"(its first check is at {two[1]} s against {plain[1]} s)",
+            f"before the first check at {blind[1]} s", f"({blind[4]} tube escapes",
+            f"({blind[5]} excursion beyond", f"(the first alarm at {watched[3]} s)",
+            f"({watched[4]} escapes, {watched[5]} excursions)", f"a price of {watched[0]} checks",
+            f"{closed[4]} escapes and {closed[0]} checks, the first at {closed[1]} s")
+    assert closed[3] == closed[1]          # the two-rate drag flight's first check is an alarm
     eta_u, = found(r"this plan's U: a ball of radius ([\d.]+) m/s\^2")
     _quotes(prose, f"eta_u = {eta_u} m/s^2 the vehicle", f"With eta_u = {eta_u} m/s^2 for",
             f"against {eta_u} m/s^2")
@@ -285,16 +298,16 @@ def test_markdown_is_the_current_rendering_of_the_script():
 def test_steps_come_in_order_and_cite_the_paper():
     markdown = MARKDOWN.read_text(encoding="utf-8")
     headings = re.findall(r"^## (\d+)\. ", markdown, flags=re.M)
-    assert headings == [str(n) for n in range(1, 11)]
+    assert headings == [str(n) for n in range(1, 12)]
     assert re.findall(r"^## (.*)$", markdown, flags=re.M)[-1].startswith("Appendix")
     text = " ".join(markdown.split())
     assert "E. Yel, T. X. Lin and N. Bezzo" in text
     assert "NASA/ESA Conference on Adaptive Hardware and Systems" in text
     for word in ("Periodic", "Event-triggered", "Self-triggered", "t_c", "t_d", "lambda_d",
-                 "SelfTriggeredPolicy", "Exercises", "Hint"):
+                 "SelfTriggeredPolicy", "Exercises", "Hint", "two-rate"):
         assert word in markdown
     # The lag comparison is the appendix's, not the main line's.
     main_line = markdown.split("## Appendix")[0]
-    assert "cascade_lag" not in main_line.split("## 10. Exercises")[0]
+    assert "cascade_lag" not in main_line.split("## 11. Exercises")[0]
     source = TUTORIAL.read_text(encoding="utf-8")
     assert source.startswith("# %% [markdown]\n")
