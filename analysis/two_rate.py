@@ -233,7 +233,9 @@ def latency_study(seeds, cache) -> list[str]:
     lines = ["## Fault detection on the square", "",
              f"Seeds 0-{len(seeds) - 1}. *escape to alarm*: ticks from the first sample "
              "outside the tube to the first check that found an assumption broken (median "
-             "/ max over the flights with an escape). *contradiction to check*: ticks from "
+             "/ max over the flights with an escape; negative when the alarm came first, "
+             "and the escapes only after the monitor's response). *contradiction to "
+             "check*: ticks from "
              "the first tick whose velocity measurement contradicts the tube (recomputed "
              "from the log) to that check. *before the first check*: flights whose first "
              "alarm came inside the first plan's certified interval, before the check "
