@@ -115,22 +115,59 @@ def better_stop(first, second):
     return second if rank(second) > rank(first) else first
 
 
-def _best_stop(settings, replanner, record, history, flown, start, seam, branch, path):
-    # The stop of each jerk scale from ``start`` at ``branch`` after the inputs
-    # ``flown`` since ``record``'s initial set; the first certified to rest, or the
-    # one certified longest.
-    lag_state = (filter_state(settings.dt, np.vstack([history, flown]), settings.lag.model)
-                 if settings.lag.predicted else None)
+def planned_stops(replanner, start, branch: float, seam, lag_state, path, certify):
+    """The best of the stops from ``start`` at ``branch`` at each of
+    ``STOP_JERK_SCALES`` (``better_stop``: the first certified to rest, else the one
+    certified longest), each made a ``CheckRecord`` by ``certify(stop_plan)``;
+    None when none can be planned.
+
+    Args:
+        replanner: the ``replanning.Replanner``.
+        start: (4,) the nominal state at the branch; seam: the command before it.
+        lag_state: the cascade lag's filter state there (None: no prediction).
+        path: the trajectory in force (the stop comes to rest along it), or None.
+        certify: ``stop_plan -> CheckRecord`` (``stop_record`` with its tube).
+    """
     best = None
     for scale in STOP_JERK_SCALES:
         try:
             stop = replanner.stop(start, branch, seam, scale, lag_state, path=path)
         except (NoFeasibleTrajectoryError, PlanningError):
             continue
-        best = better_stop(best, _certified(settings, record, history, flown, stop, branch))
+        best = better_stop(best, certify(stop))
         if certified_to_rest(best):
             break
     return best
+
+
+def stop_record(record, branch: float, stop, tube, decision, *, lag_bound, input_shape,
+                predicted_lag, **fields):
+    """``record`` made the stop ``stop`` (a ``Trajectory``'s plan) branching at
+    ``branch`` with its ``tube`` and collision ``decision`` (a ``CheckRecord`` with
+    ``contingency`` set; ``fields`` as well)."""
+    return replace(record, plan_start_time=branch, plan=stop, tube=tube, decision=decision,
+                   next_time=math.inf, forced=False, lag_bound=lag_bound,
+                   input_shape=input_shape, predicted_lag=predicted_lag,
+                   certified_until=max(decision.next_time, branch), failure=None,
+                   goal_reached=False, aborted=False, stops=(), contingency=True, **fields)
+
+
+def stop_decision(settings, tube, stop, forecast):
+    """eq. 4 alone for a stop's ``tube`` (a stop promises no corridor)."""
+    s = settings
+    return next_check(tube, stop.planned_positions, s.task.obstacles,
+                      s.task.deviation_bound, vehicle_radius=s.task.vehicle_radius,
+                      liveness=False, plan_acceleration_bound=stop.plan_acceleration_bound,
+                      moving_obstacles=forecast)
+
+
+def _best_stop(settings, replanner, record, history, flown, start, seam, branch, path):
+    # The stop from ``start`` at ``branch`` after the inputs ``flown`` since
+    # ``record``'s initial set (``planned_stops``).
+    lag_state = (filter_state(settings.dt, np.vstack([history, flown]), settings.lag.model)
+                 if settings.lag.predicted else None)
+    return planned_stops(replanner, start, branch, seam, lag_state, path, lambda stop: (
+        _certified(settings, record, history, flown, stop, branch)))
 
 
 def _certified(settings, record, history, flown, stop, branch: float):
@@ -146,16 +183,10 @@ def _certified(settings, record, history, flown, stop, branch: float):
                       disturbance=inflated(s.tube.wind_bound, record.inflation),
                       method=s.tube.method, start_time=record.plan_start_time,
                       lag=predicted).from_step(k)
-    decision = next_check(tube, stop.planned_positions, s.task.obstacles,
-                          s.task.deviation_bound, vehicle_radius=s.task.vehicle_radius,
-                          liveness=False, plan_acceleration_bound=stop.plan_acceleration_bound,
-                          moving_obstacles=record.obstacle_forecast)
-    return replace(record, plan_start_time=branch, plan=stop, tube=tube, decision=decision,
-                   next_time=math.inf, forced=False, lag_bound=lag_bound,
-                   input_shape=input_shape,
-                   predicted_lag=None if predicted is None else _from_step(predicted, k),
-                   certified_until=max(decision.next_time, branch), failure=None,
-                   goal_reached=False, aborted=False, stops=(), contingency=True)
+    return stop_record(record, branch, stop, tube,
+                       stop_decision(s, tube, stop, record.obstacle_forecast),
+                       lag_bound=lag_bound, input_shape=input_shape,
+                       predicted_lag=None if predicted is None else from_step(predicted, k))
 
 
 def _reused_shape(plan_shape, needed):
@@ -168,7 +199,7 @@ def _reused_shape(plan_shape, needed):
     return needed
 
 
-def _from_step(lag: PredictedLag, k: int) -> PredictedLag:
+def from_step(lag: PredictedLag, k: int) -> PredictedLag:
     """``lag`` from step ``k`` on (its offsets stay those of the whole sequence)."""
     return PredictedLag(offsets=lag.offsets[k:], step_means=lag.step_means[k:],
                         step_bounds=lag.step_bounds[k:])

@@ -319,7 +319,7 @@ class Policy:
         segments = state.segments
         if stop is not None and stop is fresh:
             stops += (fresh,)
-            segments = segments + (stop_segment(fresh, self._settings.dt),)
+            segments = segments + (self._stop_segment(fresh),)
         return stops, stop, replace(state, segments=segments, contingency=stop,
                                     contingency_used=stop is not None)
 
@@ -379,11 +379,15 @@ class Policy:
         """What the player flies for a certified plan."""
         return InputSegment(plan_start, self._settings.tube.dt, plan.inputs, hold_last=False)
 
-    def _contingency(self, record, history, branch_tick: int):
+    def _contingency(self, state, record, history, branch_tick: int):
         """The stop of ``record``'s plan branching at ``branch_tick``
-        (``contingency_stop``), or None."""
+        (``contingency_stop``), or None; ``state`` is the check's."""
         return contingency_stop(self._settings, self._replanner, record, history,
                                 branch_tick, self._grid)
+
+    def _stop_segment(self, stop) -> InputSegment:
+        """What the player flies for a stop (``contingency.stop_segment``)."""
+        return stop_segment(stop, self._settings.dt)
 
     # --- helpers ---------------------------------------------------------------------
 
@@ -547,10 +551,11 @@ class SelfTriggeredPolicy(Policy):
         computation, and of its compute time."""
         s, r, grid = self._settings, reading, self._grid
         stop, reserved = None, False
-        planned = r.record(plan=plan, input_shape=certificate["input_shape"])
+        planned = r.record(plan=plan, input_shape=certificate["input_shape"],
+                           velocity_tube=certificate.get("velocity_tube"))
         if not certificate["forced"]:
             stop, certificate["steps"], reserved = reserved_stop(
-                lambda k: self._contingency(planned, history, r.plan_tick + k),
+                lambda k: self._contingency(state, planned, history, r.plan_tick + k),
                 certificate["steps"], s.timing.stop_reserve)
         elapsed = r.clock.wall()
         real = r.clock.real()
@@ -606,7 +611,7 @@ class SelfTriggeredPolicy(Policy):
         segment = self._segment(r.plan_start, plan, certificate)
         segments = tuple(seg for seg in state.segments
                          if seg.end_time > r.time + _GRID_TOLERANCE) + (segment,) + (
-            () if stop is None else (stop_segment(stop, s.tube.dt),))
+            () if stop is None else (self._stop_segment(stop),))
         return replace(state, next_measurement_time=next_measurement,
                        next_plan_tick=next_tick, next_plan_start=grid.time(next_tick),
                        segments=segments, goals=r.goals, records=state.records + (record,),

@@ -68,15 +68,11 @@ def check_schedule(schedule) -> None:
 
 
 def check_scenario(schedule, uncertainty) -> None:
-    """The keys that go together: two-rate sensing needs a velocity sensor, and
-    plans no stop (``two_rate.TwoRatePolicy._contingency``) for a stop reserve."""
+    """The keys that go together: two-rate sensing needs a velocity sensor."""
     if schedule.sensing == "two-rate" and uncertainty.velocity_sensor is None:
         raise ValueError('uncertainty.velocity_sensor is required with schedule.sensing = '
                          '"two-rate" (the per-tick velocity error shape, e.g. 1e-4 for '
                          '0.01 m/s)')
-    if schedule.sensing == "two-rate" and schedule.stop_reserve:
-        raise ValueError('schedule.stop_reserve = true needs schedule.sensing = "position": '
-                         'two-rate sensing plans no stop to reserve')
 
 
 #: Largest ``K_v r_V`` in m/s^2, the feedback's share of the velocity sensor's

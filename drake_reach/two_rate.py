@@ -32,8 +32,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from drake_reach.attitude_lag import RESIDUAL_FLOOR, history_steps
+from drake_reach.attitude_lag import RESIDUAL_FLOOR, filter_state, history_steps
+from drake_reach.contingency import from_step, planned_stops, stop_decision, stop_record
 from drake_reach.ellipsoid import Ellipsoid
+from drake_reach.lag_certificate import command_history, commanded
 from drake_reach.monitor import inflated
 from drake_reach.policy import SelfTriggeredPolicy
 from drake_reach.policy_state import PolicyState
@@ -153,13 +155,18 @@ class VelocityMonitoredPolicy(SelfTriggeredPolicy):
         measured = as_finite_array("velocity", velocity, shape=(2,))
         records = list(state.records)
         alarms = []
-        index = _in_force(records, time)
+        # The monitor watches the checks' plans; while a stop is flown (after a
+        # hand-over or an abort) nothing it could say would change what is flown.
+        flying = state.record_in_force(time)
+        index = None if flying is not None and flying.contingency else _in_force(records,
+                                                                                 time)
         if index is not None and _certified(records[index], time) and (
                 self._velocity_contradicted(records[index], time, measured)):
             alarms.append(("velocity", index))
         window = ticks.window_record
-        if ticks.bounds is not None and _certified(records[window], time) and (
-                window_violated(ticks.bounds, measured, ticks.predictions)):
+        if index is not None and ticks.bounds is not None and _certified(
+                records[window], time) and window_violated(ticks.bounds, measured,
+                                                           ticks.predictions):
             alarms.append(("input", window))
         for kind, where in alarms:
             name = f"{kind}_violations"
@@ -266,20 +273,32 @@ class TwoRatePolicy(VelocityMonitoredPolicy):
         """The closed loop's tube: the lag of the commands flown (plan and
         feedback, ``feedback_lag``), U from it as ``certify_lag`` makes it, and
         ``velocity_loop_tube`` (its eta radius adds the feedback's residual)."""
-        s, r = self.settings, reading
+        r = reading
+        return self._loop_tube(self._flown(state, r.plan_tick, history), history,
+                               r.initial_set, plan.inputs, r.plan_start, r.inflation)
+
+    def _flown(self, state, plan_tick: int, history) -> np.ndarray:
+        """The commands flown (plan and feedback) at the ticks of ``history``, which
+        ends at ``plan_tick``."""
         ticks = state.ticks
-        if ticks.tick != r.plan_tick:
+        if ticks.tick != plan_tick:
             raise ValueError(f"observe every tick before a check: the velocity of tick "
-                             f"{r.plan_tick - 1} was not observed (next: {ticks.tick})")
-        flown = ticks.flown[len(ticks.flown) - len(history):]
-        lag = feedback_lag(s.tube.model, s.tube.dt, history, flown, plan.inputs,
+                             f"{plan_tick - 1} was not observed (next: {ticks.tick})")
+        return ticks.flown[len(ticks.flown) - len(history):]
+
+    def _loop_tube(self, flown, history, initial, inputs, start_time, inflation) -> dict:
+        """The closed loop's tube of ``inputs`` from ``initial`` at ``start_time``
+        after the commands ``history`` (planned) and ``flown``, and what a record
+        keeps of it (``_plan_tube``'s dict)."""
+        s = self.settings
+        lag = feedback_lag(s.tube.model, s.tube.dt, history, flown, inputs,
                            s.lag.model.frequency)
         linear = float(lag.step_bounds.max())
         residual = (s.lag.margin - 1.0) * linear + RESIDUAL_FLOOR
-        input_shape = r.inflation * s.tube.input_ball(residual + s.lag.injected_noise_radius)
+        input_shape = inflation * s.tube.input_ball(residual + s.lag.injected_noise_radius)
         loop_tube = velocity_loop_tube(
-            s.tube.model, r.initial_set, plan.inputs, s.tube.dt, input_shape, self._loop,
-            disturbance=inflated(s.tube.wind_bound, r.inflation), start_time=r.plan_start,
+            s.tube.model, initial, inputs, s.tube.dt, input_shape, self._loop,
+            disturbance=inflated(s.tube.wind_bound, inflation), start_time=start_time,
             lag=lag)
         return dict(tube=loop_tube.tube, lag_bound=s.lag.margin * linear,
                     input_shape=loop_tube.input_radius**2 * np.eye(2), predicted_lag=lag,
@@ -312,17 +331,68 @@ class TwoRatePolicy(VelocityMonitoredPolicy):
             return goals
         return np.vstack([goals[:-1], aim])
 
-    def _contingency(self, record, history, branch_tick: int):
-        """None: two-rate sensing plans no stop yet. The stop's tube would start
-        from the closed loop's set at the branch and carry the feedback's lag into
-        it (``contingency_stop`` continues the open-loop tube of the plan's inputs,
-        which does not contain the flight the feedback flies), so an aborted
-        two-rate flight ends when its certified interval does (docs/reliability.md)."""
-        return None
+    def _contingency(self, state, record, history, branch_tick: int):
+        """The stop of ``record``'s plan branching at ``branch_tick``, flown with the
+        velocity loop closed (``_stop_segment``) and certified by the closed loop's
+        tube of the plan's inputs up to the branch and the stop's after it (the
+        plan's own tube continued, as ``contingency_stop`` continues the open-loop
+        one); it starts from that tube's centre at the branch."""
+        plan, grid = record.plan, self.grid
+        k = branch_tick - grid.tick_of(record.plan_start_time)
+        if not 0 <= k <= len(plan.inputs) or record.velocity_tube is None:
+            return None
+        seam = plan.inputs[k - 1] if k > 0 else (history[-1] if len(history) else
+                                                  np.zeros(2))
+        return self._loop_stop(self._flown(state, grid.tick_of(record.plan_start_time),
+                                           history), record, history, plan.inputs[:k],
+                               record.velocity_tube.tube.centers[k], seam,
+                               grid.time(branch_tick), plan.trajectory)
 
     def _fresh_stop(self, state, reading, branch_tick: int):
-        """None, as ``_contingency``."""
-        return None
+        """A stop from this check's measured set, at its plan's start (with t_r = 0
+        the measured set is the initial set there; a stop branching later would need
+        that set carried under the closed loop, which is not implemented: None)."""
+        r, dt = reading, self.settings.tube.dt
+        if branch_tick != r.plan_tick:
+            return None
+        previous = state.last_flown()
+        history = command_history(state.segments, state.history,
+                                  None if previous is None else previous.plan_start_time,
+                                  r.plan_start, dt, self.settings.lag.model)
+        return self._loop_stop(self._flown(state, r.plan_tick, history), r.record(), history,
+                               np.zeros((0, 2)), r.initial_set.center,
+                               commanded(state.segments, r.plan_start, dt), r.plan_start,
+                               None if previous is None else previous.plan.trajectory)
+
+    def _loop_stop(self, flown, record, history, before, start, seam, branch, path):
+        """The best stop branching at ``branch`` after the inputs ``before`` since
+        ``record``'s initial set (``contingency.planned_stops``), each certified by
+        the closed loop's tube."""
+        s = self.settings
+        lag_state = filter_state(s.tube.dt, np.vstack([flown, before]), s.lag.model)
+        k = len(before)
+
+        def certify(stop):
+            parts = self._loop_tube(flown, history, record.initial_set,
+                                    np.vstack([before, stop.inputs]),
+                                    record.plan_start_time, record.inflation)
+            tube = parts["tube"].from_step(k)
+            return stop_record(record, branch, stop, tube,
+                               stop_decision(s, tube, stop, record.obstacle_forecast),
+                               lag_bound=parts["lag_bound"], input_shape=parts["input_shape"],
+                               predicted_lag=from_step(parts["predicted_lag"], k),
+                               velocity_tube=parts["velocity_tube"])
+
+        return planned_stops(self._replanner, start, branch, seam, lag_state, path, certify)
+
+    def _stop_segment(self, stop) -> LoopSegment:
+        """The stop flown with the velocity loop closed, to its tube's nominal."""
+        dt = self.settings.tube.dt
+        loop_tube = stop.velocity_tube
+        k = int(round((stop.plan_start_time - loop_tube.tube.times[0]) / dt))
+        nominal = loop_tube.nominal_velocities[k:k + len(stop.plan.inputs)]
+        return LoopSegment(stop.plan_start_time, dt, stop.plan.inputs,
+                           nominal_velocities=nominal, gain=self._loop.gain)
 
     def _segment(self, plan_start, plan, certificate) -> LoopSegment:
         nominal = certificate["velocity_tube"].nominal_velocities[:len(plan.inputs)]

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+import drake_reach
 from drake_reach import make_policy
 from drake_reach.evaluation import held_values
 from drake_reach.experiments import apply_overrides
@@ -286,3 +287,39 @@ def test_two_rate_flights_under_worst_case_disturbances_keep_their_tubes(seed):
     assert result.uncertified_time == 0.0 and not result.collided
     assert result.input_violations == 0 and result.velocity_violations == 0
     assert result.outcome == "goal" and math.isfinite(result.mission_time)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(2))
+def test_a_two_rate_abort_ends_at_rest_on_a_stop_flown_with_the_loop_closed(seed):
+    # A 0.1 s compute overrun at t_r = 0 makes the second check and its retry miss
+    # their deadlines; with the stop reserve the stop of the plan in force is
+    # certified to rest. Under worst-case disturbances it is flown with the
+    # velocity loop closed, its closed-loop tube (the plan's own, continued)
+    # holds, and the vehicle ends at rest short of the obstacles.
+    from drake_reach.evaluation import held_values
+    from drake_reach.records import flown_plans
+
+    scenario = apply_overrides(load_scenario("square"), {
+        **TWO_RATE, "faults.compute_overrun": 0.1, "schedule.stop_reserve": True,
+        "faults.adversarial": True})
+    result = drake_reach.simulate(scenario, "safety-liveness", seed)
+    assert result.outcome == "aborted" and "certified clear" in result.outcome_reason
+    flown = flown_plans(result.records)
+    stop = flown[-1]
+    assert stop.contingency and stop.velocity_tube is not None
+    # The stop's tube is its plan's continued: from the plan's initial set through
+    # the plan's inputs to the branch (its U covers the lag of the whole sequence).
+    plan = next(p for p in reversed(flown) if not p.contingency)
+    k = int(round((stop.plan_start_time - plan.plan_start_time) / scenario.dt))
+    assert stop.initial_set is plan.initial_set and k > 0
+    np.testing.assert_allclose(stop.tube.centers[0], plan.tube.centers[k], atol=1e-9)
+    # The feedback flies with the stop: the commands are not the stop's inputs.
+    dt = scenario.dt
+    ticks = stop.plan_start_time + dt * np.arange(len(stop.plan.inputs))
+    commands = held_values(ticks, dt, result.player_times, result.player_commands)
+    assert np.max(np.abs(commands - stop.plan.inputs)) > 1e-4
+    assert result.tube_escapes == 0 and result.uncertified_time == 0.0
+    assert not result.collided and result.min_clearance > 0.2
+    assert np.linalg.norm(result.states[-1, 6:8]) < 0.05
+    assert result.input_violations == result.velocity_violations == 0
