@@ -4,12 +4,16 @@ list the built-in scenarios.
     drake-reach simulate SCENARIO --mode MODE [--seed N] [--json FILE] [--plot FILE]
                          [--animate FILE.gif] [--meshcat] [--vehicle V] [--model MODEL]
     drake-reach replay SCENARIO --mode MODE [--seed N] --out FILE.html [--vehicle V]
+                       [--model MODEL]
     drake-reach identify LOG --out MODEL.toml [--margin M]
     drake-reach graph SCENARIO --out FILE [--mode MODE] [--max-depth D] [--loggers]
+                      [--vehicle V] [--model MODEL]
     drake-reach scenarios
     drake-reach sweep SCENARIO --mode MODE[,MODE] --set KEY=V1,V2,... [--set ...] --seeds N
         --out FILE.csv [--plot FILE.png] [--workers K] [--executor E] [--scheduler ADDRESS]
+        [--vehicle V] [--model MODEL]
     drake-reach montecarlo [SCENARIO] --runs N [--set KEY=VALUE ...] [--out FILE.csv] ...
+        [--vehicle V] [--model MODEL]
 
 The commands call the same public functions a script would (``load_scenario``,
 ``drake_reach.mission.simulate``, ``build_mission_diagram``, ``render_diagram``,
@@ -180,7 +184,7 @@ def _simulate(arguments) -> int:
             importlib.import_module("drake_reach.plotting").animate_mission(
                 result, staged.path_for(Path(arguments.animate)))
     if arguments.vehicle != "quadrotor" or model is not None:
-        print(f"vehicle {arguments.vehicle}, model {model or 'from the scenario'}")
+        print(cli_support.vehicle_text(arguments.vehicle, model))
     print(format_summary(summary))
     for option, path, _ in outputs:
         print(f"wrote {path}")
@@ -229,7 +233,7 @@ def _graph(arguments) -> int:
     from drake_reach.rendering import FORMATS, render_diagram
     from drake_reach.scenario import load_scenario
 
-    scenario = load_scenario(arguments.scenario)
+    scenario, model = cli_support.vehicle_scenario(load_scenario(arguments.scenario), arguments)
     out = Path(arguments.out)
     check_output("--out", out, tuple(FORMATS))
     if arguments.max_depth is not None and arguments.max_depth < 1:
@@ -241,9 +245,11 @@ def _graph(arguments) -> int:
 
         find_renderer()  # before building anything: a missing renderer is one line
     diagram, _ = _load_mission().build_mission_diagram(
-        scenario, arguments.mode, 0, loggers=arguments.loggers)
+        scenario, arguments.mode, 0, loggers=arguments.loggers, **_vehicle_keyword(arguments))
     with StagedOutputs() as staged:
         render_diagram(diagram, staged.path_for(out), max_depth=arguments.max_depth)
+    if arguments.vehicle != "quadrotor" or model is not None:
+        print(cli_support.vehicle_text(arguments.vehicle, model))
     print(f"wrote {out}")
     return 0
 
@@ -344,7 +350,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     graph = commands.add_parser(
         "graph", help="draw the mission Diagram",
-        description="Write the mission Diagram of SCENARIO as DOT, or render it to SVG/PNG.",
+        description=("Write the mission Diagram of SCENARIO as DOT, or render it to SVG/PNG "
+                     "(with --vehicle rotorpy, RotorPy's block in the place of the plant and "
+                     "the cascade)."),
         epilog=modes_text, formatter_class=argparse.RawDescriptionHelpFormatter)
     graph.add_argument("scenario", metavar="SCENARIO", help=scenario_help)
     graph.add_argument("--out", required=True, metavar="FILE",
@@ -357,6 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
     graph.add_argument("--loggers", action="store_true",
                        help="also draw the VectorLogSinks evaluate_mission reads (five; "
                             "six with moving obstacles)")
+    cli_support.add_vehicle_arguments(graph)
     graph.set_defaults(run=_graph)
 
     _add_identify_command(commands)

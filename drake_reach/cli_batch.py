@@ -1,5 +1,7 @@
 """``drake-reach sweep`` and ``drake-reach montecarlo``: many flights
-(``drake_reach.experiments``) from the command line."""
+(``drake_reach.experiments``) from the command line, on the vehicle and model of
+``--vehicle`` and ``--model`` (as ``simulate``'s: every flight of a batch on one);
+the CSV's ``vehicle`` column and the line above the printed table say which."""
 
 from __future__ import annotations
 
@@ -94,7 +96,7 @@ def _sweep(arguments) -> int:
     sweep_records = importlib.import_module("drake_reach.sweep_records")
     from drake_reach.scenario import load_scenario
 
-    scenario = load_scenario(arguments.scenario)
+    scenario, model = cli_support.vehicle_scenario(load_scenario(arguments.scenario), arguments)
     modes = _modes(arguments.mode)
     values = parse_sets(arguments.set, single=False)
     if not values:
@@ -103,7 +105,8 @@ def _sweep(arguments) -> int:
     _check_batch_outputs(arguments)
     # fly checks every job's overrides before the first flight (and before any
     # worker starts): a bad key or value is one ValueError line, exit 2.
-    jobs = experiments.sweep_jobs(scenario, modes, values, arguments.seeds)
+    jobs = experiments.sweep_jobs(scenario, modes, values, arguments.seeds,
+                                  vehicle=arguments.vehicle)
     records = _fly_batch(jobs, arguments, "sweep")
     with StagedOutputs() as staged:
         sweep_records.write_csv(records, staged.path_for(Path(arguments.out)))
@@ -111,6 +114,7 @@ def _sweep(arguments) -> int:
             os.environ.setdefault("MPLBACKEND", "Agg")
             sweep_records.plot_sweep(records, staged.path_for(Path(arguments.plot)),
                                      key=next(iter(values)))
+    print(cli_support.vehicle_text(arguments.vehicle, model))
     print(_sweep_table(records, list(values)))
     print(f"wrote {arguments.out}" + (f" and {arguments.plot}" if arguments.plot else ""))
     return 0
@@ -139,17 +143,19 @@ def _montecarlo(arguments) -> int:
     sweep_records = importlib.import_module("drake_reach.sweep_records")
     from drake_reach.scenario import load_scenario
 
-    scenario = load_scenario(arguments.scenario)
+    scenario, model = cli_support.vehicle_scenario(load_scenario(arguments.scenario), arguments)
     modes = _modes(arguments.modes)
     overrides = parse_sets(arguments.set, single=True)
     cli_support.check_set_keys(scenario, overrides)
     _check_batch_outputs(arguments)
     jobs = experiments.monte_carlo_jobs(scenario, modes, arguments.runs,
-                                        first_seed=arguments.first_seed, overrides=overrides)
+                                        first_seed=arguments.first_seed, overrides=overrides,
+                                        vehicle=arguments.vehicle)
     records = _fly_batch(jobs, arguments, "montecarlo")
     with StagedOutputs() as staged:
         if arguments.out is not None:
             sweep_records.write_csv(records, staged.path_for(Path(arguments.out)))
+    print(cli_support.vehicle_text(arguments.vehicle, model))
     print(_montecarlo_table(records, modes))
     if arguments.out is not None:
         print(f"wrote {arguments.out}")
@@ -187,6 +193,7 @@ def _add_batch_arguments(command):
     command.add_argument("--scheduler", metavar="ADDRESS", default=None,
                          help="a running Dask scheduler, tcp://HOST:PORT (implies "
                               "--executor dask; default: a LocalCluster)")
+    cli_support.add_vehicle_arguments(command)
 
 
 def add_batch_commands(commands, scenario_help: str, modes_text: str):

@@ -1,6 +1,6 @@
 """Parts of the ``drake-reach`` command line that are not argument parsing: the
-``--json`` keys for its help, the check of ``--set`` keys, and a standard output
-that outlives its reader."""
+``--json`` keys for its help, the check of ``--set`` keys, the ``--vehicle`` and
+``--model`` options, and a standard output that outlives its reader."""
 
 from __future__ import annotations
 
@@ -50,7 +50,7 @@ def seed_argument(text: str) -> int:
 
 
 def add_vehicle_arguments(parser) -> None:
-    """``--vehicle`` and ``--model`` of the commands that fly a mission."""
+    """``--vehicle`` and ``--model`` of the commands that fly (or draw) a mission."""
     from drake_reach.vehicle_model import BUILTIN_MODELS, DEFAULT_MODELS, VEHICLES
 
     parser.add_argument(
@@ -83,6 +83,12 @@ def vehicle_scenario(scenario, arguments):
     if model is None:
         return scenario, None
     return with_model(scenario, model), read_model_file(model)[1]
+
+
+def vehicle_text(vehicle: str, model) -> str:
+    """The line that says which vehicle flew with which model (``vehicle_scenario``'s
+    source, None for the scenario's own ``[model]``)."""
+    return f"vehicle {vehicle}, model {model or 'from the scenario'}"
 
 
 def broken_promises(summary: dict) -> str:

@@ -1,10 +1,13 @@
 """Many flights: parameter sweeps and Monte Carlo runs over local processes or Dask.
 
 A ``Job`` is one flight: a scenario, overrides of its values in the TOML's dotted
-form (``{"schedule.deviation": 0.1, "uncertainty.wind": [0.2, 0.0]}``), a mode
-and a seed. ``fly(jobs)`` flies them and returns one *record* per job, in job
-order: a flat dict with the job (``scenario``, ``mode``, ``seed``), the override
-values under their dotted keys, every key of ``MissionResult.summary()`` and the
+form (``{"schedule.deviation": 0.1, "uncertainty.wind": [0.2, 0.0]}``), a mode,
+a seed and the vehicle that flies it (``vehicle_model.VEHICLES``: the project's
+quadrotor, or ``"rotorpy"`` with the rotorpy extra; the model it flies is the
+scenario's ``[model]``, ``vehicle_model.with_model``). ``fly(jobs)`` flies them
+and returns one *record* per job, in job order: a flat dict with the job
+(``scenario``, ``mode``, ``seed``, ``vehicle``), the override values under their
+dotted keys, every key of ``MissionResult.summary()`` and the
 ``drake_reach.diagnostics`` of the flight. A flight that raised has the job's keys
 and ``error`` instead. ``write_csv`` writes records as one CSV row each.
 
@@ -19,8 +22,8 @@ Executors (``executor=``):
   None, else the running cluster at ``scheduler`` (``"tcp://HOST:PORT"``), whose
   workers must have drake_reach installed.
 
-A flight depends only on its scenario, mode and seed (the mission's noise streams
-are keyed on the seed), so the records of a job list are the same whichever
+A flight depends only on its scenario, mode, seed and vehicle (the mission's noise
+streams are keyed on the seed), so the records of a job list are the same whichever
 executor flew it, up to the keys in ``sweep_records.TIMING_KEYS`` that measure the machine.
 Overrides are applied and checked (by ``Scenario``'s own validation) for every job
 before the first flight, so a bad key or value raises ``ValueError`` naming it
@@ -71,6 +74,8 @@ class Job:
             (``settings.policy_settings``, ``settings.replace_setting``): a
             scheduler variant that is not a scenario key (``analysis/ablation.py``).
             Their names appear in the record as ``settings.<path>``.
+        vehicle: which vehicle flies (``vehicle_model.VEHICLES``, as
+            ``mission.simulate``'s ``vehicle``): ``"quadrotor"`` or ``"rotorpy"``.
     """
 
     scenario: object
@@ -78,6 +83,7 @@ class Job:
     seed: int
     overrides: dict = field(default_factory=dict)
     settings: dict = field(default_factory=dict)
+    vehicle: str = "quadrotor"
 
 
 def _table_fields(scenario: Scenario) -> dict:
@@ -133,7 +139,8 @@ def apply_overrides(scenario, overrides) -> Scenario:
 
 
 def _check_job(job) -> tuple:
-    """(scenario with overrides, mode, seed) of ``job``, or ValueError."""
+    """(scenario with overrides, mode, seed) of ``job``, or ValueError (an
+    ImportError naming the extra for a RotorPy job without RotorPy)."""
     from drake_reach.settings import MODES
 
     if not isinstance(job, Job):
@@ -143,7 +150,27 @@ def _check_job(job) -> tuple:
     seed = job.seed
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-    return apply_overrides(job.scenario, job.overrides), job.mode, int(seed)
+    scenario = apply_overrides(job.scenario, job.overrides)
+    _check_vehicle(job.vehicle, scenario)
+    return scenario, job.mode, int(seed)
+
+
+def _check_vehicle(vehicle, scenario: Scenario | None = None) -> str:
+    """``vehicle`` if it is one of ``vehicle_model.VEHICLES`` (else a ValueError
+    naming it) and, given a ``scenario``, can fly it: for ``"rotorpy"``,
+    ``rotorpy_vehicle.import_rotorpy``'s ImportError without the extra and a
+    ValueError for what RotorPy does not fly (``check_rotorpy_scenario``). Job
+    lists check the name only: they may be flown where the extra is."""
+    from drake_reach.vehicle_model import VEHICLES
+
+    if not isinstance(vehicle, str) or vehicle not in VEHICLES:
+        raise ValueError(f"vehicle must be one of {', '.join(VEHICLES)}; got {vehicle!r}")
+    if vehicle == "rotorpy" and scenario is not None:
+        from drake_reach.rotorpy_vehicle import check_rotorpy_scenario, import_rotorpy
+
+        import_rotorpy()
+        check_rotorpy_scenario(scenario)
+    return vehicle
 
 
 def _changed_settings(scenario: Scenario, mode: str, changes: dict):
@@ -164,7 +191,8 @@ def _check_settings(settings: dict) -> None:
 
 
 def _record_header(job: Job, scenario: Scenario) -> dict:
-    header = {"scenario": scenario.name, "mode": job.mode, "seed": int(job.seed)}
+    header = {"scenario": scenario.name, "mode": job.mode, "seed": int(job.seed),
+              "vehicle": job.vehicle}
     for key, value in job.overrides.items():
         header[key] = value.tolist() if hasattr(value, "tolist") else value
     for key, value in job.settings.items():
@@ -227,8 +255,9 @@ class _OneBlasThread:
 
 
 def fly_one(scenario: Scenario, mode: str, seed: int, header: dict | None = None,
-            settings: dict | None = None) -> dict:
-    """Flies one mission and returns its record (see the module docstring).
+            settings: dict | None = None, vehicle: str = "quadrotor") -> dict:
+    """Flies one mission on ``vehicle`` and returns its record (see the module
+    docstring).
 
     Runs in the workers; returns plain values only (small and picklable), not the
     ``MissionResult`` with its tubes. A flight that raises is reported in the
@@ -239,11 +268,12 @@ def fly_one(scenario: Scenario, mode: str, seed: int, header: dict | None = None
     from drake_reach.diagnostics import flight_diagnostics
     from drake_reach.mission import simulate
 
-    record = dict(header or {"scenario": scenario.name, "mode": mode, "seed": seed})
+    record = dict(header or {"scenario": scenario.name, "mode": mode, "seed": seed,
+                             "vehicle": vehicle})
     try:
         with _OneBlasThread():
             changed = _changed_settings(scenario, mode, settings) if settings else None
-            result = simulate(scenario, mode, seed, settings=changed)
+            result = simulate(scenario, mode, seed, settings=changed, vehicle=vehicle)
             flight = dict(result.summary())
             flight.update(flight_diagnostics(result))
     except Exception as error:  # noqa: BLE001 - reported in the record
@@ -340,8 +370,9 @@ def fly(jobs, *, executor: str = "processes", workers: int | None = None,
             (e.g. a ``ProgressBar``).
 
     Raises:
-        ValueError: a bad executor, worker count, job, override key or value,
-            before any flight.
+        ValueError: a bad executor, worker count, job, override key or value, or
+            vehicle, before any flight.
+        ImportError: a RotorPy job without the rotorpy extra, before any flight.
     """
     if executor not in EXECUTORS:
         raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
@@ -354,11 +385,11 @@ def fly(jobs, *, executor: str = "processes", workers: int | None = None,
     tasks = []
     for job in jobs:
         scenario, mode, seed = _check_job(job)
-        task = (scenario, mode, seed, _record_header(job, scenario))
         if job.settings:
             _check_settings(job.settings)
-            task += (dict(job.settings),)
-        tasks.append(task)
+        # fly_one's arguments, in order: a plain tuple travels to any executor.
+        tasks.append((scenario, mode, seed, _record_header(job, scenario),
+                      dict(job.settings) or None, job.vehicle))
     workers = default_workers() if workers is None else int(workers)
     total = len(tasks)
     if progress is not None:
@@ -458,8 +489,10 @@ def _fly_dask(tasks, workers, scheduler, progress) -> list[dict]:
 # --- job lists ----------------------------------------------------------------
 
 
-def sweep_jobs(scenario, mode, values: dict, seeds) -> list[Job]:
-    """The cartesian product of ``values`` times ``seeds``, as jobs.
+def sweep_jobs(scenario, mode, values: dict, seeds, *,
+               vehicle: str = "quadrotor") -> list[Job]:
+    """The cartesian product of ``values`` times ``seeds``, as jobs flown on
+    ``vehicle`` (``Job.vehicle``).
 
     Args:
         scenario: a ``Scenario`` or a name/path.
@@ -479,7 +512,8 @@ def sweep_jobs(scenario, mode, values: dict, seeds) -> list[Job]:
     for key in keys:
         if not isinstance(values[key], (list, tuple)) or not values[key]:
             raise ValueError(f"{key} needs a non-empty list of values, got {values[key]!r}")
-    return [Job(scenario, one_mode, seed, dict(zip(keys, combination)))
+    vehicle = _check_vehicle(vehicle)
+    return [Job(scenario, one_mode, seed, dict(zip(keys, combination)), vehicle=vehicle)
             for one_mode in modes
             for combination in itertools.product(*(values[key] for key in keys))
             for seed in seed_list]
@@ -556,8 +590,9 @@ def random_wind_overrides(scenario, seed: int) -> dict:
 
 
 def monte_carlo_jobs(scenario, modes, runs: int, *, first_seed: int = 0,
-                     overrides: dict | None = None) -> list[Job]:
-    """``runs`` random-wind runs (``random_wind_overrides``) in each of ``modes``.
+                     overrides: dict | None = None, vehicle: str = "quadrotor") -> list[Job]:
+    """``runs`` random-wind runs (``random_wind_overrides``) in each of ``modes``,
+    flown on ``vehicle`` (``Job.vehicle``).
 
     Run i uses seed ``first_seed + i`` for its wind and for the mission's noise;
     the modes fly the same variant with the same seed. ``overrides`` apply first
@@ -566,12 +601,14 @@ def monte_carlo_jobs(scenario, modes, runs: int, *, first_seed: int = 0,
     """
     if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
         raise ValueError(f"runs must be an integer >= 1, got {runs!r}")
+    vehicle = _check_vehicle(vehicle)
     overrides = dict(overrides or {})
     base = apply_overrides(scenario, overrides)
     modes = [modes] if isinstance(modes, str) else list(modes)
     seeds = range(int(first_seed), int(first_seed) + int(runs))
     variants = {seed: {**overrides, **random_wind_overrides(base, seed)} for seed in seeds}
-    return [Job(scenario, mode, seed, variants[seed]) for mode in modes for seed in seeds]
+    return [Job(scenario, mode, seed, variants[seed], vehicle=vehicle)
+            for mode in modes for seed in seeds]
 
 
 def parse_values(key: str, text: str) -> list:

@@ -187,7 +187,8 @@ def test_every_executor_gives_the_same_records(inprocess_records):
     assert set(sweep_records.TIMING_KEYS) <= set(records["inprocess"][1])
     first = records["inprocess"][0]
     square = load_scenario("square")
-    assert list(first)[:4] == ["scenario", "mode", "seed", "schedule.deviation"]
+    assert list(first)[:5] == ["scenario", "mode", "seed", "vehicle", "schedule.deviation"]
+    assert first["vehicle"] == "quadrotor"
     assert first["schedule.deviation"] == 0.1 and first["checks"] == 1
     assert records["inprocess"][2]["uncertainty.wind"] == [0.02, 0.0]
     assert reference[1]["checks"] > 1 and reference[1]["tube_samples_checked"] > 0
@@ -223,14 +224,14 @@ def test_a_bad_job_stops_the_batch_before_any_flight(monkeypatch):
 def test_a_failing_flight_is_reported_in_its_record(monkeypatch):
     import drake_reach.mission
 
-    def failing(scenario, mode, seed, settings=None):
+    def failing(scenario, mode, seed, settings=None, vehicle="quadrotor"):
         raise RuntimeError(f"no trajectory\n  for seed {seed}")
 
     monkeypatch.setattr(drake_reach.mission, "simulate", failing)
     records = fly([Job("square", "safety", 3, {"schedule.deviation": 0.2})],
                   executor="inprocess")
     assert records == [{"scenario": "square", "mode": "safety", "seed": 3,
-                        "schedule.deviation": 0.2,
+                        "vehicle": "quadrotor", "schedule.deviation": 0.2,
                         "error": "RuntimeError: no trajectory for seed 3"}]
 
 
@@ -352,9 +353,11 @@ def test_cli_montecarlo_counts_and_writes_rows(tmp_path, capsys):
     assert cli.main(["montecarlo", "--runs", "2", "--modes", "safety", "--executor",
                      "inprocess", "--set", "schedule.deviation=0.3", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert printed.splitlines()[1].startswith("safety | 2 | ")
+    assert printed.splitlines()[0] == "vehicle quadrotor, model from the scenario"
+    assert printed.splitlines()[2].startswith("safety | 2 | ")
     rows = list(csv.DictReader(out.open()))
     assert [r["seed"] for r in rows] == ["1000", "1001"]
+    assert [r["vehicle"] for r in rows] == ["quadrotor", "quadrotor"]
     assert all(r["schedule.deviation"] == "0.3" for r in rows)
     winds = [json.loads(r["uncertainty.wind"]) for r in rows]
     assert winds[0] != winds[1]  # a random wind per run
