@@ -297,6 +297,28 @@ def _add_identify_command(commands) -> None:
     identify.set_defaults(run=_identify)
 
 
+def _add_graph_command(commands, scenario_help: str, modes_text: str) -> None:
+    graph = commands.add_parser(
+        "graph", help="draw the mission Diagram",
+        description=("Write the mission Diagram of SCENARIO as DOT, or render it to SVG/PNG "
+                     "(with --vehicle rotorpy, RotorPy's block in the place of the plant and "
+                     "the cascade)."),
+        epilog=modes_text, formatter_class=argparse.RawDescriptionHelpFormatter)
+    graph.add_argument("scenario", metavar="SCENARIO", help=scenario_help)
+    graph.add_argument("--out", required=True, metavar="FILE",
+                       help="output file: .dot (always works), .svg or .png")
+    graph.add_argument("--mode", default="safety-liveness", choices=tuple(MODES), metavar="MODE",
+                       help="one of " + ", ".join(MODES) + " (default: safety-liveness)")
+    graph.add_argument("--max-depth", type=int, default=None, metavar="D",
+                       help="1: the mission's blocks, nested Diagrams (plant, cascade) "
+                       "as one box each; 2: open those too (default: all)")
+    graph.add_argument("--loggers", action="store_true",
+                       help="also draw the VectorLogSinks evaluate_mission reads (five; "
+                            "six with moving obstacles)")
+    cli_support.add_vehicle_arguments(graph)
+    graph.set_defaults(run=_graph)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``drake-reach`` (one subcommand per command)."""
     from drake_reach import __version__
@@ -348,25 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
     cli_support.add_vehicle_arguments(replay)
     replay.set_defaults(run=_replay)
 
-    graph = commands.add_parser(
-        "graph", help="draw the mission Diagram",
-        description=("Write the mission Diagram of SCENARIO as DOT, or render it to SVG/PNG "
-                     "(with --vehicle rotorpy, RotorPy's block in the place of the plant and "
-                     "the cascade)."),
-        epilog=modes_text, formatter_class=argparse.RawDescriptionHelpFormatter)
-    graph.add_argument("scenario", metavar="SCENARIO", help=scenario_help)
-    graph.add_argument("--out", required=True, metavar="FILE",
-                       help="output file: .dot (always works), .svg or .png")
-    graph.add_argument("--mode", default="safety-liveness", choices=tuple(MODES), metavar="MODE",
-                       help="one of " + ", ".join(MODES) + " (default: safety-liveness)")
-    graph.add_argument("--max-depth", type=int, default=None, metavar="D",
-                       help="1: the mission's blocks, nested Diagrams (plant, cascade) "
-                       "as one box each; 2: open those too (default: all)")
-    graph.add_argument("--loggers", action="store_true",
-                       help="also draw the VectorLogSinks evaluate_mission reads (five; "
-                            "six with moving obstacles)")
-    cli_support.add_vehicle_arguments(graph)
-    graph.set_defaults(run=_graph)
+    _add_graph_command(commands, scenario_help, modes_text)
 
     _add_identify_command(commands)
 
