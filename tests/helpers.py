@@ -185,31 +185,38 @@ def jerky_commands(seed, count=400, jerk=1.5, step=(0.05, -0.03)):
     return commands
 
 
-def lagged_flight(commands, history, x0, noise, wind, substeps, *, model=None,
-                  omega=OMEGA, dt=DT):
-    """The linear lagged model (``model``, default ``LAG_MODEL``, behind the lag
-    filter omega_n^2 / (s + omega_n)^2) flown exactly with eta_u and d constant on
-    each of ``substeps`` pieces of a step of ``dt`` (so they switch inside steps)."""
-    model = LAG_MODEL if model is None else model
-    OMEGA, DT = omega, dt  # noqa: N806 (the names of the formulas below)
+def lagged_flight_matrices(model, omega: float, h: float):
+    """(Ad, Bd): the exact zero-order hold over ``h`` of z = [p; v; y; y'] (y: the
+    delivered linear acceleration, behind the lag filter omega^2 / (s + omega)^2)
+    with inputs [command (through the filter), eta_u, wind]."""
     n, m = 4, 2
     size = n + 2 * m
     A = np.zeros((size, size))
     A[:n, :n] = model.A
     A[:n, n:n + m] = model.B
     A[n:n + m, n + m:] = np.eye(m)
-    A[n + m:, n:n + m] = -OMEGA**2 * np.eye(m)
-    A[n + m:, n + m:] = -2 * OMEGA * np.eye(m)
+    A[n + m:, n:n + m] = -omega**2 * np.eye(m)
+    A[n + m:, n + m:] = -2 * omega * np.eye(m)
     inputs = np.zeros((size, 3 * m))
-    inputs[n + m:, :m] = OMEGA**2 * np.eye(m)     # the command, through the filter
+    inputs[n + m:, :m] = omega**2 * np.eye(m)     # the command, through the filter
     inputs[:n, m:2 * m] = model.B                 # eta_u, on the delivered acceleration
     inputs[:n, 2 * m:] = model.G                  # the wind
-    h = DT / substeps
     augmented = np.zeros((size + 3 * m,) * 2)
     augmented[:size, :size] = A * h
     augmented[:size, size:] = inputs * h
     exponential = expm(augmented)
-    Ad, Bd = exponential[:size, :size], exponential[:size, size:]
+    return exponential[:size, :size], exponential[:size, size:]
+
+
+def lagged_flight(commands, history, x0, noise, wind, substeps, *, model=None,
+                  omega=OMEGA, dt=DT):
+    """The linear lagged model (``model``, default ``LAG_MODEL``, behind the lag
+    filter omega_n^2 / (s + omega_n)^2) flown exactly with eta_u and d constant on
+    each of ``substeps`` pieces of a step of ``dt`` (so they switch inside steps)."""
+    model = LAG_MODEL if model is None else model
+    n, m = 4, 2
+    size = n + 2 * m
+    Ad, Bd = lagged_flight_matrices(model, omega, dt / substeps)
     z = np.zeros(size)
     if len(history) >= 40:
         z[n:n + m] = history[0]

@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from drake_reach.attitude_lag import LagModel, lagged_discretization, predict_lag
-from drake_reach.linear_model import LinearModel, expm
+from drake_reach.linear_model import LinearModel
 from drake_reach.tick_monitor import LaggedVelocity, window_bounds, window_violated
+
+from helpers import lagged_flight_matrices
 
 DT = 1.0 / 40.0
 LAG = LagModel(20.0)
@@ -32,23 +34,8 @@ def _commands(seed):
 def _velocities(model, commands, noise, wind):
     """v(t_k) of the lagged model flown exactly, eta_u and the wind constant on
     each of SUBSTEPS pieces of a step; the lag from rest at t = 0."""
-    n, m = 4, 2
-    size = n + 2 * m
-    A = np.zeros((size, size))
-    A[:n, :n] = model.A
-    A[:n, n:n + m] = model.B
-    A[n:n + m, n + m:] = np.eye(m)
-    A[n + m:, n:n + m] = -LAG.frequency**2 * np.eye(m)
-    A[n + m:, n + m:] = -2 * LAG.frequency * np.eye(m)
-    inputs = np.zeros((size, 3 * m))
-    inputs[n + m:, :m] = LAG.frequency**2 * np.eye(m)
-    inputs[:n, m:2 * m] = model.B
-    inputs[:n, 2 * m:] = model.G
-    augmented = np.zeros((size + 3 * m,) * 2)
-    augmented[:size, :size] = A * DT / SUBSTEPS
-    augmented[:size, size:] = inputs * DT / SUBSTEPS
-    exponential = expm(augmented)
-    Ad, Bd = exponential[:size, :size], exponential[:size, size:]
+    size = 8
+    Ad, Bd = lagged_flight_matrices(model, LAG.frequency, DT / SUBSTEPS)
     z, velocities = np.zeros(size), [np.zeros(2)]
     for k, command in enumerate(commands):
         for i in range(SUBSTEPS):

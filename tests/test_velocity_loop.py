@@ -7,11 +7,13 @@ import pytest
 
 from drake_reach.attitude_lag import predict_lag
 from drake_reach.ellipsoid import Ellipsoid
-from drake_reach.linear_model import LinearModel, expm
+from drake_reach.linear_model import LinearModel
 from drake_reach.reach_tube import reach_tube
 from drake_reach.scheduling import next_check
 from drake_reach.velocity_loop import (
     DEFAULT_GAIN, VelocityLoop, feedback_lag, velocity_contradicts, velocity_loop_tube)
+
+from helpers import lagged_flight_matrices
 
 DT = 1.0 / 40.0
 OMEGA = 20.0
@@ -32,23 +34,7 @@ def jerky_commands(seed, count, jerk=1.5):
 def _flight_matrices():
     """Exact ZOH over a sub-step of z = [p; v; y; y'] (y: the delivered linear
     acceleration) with inputs [command (through the filter), eta_u, wind]."""
-    n, m = 4, 2
-    size = n + 2 * m
-    A = np.zeros((size, size))
-    A[:n, :n] = MODEL.A
-    A[:n, n:n + m] = MODEL.B
-    A[n:n + m, n + m:] = np.eye(m)
-    A[n + m:, n:n + m] = -OMEGA**2 * np.eye(m)
-    A[n + m:, n + m:] = -2 * OMEGA * np.eye(m)
-    inputs = np.zeros((size, 3 * m))
-    inputs[n + m:, :m] = OMEGA**2 * np.eye(m)
-    inputs[:n, m:2 * m] = MODEL.B
-    inputs[:n, 2 * m:] = MODEL.G
-    augmented = np.zeros((size + 3 * m,) * 2)
-    augmented[:size, :size] = A * DT / SUBSTEPS
-    augmented[:size, size:] = inputs * DT / SUBSTEPS
-    exponential = expm(augmented)
-    return exponential[:size, :size], exponential[:size, size:]
+    return lagged_flight_matrices(MODEL, OMEGA, DT / SUBSTEPS)
 
 
 AD, BD = _flight_matrices()
