@@ -376,21 +376,21 @@ class TwoRatePolicy(VelocityMonitoredPolicy):
             parts = self._loop_tube(flown, history, record.initial_set,
                                     np.vstack([before, stop.inputs]),
                                     record.plan_start_time, record.inflation)
-            tube = parts["tube"].from_step(k)
+            loop_tube = parts["velocity_tube"].from_step(k)
+            tube = loop_tube.tube
             return stop_record(record, branch, stop, tube,
                                stop_decision(s, tube, stop, record.obstacle_forecast),
                                lag_bound=parts["lag_bound"], input_shape=parts["input_shape"],
                                predicted_lag=from_step(parts["predicted_lag"], k),
-                               velocity_tube=parts["velocity_tube"])
+                               velocity_tube=loop_tube)
 
         return planned_stops(self._replanner, start, branch, seam, lag_state, path, certify)
 
     def _stop_segment(self, stop) -> LoopSegment:
-        """The stop flown with the velocity loop closed, to its tube's nominal."""
+        """The stop flown with the velocity loop closed, to its tube's nominal
+        (``stop.velocity_tube`` starts at the branch, as its ``tube``)."""
         dt = self.settings.tube.dt
-        loop_tube = stop.velocity_tube
-        k = int(round((stop.plan_start_time - loop_tube.tube.times[0]) / dt))
-        nominal = loop_tube.nominal_velocities[k:k + len(stop.plan.inputs)]
+        nominal = stop.velocity_tube.nominal_velocities[:len(stop.plan.inputs)]
         return LoopSegment(stop.plan_start_time, dt, stop.plan.inputs,
                            nominal_velocities=nominal, gain=self._loop.gain)
 

@@ -246,6 +246,16 @@ class VelocityLoopTube:
         """(N+1, 2) v_nom_k: the velocity the feedback regulates to at tick k."""
         return self.tube.centers[:, 2:4]
 
+    def from_step(self, k: int) -> "VelocityLoopTube":
+        """The tube from tick ``k`` on (the same sets at the same times), as
+        ``ReachTube.from_step``: a stop's, from its branch."""
+        k = _tick_index(k, len(self.tube))
+        return VelocityLoopTube(
+            tube=self.tube.from_step(k), velocity_shapes=self.velocity_shapes[k:],
+            input_radius=self.input_radius, feedback_residual=self.feedback_residual,
+            feedback_bounds=self.feedback_bounds[k:], lag_bounds=self.lag_bounds[k:],
+            sensor_shape=self.sensor_shape)
+
     def velocity_set(self, k) -> Ellipsoid:
         """The set of v(t_k) (the velocity-weighted bound)."""
         k = _tick_index(k, len(self.tube))

@@ -17,7 +17,7 @@ from drake_reach.records import REASON_MONITOR
 from drake_reach.scenario import load_scenario
 from drake_reach.settings import policy_settings
 from drake_reach.tick_monitor import LaggedVelocity, window_bounds, window_violated
-from drake_reach.two_rate import TwoRatePolicy, VelocityMonitoredPolicy
+from drake_reach.two_rate import TwoRatePolicy, VelocityMonitoredPolicy, velocity_set
 
 TWO_RATE = {"schedule.sensing": "two-rate", "uncertainty.velocity_sensor": 1e-4}
 MONITORED = {"uncertainty.velocity_sensor": 1e-4}
@@ -314,6 +314,19 @@ def test_a_two_rate_abort_ends_at_rest_on_a_stop_flown_with_the_loop_closed(seed
     k = int(round((stop.plan_start_time - plan.plan_start_time) / scenario.dt))
     assert stop.initial_set is plan.initial_set and k > 0
     np.testing.assert_allclose(stop.tube.centers[0], plan.tube.centers[k], atol=1e-9)
+    # Its velocity sets are indexed as its tube is, from the branch; the true
+    # velocities plus the sensor's noise stream never contradict them.
+    assert stop.velocity_tube.tube.times[0] == stop.plan_start_time
+    from drake_reach.mission import _velocity_sensor_seed
+    from drake_reach.velocity_loop import velocity_contradicts
+    from drake_reach.velocity_sensor import VelocitySensor
+
+    sensor = VelocitySensor(shape=1e-4, period=scenario.dt, seed=_velocity_sensor_seed(seed))
+    branch = int(round(stop.plan_start_time / scenario.dt))
+    for j in range(int(round((stop.certified_until - stop.plan_start_time) / scenario.dt))):
+        row = np.flatnonzero(np.abs(result.times - (branch + j) * scenario.dt) < 1e-9)[-1]
+        measured = result.states[row, 6:8] + sensor.noise(branch + j)
+        assert not velocity_contradicts(velocity_set(stop, j), measured, 1e-4 * np.eye(2)), j
     # The feedback flies with the stop: the commands are not the stop's inputs.
     dt = scenario.dt
     ticks = stop.plan_start_time + dt * np.arange(len(stop.plan.inputs))
