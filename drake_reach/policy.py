@@ -608,10 +608,14 @@ class SelfTriggeredPolicy(Policy):
             return self._abort(state, record, r, (
                 f"{failures} checks in a row could not be certified (last: {failure})"),
                 real=real)
+        # The plan replaces what was to be flown after its start: a stop that would
+        # branch later (the old plan's, when a monitor moved this check earlier than
+        # its t_{s+1}) is dropped with the old plan.
         segment = self._segment(r.plan_start, plan, certificate)
         segments = tuple(seg for seg in state.segments
-                         if seg.end_time > r.time + _GRID_TOLERANCE) + (segment,) + (
-            () if stop is None else (self._stop_segment(stop),))
+                         if seg.end_time > r.time + _GRID_TOLERANCE
+                         and seg.start_time <= r.plan_start + _GRID_TOLERANCE) + (
+            segment,) + (() if stop is None else (self._stop_segment(stop),))
         return replace(state, next_measurement_time=next_measurement,
                        next_plan_tick=next_tick, next_plan_start=grid.time(next_tick),
                        segments=segments, goals=r.goals, records=state.records + (record,),

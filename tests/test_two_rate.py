@@ -336,3 +336,28 @@ def test_a_two_rate_abort_ends_at_rest_on_a_stop_flown_with_the_loop_closed(seed
     assert not result.collided and result.min_clearance > 0.2
     assert np.linalg.norm(result.states[-1, 6:8]) < 0.05
     assert result.input_violations == result.velocity_violations == 0
+
+
+@pytest.mark.slow
+def test_a_check_the_monitor_moved_earlier_drops_the_old_plans_stop():
+    # A 0.3 /s drag the model lacks, watched by the monitor: its alarms move checks
+    # before the t_{s+1} their plan was scheduled with. The new plan replaces the
+    # old one and the stop that would have branched at that t_{s+1}: at every tick
+    # the command flown is the recorded plan's in force (records.flown_plans).
+    from drake_reach.evaluation import held_values
+    from drake_reach.records import flown_plans
+
+    scenario = apply_overrides(load_scenario("square"), {
+        **MONITORED, "vehicle.velocity_drag": [0.3, 0.3], "model.velocity_drag": [0.0, 0.0]})
+    result = drake_reach.simulate(scenario, "safety-liveness", 0)
+    assert result.check_reasons.count("monitor") >= 2
+    dt = scenario.dt
+    plans = flown_plans(result.records)
+    ticks = np.arange(round(result.mission_time / dt))
+    held = held_values(ticks * dt, dt, result.player_times, result.player_commands)
+    for tick in ticks:
+        plan = [p for p in plans if p.plan_start_time <= tick * dt + 1e-9][-1]
+        k = tick - round(plan.plan_start_time / dt)
+        expected = plan.plan.inputs[k] if k < len(plan.plan.inputs) else np.zeros(2)
+        np.testing.assert_array_equal(held[tick], expected, err_msg=f"tick {tick}")
+    assert result.tube_escapes == 0
