@@ -198,7 +198,7 @@ save(figure, "01_three_schedules.png")
 # The blue lines are the distance from the plan (the Diagram's flights: true
 # position; the event-triggered loop: the measured one, with its 1 cm noise). The
 # periodic loop acts on every one of its 627 measurements and stays within 3.0 cm.
-# The event-triggered loop makes only 13 plans, but it needed all of its 796
+# The event-triggered loop makes only 11 plans, but it needed all of its 832
 # sensor readings to know when. The self-triggered flight checks 10 times and
 # reads its sensor only then: each check's reach tube told it when the next one
 # must come. It drifts further (5.6 cm) because what it promises is lambda_d =
@@ -713,10 +713,10 @@ save(figure, "09_sensing.png")
 # escapes, seen after the flight) and its corridor once (1 excursion beyond
 # lambda_d: `drake-reach simulate` exits 3). The monitor alone sees the drag at the
 # tick (the first alarm at 1.250 s), and the checks it asks for, with U and the
-# wind bound enlarged, keep the flight in its corridor (6 escapes, 0 excursions),
-# at a price of 37 checks. Two-rate sensing measures the same velocities and
-# also feeds them back: 0 escapes and 10 checks, the first at 1.700 s, where the
-# monitor found the drag.
+# wind bound enlarged, keep the flight in its tube and its corridor (0 escapes, 0
+# excursions), at a price of 32 checks. Two-rate sensing measures the same
+# velocities and also feeds them back: 0 escapes and 10 checks, the first at
+# 1.700 s, where the monitor found the drag.
 #
 # ## 11. Exercises
 #
