@@ -59,6 +59,11 @@ PIECES = (
     ("reach tube", "drake_reach.policy", "reach_tube", 0),
     ("tests of eqs. 4-6 (next_check)", "drake_reach.policy", "next_check", 0),
     ("goal caps", "drake_reach.goal_caps", "cap_at_goal_arrival", 0),
+    ("the plan's stop at t_(s+1) (contingency_stop)", "drake_reach.policy",
+     "contingency_stop", 0),
+    ("stop plans (Replanner.stop: per jerk scale, two stopping points)", "replanner",
+     "stop", 1),
+    ("stop tube and eq. 4 (its certificate)", "drake_reach.contingency", "_certified", 1),
 )
 
 
@@ -188,7 +193,8 @@ def markdown(data, seeds, repeats, load) -> str:
             f"{1e3 * per_check[(3 * n) // 4]:.2f} ms, max {1e3 * per_check[-1]:.2f} ms; "
             f"in flight: {1e3 * in_flight / max(flown, 1):.2f} ms mean of "
             "`CheckRecord.compute_time`, the first check's cold caches included). Wall "
-            "time of the pieces, per check:", "",
+            "time of the pieces, per check (the route, rung and spline pieces count the "
+            "stop's plans too):", "",
             "| piece | calls per check | ms per check |", "|---|---|---|"]
         replays = entry["replays"]
         for label, _, _, depth in PIECES:
