@@ -318,8 +318,11 @@ class Policy:
             stops += (pending,)
         segments = state.segments
         if stop is not None and stop is fresh:
+            # It replaces what was to be flown after its branch (the stop in force,
+            # when that one would branch later).
             stops += (fresh,)
-            segments = segments + (self._stop_segment(fresh),)
+            segments = tuple(seg for seg in segments if seg.start_time <= (
+                fresh.plan_start_time + _GRID_TOLERANCE)) + (self._stop_segment(fresh),)
         return stops, stop, replace(state, segments=segments, contingency=stop,
                                     contingency_used=stop is not None)
 
