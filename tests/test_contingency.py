@@ -179,3 +179,41 @@ def test_braking_distance_is_the_jerk_limited_stop_integrated(speed, acceleratio
     assert braking_distance(speed, acceleration, jerk) == pytest.approx(x, abs=1e-4)
     if acceleration == 0.0:
         assert braking_distance(speed, 0.0, jerk) == pytest.approx(speed * np.sqrt(speed / jerk))
+
+
+def test_a_fresh_stop_at_an_early_check_replaces_the_stop_that_would_branch_later():
+    # Checks before their t_{s+1} (a plain loop's), the last one aborting (its
+    # measurements keep contradicting the tubes). When the stop planned from its
+    # measurement is the better one, the vehicle flies it from now on: the stop in
+    # force, branching later, is not flown after it.
+    from dataclasses import replace
+
+    from drake_reach.policy import SelfTriggeredPolicy
+
+    scenario = drake_reach.load_scenario("line")
+    policy = SelfTriggeredPolicy(scenario, "safety-liveness")
+    dt = scenario.dt
+    x = np.array([*scenario.mission.start, 0.0, 0.0])
+    step, k = policy.start(x), 0
+    state = policy.state
+    for n in range(4):
+        while k < 40 + 5 * n:
+            u = step.command(k * dt)
+            x = np.concatenate([x[:2] + dt * x[2:] + 0.5 * dt**2 * u, x[2:] + dt * u])
+            k += 1
+        if n == 3:
+            # The stop in force, made uncertified, so that the fresh one is better.
+            pending = state.contingency
+            assert pending.plan_start_time > k * dt
+            state = replace(state, contingency=replace(pending,
+                                                       certified_until=pending.plan_start_time))
+        state = policy.advance(state, k * dt, x + np.array([0.0, 0.15 * (n + 1), 0.0, 0.0]))
+        step = state.step
+    assert state.outcome == "aborted" and "certified clear" in state.outcome_reason
+    fresh = state.records[-1].stops[-1]
+    assert fresh.plan_start_time == pytest.approx(k * dt)
+    assert all(segment.start_time <= fresh.plan_start_time + 1e-9
+               for segment in state.segments)
+    for j in range(len(fresh.plan.inputs)):
+        np.testing.assert_array_equal(step.command(fresh.plan_start_time + j * dt),
+                                      fresh.plan.inputs[j])
