@@ -23,6 +23,7 @@ from drake_reach.records import (REASON_NAMES, SCHEDULE_REASON, check_reason_cod
                                  check_reasons, decision_times, flown_plans)
 from drake_reach.results import MissionResult, _seconds  # noqa: F401
 from drake_reach.scenario import Scenario
+from drake_reach.segments import held_samples
 
 
 def _plan_in_force(flown, times):
@@ -220,14 +221,10 @@ def step_input_noise(grid, dt: float, times, states, player_times, player_comman
 def held_values(grid, dt: float, log_times, log_values) -> np.ndarray:
     """(len(grid), n) the value a zero-order hold latched at t_k holds over the step
     [t_k, t_k + dt), t_k in ``grid``, from its log: the last sample at or before
-    t_k + dt. A logger samples at the end of every integrator step, before the
-    updates at that instant, and the steps end at every tick, so the sample at
-    t_k + dt still holds u_k (the one at t_k holds u_{k-1}: interpolating between
-    the two, as a mid-step read does when the integrator's steps are whole ticks,
-    averages two commands)."""
-    log_times = np.asarray(log_times, dtype=float)
-    ends = np.asarray(grid, dtype=float) + dt
-    index = np.searchsorted(log_times, ends + 1e-9 * dt, side="right") - 1
+    t_k + dt (``segments.held_samples``: the one at t_k holds u_{k-1}, and
+    interpolating between the two, as a mid-step read does when the integrator's
+    steps are whole ticks, averages two commands)."""
+    index = held_samples(log_times, grid, dt)
     return np.asarray(log_values, dtype=float)[np.clip(index, 0, len(log_times) - 1)]
 
 

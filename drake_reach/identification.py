@@ -57,6 +57,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drake_reach.linear_model import expm
+from drake_reach.segments import held_samples
 from drake_reach.validation import as_finite_array, as_positive
 
 #: Default factor on the largest residual acceleration for the input error radius.
@@ -131,7 +132,7 @@ def flight_log_from_samples(dt: float, state_times, states, command_times,
     the log has a sample at every tick, as the mission's per-step logs do); the
     command of step k is the last command sample in (t_k, t_{k+1}]: a log sampled
     at a tick records the value from before that tick's update, so the sample at
-    t_{k+1} still holds step k's (``evaluation.held_values``; with integrator steps
+    t_{k+1} still holds step k's (``segments.held_samples``; with integrator steps
     of one tick it is the only one).
     The grid starts at the first state sample and ends at the last tick both logs cover.
 
@@ -153,10 +154,9 @@ def flight_log_from_samples(dt: float, state_times, states, command_times,
                           axis=1)
     # The last command sample in (t_k, t_{k+1}]; samples within 1e-9 dt of a tick
     # (round-off) count as at the tick, where they show the previous step's command.
-    tolerance = 1e-9 * dt
-    last = np.searchsorted(command_times, ticks[1:] + tolerance, side="right") - 1
+    last = held_samples(command_times, ticks[:-1], dt)
     if np.any(last < 0) or np.any(
-            command_times[np.maximum(last, 0)] <= ticks[:-1] + tolerance):
+            command_times[np.maximum(last, 0)] <= ticks[:-1] + 1e-9 * dt):
         raise ValueError("commands must have a sample in every step (t_k, t_k+1] of "
                          "the grid")
     return FlightLog(dt=dt, commands=commands[last], velocities=velocities)

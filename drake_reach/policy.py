@@ -43,7 +43,7 @@ from drake_reach import goal_caps, monitor
 from drake_reach.lag_certificate import certify_lag, command_history, commanded
 from drake_reach.measured_set import carried_set, covering_shape
 from drake_reach.planning import NoFeasibleTrajectoryError, PlanningError, remaining_goals
-from drake_reach.segments import InputSegment
+from drake_reach.segments import InputSegment, take_over
 from drake_reach.policy_state import PolicyState, Reading, Step
 from drake_reach.reach_tube import reach_tube
 from drake_reach.contingency import (better_stop, certified_to_rest, contingency_stop,
@@ -318,11 +318,8 @@ class Policy:
             stops += (pending,)
         segments = state.segments
         if stop is not None and stop is fresh:
-            # It replaces what was to be flown after its branch (the stop in force,
-            # when that one would branch later).
             stops += (fresh,)
-            segments = tuple(seg for seg in segments if seg.start_time <= (
-                fresh.plan_start_time + _GRID_TOLERANCE)) + (self._stop_segment(fresh),)
+            segments = take_over(segments, self._stop_segment(fresh))
         return stops, stop, replace(state, segments=segments, contingency=stop,
                                     contingency_used=stop is not None)
 
@@ -516,11 +513,10 @@ class SelfTriggeredPolicy(Policy):
             # the t_r propagation): in flight an outcome, not bad input.
             return self._abort(state, r.record(), r,
                                "replanning failed: " + " ".join(str(error).split()))
-        certificate = self._certify(r, plan, history, goals, reapproach=missed >= 2,
-                                    state=state)
+        certificate = self._certify(state, r, plan, history, goals, reapproach=missed >= 2)
         return self._schedule(state, r, plan, certificate, history, progress, missed)
 
-    def _certify(self, reading, plan, history, goals, reapproach: bool, state=None) -> dict:
+    def _certify(self, state, reading, plan, history, goals, reapproach: bool) -> dict:
         """The plan's tube, decision and the steps to t_{s+1} (capped near goals);
         ``forced`` when not even its first step is certified."""
         s, r = self._settings, reading
@@ -611,14 +607,11 @@ class SelfTriggeredPolicy(Policy):
             return self._abort(state, record, r, (
                 f"{failures} checks in a row could not be certified (last: {failure})"),
                 real=real)
-        # The plan replaces what was to be flown after its start: a stop that would
-        # branch later (the old plan's, when a monitor moved this check earlier than
-        # its t_{s+1}) is dropped with the old plan.
-        segment = self._segment(r.plan_start, plan, certificate)
-        segments = tuple(seg for seg in state.segments
-                         if seg.end_time > r.time + _GRID_TOLERANCE
-                         and seg.start_time <= r.plan_start + _GRID_TOLERANCE) + (
-            segment,) + (() if stop is None else (self._stop_segment(stop),))
+        segments = take_over(tuple(seg for seg in state.segments
+                                   if seg.end_time > r.time + _GRID_TOLERANCE),
+                             self._segment(r.plan_start, plan, certificate))
+        if stop is not None:
+            segments = take_over(segments, self._stop_segment(stop))
         return replace(state, next_measurement_time=next_measurement,
                        next_plan_tick=next_tick, next_plan_start=grid.time(next_tick),
                        segments=segments, goals=r.goals, records=state.records + (record,),

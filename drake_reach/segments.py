@@ -66,6 +66,26 @@ class InputSegment:
         return self.inputs[-1] if self.hold_last else np.zeros(2)
 
 
+def held_samples(log_times, step_starts, dt: float) -> np.ndarray:
+    """For each step [t_k, t_k + dt) of a zero-order hold latched at ``step_starts``,
+    the index into ``log_times`` of the last sample at or before the step's end
+    (-1 where there is none). A logger samples at the end of every integrator step,
+    before the updates at that instant, and the steps end at every tick, so that
+    sample still holds the step's value; the one at t_k holds the step before's."""
+    ends = np.asarray(step_starts, dtype=float) + dt
+    return np.searchsorted(np.asarray(log_times, dtype=float), ends + _TIME_TOLERANCE * dt,
+                           side="right") - 1
+
+
+def take_over(segments, segment) -> tuple:
+    """``segments`` with ``segment`` flown from its start on: the ones that would
+    start after it are dropped (it replaces what was to be flown from then on, such
+    as the stop of a plan a check before its t_{s+1} replaced), and it goes last, so
+    that it wins a tie at its start (``active_segment``)."""
+    start = segment.start_time + _TIME_TOLERANCE
+    return tuple(each for each in segments if each.start_time <= start) + (segment,)
+
+
 def active_segment(segments, time: float) -> InputSegment | None:
     """The segment in force at ``time``: the latest one that has started."""
     active = None

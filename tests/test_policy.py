@@ -261,3 +261,17 @@ def test_a_compute_time_off_the_grid_measures_on_its_own_grid():
     _, parts = build_mission_diagram(scenario, "safety-liveness", 0)
     assert parts.scheduler.policy.event_grids() == [(scenario.dt, 0.0),
                                                     (scenario.dt, phase)]
+
+
+def test_a_segment_takes_over_from_its_start_and_drops_what_would_start_later():
+    from drake_reach.segments import InputSegment, active_segment, take_over
+
+    dt = 0.025
+    old = InputSegment(0.0, dt, np.ones((40, 2)), hold_last=False)
+    old_stop = InputSegment(0.5, dt, 2 * np.ones((20, 2)), hold_last=False)
+    new = InputSegment(0.25, dt, 3 * np.ones((40, 2)), hold_last=False)
+    segments = take_over((old, old_stop), new)
+    assert segments == (old, new)                    # the later stop is gone
+    assert active_segment(segments, 0.6) is new
+    tie = InputSegment(0.25, dt, 4 * np.ones((40, 2)), hold_last=False)
+    assert active_segment(take_over(segments, tie), 0.25) is tie   # last wins a tie
