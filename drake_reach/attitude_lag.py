@@ -44,7 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_reach.linear_model import LinearModel, expm
+from drake_reach.linear_model import LinearModel, expm, linear_response
 from drake_reach.validation import as_finite_array, as_positive
 
 #: eta_u's allowance for the prediction's own truncation (the filter state before the
@@ -312,9 +312,7 @@ def filter_state(dt: float, history, attitude_frequency, num_inputs: int = 2):
     if len(history) >= _full_history(dt):
         z[n:n + m] = history[0]
         z[n + 2 * m:] = np.tile(history[0], (Ad.shape[0] - n - 2 * m) // m)
-    for command in history:
-        z = Ad @ z + Bd @ command
-    result = z[n:]
+    result = linear_response(Ad, Bd, z, history)[-1, n:]
     result.setflags(write=False)
     _last_filter_state[:] = [key, result]
     return result
@@ -390,13 +388,7 @@ def predict_lag(model: LinearModel, dt: float, history, inputs,
     commands = np.vstack([history, inputs])
     # The lag's state at the plan's start, and the offsets from zero.
     start = filter_state(dt, history, lag, m)
-    z = np.concatenate([np.zeros(n), start])
-    offsets = np.empty((len(inputs) + 1, n))
-    offsets[0] = 0.0
-    # The recursion is linear: one pass over the plan (N is at most a few hundred).
-    for k, command in enumerate(inputs):
-        z = Ad @ z + Bd @ command
-        offsets[k + 1] = z[:n]
+    offsets = linear_response(Ad, Bd, np.concatenate([np.zeros(n), start]), inputs, rows=n)
     if lag.is_cascade:
         means = _cascade_step_means(dt, history, commands, lag.frequency)
     else:
@@ -426,13 +418,11 @@ def _step_means(dt, start, inputs, lag):
     m = inputs.shape[1]
     integrator = _integrator(m)
     Ad, Bd = _discretization(integrator, dt, lag)
-    z = np.concatenate([np.zeros(m), start])
-    means = np.empty(inputs.shape)
-    for k, command in enumerate(inputs):
-        z = Ad @ z + Bd @ command
-        means[k] = -z[:m] / dt
-        z[:m] = 0.0
-    return means
+    # The integrator restarts at zero every step and never feeds the lag: its
+    # change over step k is Ad[:m, m:] lag_k + Bd[:m] u_k, the lag's states run on
+    # their own block.
+    lags = linear_response(Ad[m:, m:], Bd[m:], start, inputs)[:-1]
+    return -(lags @ Ad[:m, m:].T + inputs @ Bd[:m].T) / dt
 
 
 def _integrator(m: int) -> LinearModel:

@@ -161,3 +161,63 @@ def _discretize(model: LinearModel, dt: float):
     for part in parts:
         part.setflags(write=False)
     return parts
+
+
+def linear_response(transition, input_matrix, initial, inputs, rows: int | None = None):
+    """The states z_0 .. z_N of ``z_{k+1} = M z_k + B u_k`` from ``z_0 = initial``.
+
+    ``z_k = M^k z_0 + sum_{j<k} M^{k-1-j} B u_j``: the sum is a convolution of the
+    impulse response ``M^i B`` with the inputs, one ``numpy.convolve`` per input
+    and state entry whose response is not identically zero (the planar models
+    here are axis-decoupled, so half of them are), where a loop over the steps
+    would cost a few microseconds of Python per step. The powers are cached per
+    (M, B) and grown as longer inputs come.
+
+    Args:
+        transition: (n, n) M.
+        input_matrix: (n, m) B.
+        initial: (n,) z_0.
+        inputs: (N, m) u_0 .. u_{N-1}.
+        rows: return only the first ``rows`` entries of the state (default all).
+
+    Returns:
+        (N + 1, rows) the states.
+    """
+    inputs = np.asarray(inputs, dtype=float)
+    steps = len(inputs)
+    transition = np.asarray(transition, dtype=float)
+    input_matrix = np.asarray(input_matrix, dtype=float)
+    rows = transition.shape[0] if rows is None else rows
+    powers, impulse, pairs = _impulse_response(transition, input_matrix, rows, steps)
+    states = powers[:steps + 1] @ np.asarray(initial, dtype=float)
+    for i, c in pairs if steps else ():
+        states[1:, i] += np.convolve(impulse[:steps, i, c], inputs[:, c])[:steps]
+    return states
+
+
+#: (M bytes, B bytes, rows) -> (powers, impulse response, nonzero pairs), grown on demand.
+_responses: dict = {}
+
+
+def _impulse_response(transition, input_matrix, rows: int, steps: int):
+    key = (transition.tobytes(), transition.shape, input_matrix.tobytes(), rows)
+    cached = _responses.get(key)
+    if cached is not None and len(cached[1]) >= steps:
+        return cached
+    length = max(steps, 2 * len(cached[1]) if cached is not None else 256)
+    n = transition.shape[0]
+    full = np.empty((length + 1, n, n))
+    full[0] = np.eye(n)
+    for k in range(length):
+        full[k + 1] = transition @ full[k]
+    impulse = full[:length] @ input_matrix                 # M^i B, (L, n, m)
+    pairs = tuple((i, c) for i in range(rows) for c in range(input_matrix.shape[1])
+                  if np.any(impulse[:, i, c]))
+    cached = (np.ascontiguousarray(full[:, :rows]), np.ascontiguousarray(impulse[:, :rows]),
+              pairs)
+    for array in cached[:2]:
+        array.setflags(write=False)
+    if len(_responses) > 32:
+        _responses.clear()
+    _responses[key] = cached
+    return cached

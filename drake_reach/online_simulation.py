@@ -47,7 +47,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from drake_reach.linear_model import LinearModel
+from drake_reach.linear_model import LinearModel, linear_response
 from drake_reach.planning import (
     DEFAULT_ACCELERATION_LIMIT, DEFAULT_DETOUR_MARGIN, DEFAULT_JERK_LIMIT, PlannedTrajectory,
     plan_trajectory)
@@ -328,22 +328,17 @@ def simulate_tracking_loop(trajectory: PlannedTrajectory, initial_state, *,
 def _lagged_tracking(state, drive, K, model, dt, attitude_frequency, lag_state):
     """(inputs, states) of the PD law u_k = drive_k - K x_k on the model with the
     cascade's lag filter in front of it (``attitude_lag.lagged_discretization``),
-    from ``state`` and the filter's ``lag_state``: a loop over the steps (N is a
-    few hundred)."""
+    from ``state`` and the filter's ``lag_state``: the closed loop
+    ``z_{k+1} = (Ad - Bd [K 0]) z_k + Bd drive_k`` (``linear_response``)."""
     from drake_reach.attitude_lag import lagged_discretization
 
     lag_state = as_finite_array("lag_state", lag_state, ndim=1)
     Ad, Bd = lagged_discretization(model, dt, attitude_frequency)
-    steps = len(drive)
-    z = np.concatenate([state, lag_state])
-    states = np.empty((steps + 1, 4))
-    inputs = np.empty((steps, 2))
-    states[0] = state
-    for k in range(steps):
-        inputs[k] = drive[k] - K @ z[:4]
-        z = Ad @ z + Bd @ inputs[k]
-        states[k + 1] = z[:4]
-    return inputs, states
+    feedback = np.zeros((K.shape[0], Ad.shape[0]))
+    feedback[:, :4] = K
+    states = linear_response(Ad - Bd @ feedback, Bd, np.concatenate([state, lag_state]),
+                             drive, rows=4)
+    return drive - states[:-1] @ K.T, states
 
 
 @lru_cache(maxsize=32)

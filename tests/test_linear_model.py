@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from drake_reach.linear_model import LinearModel, expm
+from drake_reach.linear_model import LinearModel, expm, linear_response
 
 
 def test_double_integrator_matrices():
@@ -104,3 +104,41 @@ def test_zoh_of_the_damped_model_is_exact():
 def test_bad_damping_and_wind(arguments, match):
     with pytest.raises(ValueError, match=match):
         LinearModel.double_integrator(**arguments)
+
+
+def _looped(transition, input_matrix, initial, inputs):
+    z, states = np.asarray(initial, dtype=float), [np.asarray(initial, dtype=float)]
+    for u in inputs:
+        z = transition @ z + input_matrix @ u
+        states.append(z)
+    return np.array(states)
+
+
+@pytest.mark.parametrize("size, steps", [(8, 0), (8, 1), (8, 300), (4, 600), (10, 257)])
+def test_linear_response_is_the_step_recursion(size, steps):
+    rng = np.random.default_rng(size + steps)
+    transition = np.eye(size) + 0.05 * rng.normal(size=(size, size))
+    input_matrix = rng.normal(size=(size, 2))
+    initial, inputs = rng.normal(size=size), rng.normal(size=(steps, 2))
+    expected = _looped(transition, input_matrix, initial, inputs)
+    got = linear_response(transition, input_matrix, initial, inputs)
+    assert got.shape == (steps + 1, size)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12 * max(1, abs(expected).max()))
+    np.testing.assert_allclose(linear_response(transition, input_matrix, initial, inputs,
+                                               rows=3), expected[:, :3], rtol=0,
+                               atol=1e-12 * max(1, abs(expected).max()))
+
+
+def test_linear_response_grows_its_cache_and_keeps_decoupled_axes_apart():
+    # The lagged double integrator is axis-decoupled: x's input never moves y.
+    from drake_reach.attitude_lag import as_lag_model, lagged_discretization
+    Ad, Bd = lagged_discretization(LinearModel.double_integrator(), 0.025,
+                                   as_lag_model(20.0))
+    inputs = np.zeros((700, 2))
+    inputs[:, 0] = np.sin(np.arange(700) / 30.0)
+    short = linear_response(Ad, Bd, np.zeros(len(Ad)), inputs[:50])
+    long = linear_response(Ad, Bd, np.zeros(len(Ad)), inputs)      # past the cached 256
+    expected = _looped(Ad, Bd, np.zeros(len(Ad)), inputs)
+    np.testing.assert_allclose(long, expected, rtol=0, atol=1e-12 * abs(expected).max())
+    np.testing.assert_allclose(short, long[:51], rtol=0, atol=1e-15)
+    assert not long[:, [1, 3]].any()
