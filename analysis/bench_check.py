@@ -61,7 +61,7 @@ PIECES = (
     ("goal caps", "drake_reach.goal_caps", "cap_at_goal_arrival", 0),
     ("the plan's stop at t_(s+1) (contingency_stop)", "drake_reach.policy",
      "contingency_stop", 0),
-    ("stop plans (Replanner.stop: per jerk scale, two stopping points)", "replanner",
+    ("stop plans (Replanner.stop: the path retimed, per jerk scale)", "replanner",
      "stop", 1),
     ("stop tube and eq. 4 (its certificate)", "drake_reach.contingency", "_certified", 1),
 )

@@ -3,7 +3,8 @@
 As in runtime-assurance designs, every plan the scheduler hands the vehicle comes
 with a stop: a braking plan that branches off it at t_{s+1} (where the next plan
 should take over, or the end of the plan's certified interval if that is earlier),
-brings the vehicle to rest, and has its own reach tube checked against the
+brings the vehicle to rest on the plan's own path (``braking``: the path
+retimed), and has its own reach tube checked against the
 obstacles (eqs. 3-4) all the way to rest. It is made at the check that makes the
 plan, before the plan's certificate runs out, and it sits in the player's segments
 behind the plan, so when no new plan takes over at t_{s+1} (a check that aborts,
@@ -31,7 +32,6 @@ import numpy as np
 from drake_reach.attitude_lag import PredictedLag, filter_state
 from drake_reach.lag_certificate import certify_lag
 from drake_reach.monitor import inflated
-from drake_reach.planning import NoFeasibleTrajectoryError, PlanningError
 from drake_reach.reach_tube import reach_tube
 from drake_reach.scheduling import next_check
 from drake_reach.segments import InputSegment
@@ -39,9 +39,10 @@ from drake_reach.segments import InputSegment
 #: Jerk scales tried for a stop, first to last: a hard stop is short (its tube
 #: grows less before rest, but its lag is larger, and so its U: a new shape
 #: table), the planner's own jerk is gentle (its U is usually the plan's, whose
-#: table is cached). Measured on square, experiment, crossing and line, seeds
-#: 0-2 (63 plans): (2, 1) certifies 38 stops to rest in 2.6 s of computation,
-#: (4, 1) 40 in 4.1 s, (1,) 30 in 3.1 s.
+#: table is cached). Measured with the retimed path (``braking``) on square,
+#: experiment, crossing and line, seeds 0-2 (63 plans): (2, 1) certifies 41
+#: stops to rest in 0.64 s of computation, (1, 2) 41 in 0.66 s, (4, 2, 1) 41 in
+#: 1.01 s, (1,) 41 in 0.54 s and (2,) 40 in 0.55 s.
 STOP_JERK_SCALES = (2.0, 1.0)
 
 
@@ -62,9 +63,8 @@ def contingency_stop(settings, replanner, record, history, branch_tick: int, gri
     k = branch_tick - grid.tick_of(record.plan_start_time)
     if not 0 <= k <= len(plan.inputs):
         return None
-    seam = plan.inputs[k - 1] if k > 0 else (history[-1] if len(history) else np.zeros(2))
     return _best_stop(settings, replanner, record, history, plan.inputs[:k],
-                      plan.states[k], seam, grid.time(branch_tick), plan.trajectory)
+                      plan.states[k], grid.time(branch_tick), plan.trajectory)
 
 
 def reserved_stop(make, steps: int, reserve: bool):
@@ -96,13 +96,13 @@ def reserved_stop(make, steps: int, reserve: bool):
     return best, low, True
 
 
-def fresh_stop(settings, replanner, record, history, path, seam):
+def fresh_stop(settings, replanner, record, history, path):
     """A stop planned from a check's own measurement: ``record``'s initial set
     (the measured set carried to its ``plan_start_time``, the branch) and
     ``history`` (the commands held before it), along ``path`` (the trajectory
-    in force), starting from the command ``seam``; like ``contingency_stop``."""
+    in force); like ``contingency_stop``."""
     return _best_stop(settings, replanner, record, history, np.zeros((0, 2)),
-                      record.initial_set.center, seam, record.plan_start_time, path)
+                      record.initial_set.center, record.plan_start_time, path)
 
 
 def better_stop(first, second):
@@ -115,26 +115,23 @@ def better_stop(first, second):
     return second if rank(second) > rank(first) else first
 
 
-def planned_stops(replanner, start, branch: float, seam, lag_state, path, certify):
-    """The best of the stops from ``start`` at ``branch`` at each of
-    ``STOP_JERK_SCALES`` (``better_stop``: the first certified to rest, else the one
-    certified longest), each made a ``CheckRecord`` by ``certify(stop_plan)``;
-    None when none can be planned.
+def planned_stops(replanner, start, branch: float, lag_state, path, certify):
+    """The best of the stops from ``start`` at ``branch`` braking along ``path``
+    (``Replanner.stop``) at each of ``STOP_JERK_SCALES`` (``better_stop``: the first
+    certified to rest, else the one certified longest), each made a
+    ``CheckRecord`` by ``certify(stop_plan)``.
 
     Args:
         replanner: the ``replanning.Replanner``.
-        start: (4,) the nominal state at the branch; seam: the command before it.
+        start: (4,) the nominal state at the branch.
         lag_state: the cascade lag's filter state there (None: no prediction).
         path: the trajectory in force (the stop comes to rest along it), or None.
         certify: ``stop_plan -> CheckRecord`` (``stop_record`` with its tube).
     """
     best = None
     for scale in STOP_JERK_SCALES:
-        try:
-            stop = replanner.stop(start, branch, seam, scale, lag_state, path=path)
-        except (NoFeasibleTrajectoryError, PlanningError):
-            continue
-        best = better_stop(best, certify(stop))
+        best = better_stop(best, certify(replanner.stop(start, branch, scale, lag_state,
+                                                        path=path)))
         if certified_to_rest(best):
             break
     return best
@@ -161,12 +158,12 @@ def stop_decision(settings, tube, stop, forecast):
                       moving_obstacles=forecast)
 
 
-def _best_stop(settings, replanner, record, history, flown, start, seam, branch, path):
+def _best_stop(settings, replanner, record, history, flown, start, branch, path):
     # The stop from ``start`` at ``branch`` after the inputs ``flown`` since
     # ``record``'s initial set (``planned_stops``).
     lag_state = (filter_state(settings.dt, np.vstack([history, flown]), settings.lag.model)
                  if settings.lag.predicted else None)
-    return planned_stops(replanner, start, branch, seam, lag_state, path, lambda stop: (
+    return planned_stops(replanner, start, branch, lag_state, path, lambda stop: (
         _certified(settings, record, history, flown, stop, branch)))
 
 

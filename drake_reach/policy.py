@@ -336,8 +336,7 @@ class Policy:
                                   branch, s.dt, s.lag.model)
         return fresh_stop(s, self._replanner, r.record(plan_start_time=branch,
                                                        initial_set=initial), history,
-                          None if previous is None else previous.plan.trajectory,
-                          commanded(state.segments, branch, s.dt))
+                          None if previous is None else previous.plan.trajectory)
 
     def _abort_end(self, reading, certified, real) -> int:
         """The tick at which an aborted mission without a stop ends: when this

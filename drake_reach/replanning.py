@@ -19,49 +19,19 @@ import math
 
 import numpy as np
 
+from drake_reach.braking import braking_trajectory
 from drake_reach.online_simulation import OpenLoopPlan, replan, simulate_tracking
-from drake_reach.planning import (DEFAULT_JERK_LIMIT, FULL_CLEARANCE_LADDER,
-                                  NoFeasibleTrajectoryError, PlanningError, plan_trajectory,
-                                  swept_discs)
+from drake_reach.planning import (DEFAULT_ACCELERATION_LIMIT, DEFAULT_JERK_LIMIT,
+                                  NoFeasibleTrajectoryError, plan_trajectory, swept_discs)
 
 # Plan start times and tube samples lie on the controller grid (round-off only).
 _GRID_TOLERANCE = 1e-9
 
 
-def _stopping_point(state, distance: float, start_time: float, path) -> np.ndarray:
-    """The point ``distance`` ahead of ``state``: along ``path`` (a
-    ``PlannedTrajectory``, sampled from ``start_time`` by arc length; its end if it
-    is shorter), or along the velocity without one."""
-    position = state[:2]
-    if distance <= 0.0:
-        return position.copy()
-    if path is None:
-        return position + distance * state[2:] / np.linalg.norm(state[2:])
-    times = np.linspace(start_time, max(path.end_time, start_time), 400)
-    points = np.vstack([position, path.evaluate(times)[0]])
-    walked = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0),
-                                                             axis=1))])
-    return points[min(int(np.searchsorted(walked, distance)), len(points) - 1)]
-
-
-def braking_distance(speed: float, acceleration: float, jerk: float) -> float:
-    """The distance a jerk-limited stop along a line covers: from ``speed`` >= 0
-    and ``acceleration`` (along the motion) to rest with zero acceleration, at
-    jerk -J then +J (the minimum-time profile: t_1 = (a + sqrt(a^2 / 2 + J v)) / J,
-    t_2 = t_1 - a / J). ``v sqrt(v / J)`` from a = 0. Braking harder than the
-    jerk can release (a < -sqrt(2 J v)) comes to rest while releasing."""
-    v, a, J = speed, acceleration, jerk
-    if v <= 0.0:
-        return 0.0
-    if a < 0.0 and a * a > 2.0 * J * v:
-        # v + a t + J t^2 / 2 = 0 at its first root: rest while releasing.
-        t = (-a - math.sqrt(a * a - 2.0 * J * v)) / J
-        return v * t + a * t * t / 2.0 + J * t ** 3 / 6.0
-    t1 = (a + math.sqrt(a * a / 2.0 + J * v)) / J
-    v1, a1 = v + a * t1 - J * t1 * t1 / 2.0, a - J * t1
-    t2 = -a1 / J
-    return (v * t1 + a * t1 * t1 / 2.0 - J * t1 ** 3 / 6.0
-            + v1 * t2 + a1 * t2 * t2 / 2.0 + J * t2 ** 3 / 6.0)
+def _body_distances(obstacles, vehicle_radius: float) -> np.ndarray:
+    """radius_j + vehicle_radius: what a stop's reference keeps clear of."""
+    discs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    return discs[:, 2] + vehicle_radius
 
 
 def rungs_by_clearance(ladder) -> list[tuple]:
@@ -132,44 +102,21 @@ class Replanner:
                                  horizon_steps=steps + round(1.0 / dt), dt=dt,
                                  model=s.tube.model, gains=s.planner.gains)
 
-    def stop(self, state, start_time: float, start_acceleration, jerk_scale: float = 1.0,
-             lag_state=None, path=None) -> OpenLoopPlan:
+    def stop(self, state, start_time: float, jerk_scale: float = 1.0, lag_state=None,
+             path=None) -> OpenLoopPlan:
         """A plan that brings the vehicle from ``state`` ([x, y, v_x, v_y] at
-        ``start_time``, commanding ``start_acceleration``) to rest: the planner's
-        trajectory to a stopping point 1.5 times the distance a jerk-limited stop
-        needs ahead (``|v| T / 2`` with ``T = 2 sqrt(|v| / j)``; nearer points make
-        the spline overshoot and come back), along ``path`` (the plan it branches
-        from, whose route keeps clear of the obstacles) or straight ahead, at
-        ``jerk_scale`` times the planner's jerk limit, flown by the online
-        simulation until half a second after the arrival at rest. At rest it is a
-        hover in place. Raises ``PlanningError`` / ``NoFeasibleTrajectoryError`` when
-        no such trajectory exists (the stopping point inside an obstacle)."""
+        ``start_time``) to rest: ``path`` (the plan it branches from, or None for
+        the straight line ahead of ``state``) retimed to rest within the planner's
+        acceleration limit and ``jerk_scale`` times its jerk limit
+        (``braking.braking_trajectory``), flown by the online simulation until half
+        a second after the arrival at rest. At rest it is a hover in place."""
         s = self._settings
         state = np.asarray(state, dtype=float)
         jerk = jerk_scale * (s.planner.jerk_limit or DEFAULT_JERK_LIMIT)
-        speed = float(np.linalg.norm(state[2:]))
-        along = 0.0 if speed == 0.0 or start_acceleration is None else float(
-            np.dot(start_acceleration, state[2:])) / speed
-        distance = 1.5 * braking_distance(speed, along, jerk)
-        # Along the path, and (where the vehicle is turning off it, or braking
-        # across it) straight ahead: the stop that comes to rest first.
-        points = [_stopping_point(state, distance, start_time, path)]
-        if path is not None and speed > 0.0:
-            points.append(_stopping_point(state, distance, start_time, None))
-        trajectories, failure = [], None
-        for point in points:
-            try:
-                trajectories.append(plan_trajectory(
-                    state[:2], state[2:], [point], s.task.obstacles,
-                    max_speed=max(s.planner.max_speed, speed), clearance=0.0,
-                    vehicle_radius=s.task.vehicle_radius, start_time=start_time,
-                    start_acceleration=start_acceleration, ladder=FULL_CLEARANCE_LADDER,
-                    jerk_limit=jerk))
-            except (NoFeasibleTrajectoryError, PlanningError) as error:
-                failure = error
-        if not trajectories:
-            raise failure
-        trajectory = min(trajectories, key=lambda t: t.end_time)
+        trajectory = braking_trajectory(
+            path, state[:2], state[2:], start_time, dt=s.tube.dt,
+            acceleration_limit=DEFAULT_ACCELERATION_LIMIT, jerk_limit=jerk, speed_limit=s.planner.max_speed, obstacles=s.task.obstacles,
+            required=_body_distances(s.task.obstacles, s.task.vehicle_radius))
         dt = s.tube.dt
         steps = math.ceil((trajectory.end_time - start_time) / dt - 1e-9) + round(0.5 / dt)
         return simulate_tracking(trajectory, state, start_time=start_time,

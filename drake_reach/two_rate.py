@@ -35,7 +35,7 @@ import numpy as np
 from drake_reach.attitude_lag import RESIDUAL_FLOOR, filter_state, history_steps
 from drake_reach.contingency import from_step, planned_stops, stop_decision, stop_record
 from drake_reach.ellipsoid import Ellipsoid
-from drake_reach.lag_certificate import command_history, commanded
+from drake_reach.lag_certificate import command_history
 from drake_reach.monitor import inflated
 from drake_reach.policy import SelfTriggeredPolicy
 from drake_reach.policy_state import PolicyState
@@ -341,11 +341,9 @@ class TwoRatePolicy(VelocityMonitoredPolicy):
         k = branch_tick - grid.tick_of(record.plan_start_time)
         if not 0 <= k <= len(plan.inputs) or record.velocity_tube is None:
             return None
-        seam = plan.inputs[k - 1] if k > 0 else (history[-1] if len(history) else
-                                                  np.zeros(2))
         return self._loop_stop(self._flown(state, grid.tick_of(record.plan_start_time),
                                            history), record, history, plan.inputs[:k],
-                               record.velocity_tube.tube.centers[k], seam,
+                               record.velocity_tube.tube.centers[k],
                                grid.time(branch_tick), plan.trajectory)
 
     def _fresh_stop(self, state, reading, branch_tick: int):
@@ -360,11 +358,10 @@ class TwoRatePolicy(VelocityMonitoredPolicy):
                                   None if previous is None else previous.plan_start_time,
                                   r.plan_start, dt, self.settings.lag.model)
         return self._loop_stop(self._flown(state, r.plan_tick, history), r.record(), history,
-                               np.zeros((0, 2)), r.initial_set.center,
-                               commanded(state.segments, r.plan_start, dt), r.plan_start,
+                               np.zeros((0, 2)), r.initial_set.center, r.plan_start,
                                None if previous is None else previous.plan.trajectory)
 
-    def _loop_stop(self, flown, record, history, before, start, seam, branch, path):
+    def _loop_stop(self, flown, record, history, before, start, branch, path):
         """The best stop branching at ``branch`` after the inputs ``before`` since
         ``record``'s initial set (``contingency.planned_stops``), each certified by
         the closed loop's tube."""
@@ -384,7 +381,7 @@ class TwoRatePolicy(VelocityMonitoredPolicy):
                                predicted_lag=from_step(parts["predicted_lag"], k),
                                velocity_tube=loop_tube)
 
-        return planned_stops(self._replanner, start, branch, seam, lag_state, path, certify)
+        return planned_stops(self._replanner, start, branch, lag_state, path, certify)
 
     def _stop_segment(self, stop) -> LoopSegment:
         """The stop flown with the velocity loop closed, to its tube's nominal

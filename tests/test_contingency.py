@@ -157,28 +157,73 @@ def test_an_abort_at_the_first_check_ends_at_once_at_the_start():
     assert step.record.stops == () and policy.state.contingency is None
 
 
-@pytest.mark.parametrize("speed, acceleration", [(0.5, 0.0), (0.34, 0.5), (0.34, -0.5),
-                                                 (0.34, -0.82), (0.34, -1.1), (1.2, 2.0)])
-def test_braking_distance_is_the_jerk_limited_stop_integrated(speed, acceleration):
-    # The closed form against the bang-bang jerk profile integrated finely: jerk
-    # -J until the release can end at rest with zero acceleration, then +J (or, braking
-    # harder than the jerk can release, +J from the start until v = 0).
-    from drake_reach.replanning import braking_distance
+def _braking(path, position, velocity, start, jerk=1.0, acceleration=2.0, dt=0.025,
+             obstacles=np.zeros((0, 3))):
+    from drake_reach.braking import braking_trajectory
 
-    jerk, step = 1.0, 1e-5
-    v, a, x = speed, acceleration, 0.0
-    while v > 0.0:
-        # Releasing now (+J) ends at a = 0 having changed v by -a^2 / (2 J) (a < 0).
-        release = a < 0.0 and v <= a * a / (2.0 * jerk)
-        j = jerk if release else -jerk
-        x += v * step + a * step**2 / 2 + j * step**3 / 6
-        v += a * step + j * step**2 / 2
-        a += j * step
-        if release and a >= 0.0:
-            break
-    assert braking_distance(speed, acceleration, jerk) == pytest.approx(x, abs=1e-4)
-    if acceleration == 0.0:
-        assert braking_distance(speed, 0.0, jerk) == pytest.approx(speed * np.sqrt(speed / jerk))
+    return braking_trajectory(path, np.asarray(position, float), np.asarray(velocity, float),
+                              start, dt=dt, acceleration_limit=acceleration,
+                              jerk_limit=jerk, speed_limit=1.0, obstacles=obstacles,
+                              required=obstacles[:, 2])
+
+
+def _bend():
+    # A plan that turns 90 degrees around a post at speed.
+    from drake_reach.planning import plan_trajectory
+
+    return plan_trajectory([0.0, 0.0], [0.0, 0.0], [[2.0, 0.0], [2.0, 2.0]],
+                           [[2.4, -0.4, 0.2]], max_speed=0.75, clearance=0.1)
+
+
+@pytest.mark.parametrize("branch", [0.0, 1.0, 2.6, 3.4])
+def test_a_stop_brakes_along_the_path_from_its_state_at_the_branch(branch):
+    path = _bend()
+    stop = _braking(path, [9.0, 9.0], [0.0, 0.0], branch)      # the state is unused
+    p, v, a = path.evaluate(np.array([branch]))
+    q, w, b = stop.evaluate(np.array([branch]))
+    np.testing.assert_allclose(q, p, atol=1e-12)               # no jump in the reference
+    np.testing.assert_allclose(w, v, atol=1e-12)
+    np.testing.assert_allclose(b, a, atol=0.05)                # C1 Hermite at 25 ms knots
+    # It comes to rest on the path's own route: every knot is a point of the path.
+    samples = path.evaluate(np.linspace(branch, path.end_time, 4000))[0]
+    gaps = np.linalg.norm(stop.knot_positions[:, None] - samples[None], axis=2).min(axis=1)
+    assert gaps.max() < 2e-3
+    assert not stop.knot_velocities[-1].any()
+    ahead = np.linalg.norm(samples - p[0], axis=1).max()
+    assert np.linalg.norm(stop.knot_positions[-1] - p[0]) <= ahead + 1e-9
+    # Its clearance certificate: the path's route keeps it clear of the post.
+    assert stop.clearance_margin == np.inf
+    certified = _braking(path, [0, 0], [0, 0], branch,
+                         obstacles=np.array([[2.4, -0.4, 0.2]])).clearance_margin
+    dense = stop.evaluate(np.linspace(branch, stop.end_time, 5000))[0]
+    assert 0.0 < certified <= np.linalg.norm(dense - [2.4, -0.4], axis=1).min() - 0.2
+
+
+@pytest.mark.parametrize("speed", [0.1, 0.6, 1.5])
+def test_a_straight_stop_is_the_jerk_and_acceleration_limited_braking(speed):
+    # Without a path the braking is along the velocity, within both limits (the
+    # Hermite cubics through the exact braking at the ticks: 1% of interpolation).
+    jerk, acceleration = 1.0, 0.8
+    stop = _braking(None, [1.0, 2.0], [0.0, speed], 5.0, jerk=jerk,
+                    acceleration=acceleration)
+    duration = stop.end_time - 5.0
+    assert duration == pytest.approx(max(1.875 * speed / acceleration,
+                                         np.sqrt(5.774 * speed / jerk)), abs=0.025)
+    assert stop.max_acceleration <= 1.01 * acceleration and stop.max_jerk <= 1.01 * jerk
+    np.testing.assert_allclose(stop.knot_positions[:, 0], 1.0, atol=1e-12)
+    # sigma advances T / 2: the rest point is speed T / 2 ahead.
+    assert stop.knot_positions[-1, 1] - 2.0 == pytest.approx(speed * duration / 2, rel=1e-9)
+    assert np.all(np.diff(stop.knot_positions[:, 1]) >= 0.0)      # no overshoot
+
+
+def test_a_stop_past_the_paths_end_rests_at_its_goal():
+    path = _bend()
+    # sigma advances at least dt (T >= 2 dt): past the end, where the path hovers.
+    stop = _braking(path, [0, 0], [0, 0], path.end_time - 0.01)
+    np.testing.assert_allclose(stop.knot_positions[-1], path.final_goal, atol=1e-12)
+    hover = _braking(path, [0, 0], [0, 0], path.end_time + 1.0)
+    assert not hover.knot_velocities.any()
+    assert np.abs(hover.knot_positions - path.final_goal).max() <= 1e-12
 
 
 def test_a_fresh_stop_at_an_early_check_replaces_the_stop_that_would_branch_later():
