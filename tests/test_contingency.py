@@ -262,3 +262,23 @@ def test_a_fresh_stop_at_an_early_check_replaces_the_stop_that_would_branch_late
     for j in range(len(fresh.plan.inputs)):
         np.testing.assert_array_equal(step.command(fresh.plan_start_time + j * dt),
                                       fresh.plan.inputs[j])
+
+
+@pytest.mark.parametrize("scenario", ["square", "line"])
+def test_a_stop_takes_over_from_its_plan_without_a_step_in_the_command(scenario):
+    # The retimed path starts with the plan's position, velocity, acceleration and
+    # jerk, from the plan's own nominal state at the branch: the stop's first
+    # command is the one the plan would have given there (braking barely starts
+    # within a tick: sigma' = 1 - 10 (dt / T)^3 at the first one).
+    policy = drake_reach.SelfTriggeredPolicy(scenario, "safety-liveness")
+    state = policy.advance(policy.initial_state(), 0.0, np.zeros(4))
+    stop, record = state.contingency, state.records[-1]
+    k = round((stop.plan_start_time - record.plan_start_time) / record.plan.dt)
+    assert 0 < k < len(record.plan.inputs)
+    np.testing.assert_allclose(stop.plan.states[0], record.plan.states[k], atol=1e-12)
+    assert np.linalg.norm(stop.plan.inputs[0] - record.plan.inputs[k]) < 5e-3
+    # ... and it then brakes: the reference comes to rest, the nominal vehicle
+    # (lagging behind it) within the half second of hover after.
+    speeds = np.linalg.norm(stop.plan.states[:, 2:], axis=1)
+    assert speeds[0] > 0.1 and speeds[-1] < 0.02
+    assert not stop.plan.planned_velocities[-1].any()
