@@ -193,8 +193,9 @@ def markdown(data, seeds, repeats, load) -> str:
             f"{1e3 * per_check[(3 * n) // 4]:.2f} ms, max {1e3 * per_check[-1]:.2f} ms; "
             f"in flight: {1e3 * in_flight / max(flown, 1):.2f} ms mean of "
             "`CheckRecord.compute_time`, the first check's cold caches included). Wall "
-            "time of the pieces, per check (the route, rung and spline pieces count the "
-            "stop's plans too):", "",
+            "time of the pieces, per check (a stop brakes along its plan's path, "
+            "`braking`: the route, rung and spline pieces are the replan's alone):",
+            "",
             "| piece | calls per check | ms per check |", "|---|---|---|"]
         replays = entry["replays"]
         for label, _, _, depth in PIECES:

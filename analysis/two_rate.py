@@ -10,7 +10,11 @@ Three studies, each flown with ``drake_reach.simulate`` (safety-liveness):
   position sensing with the velocity channel's monitor, and two-rate sensing;
 - ``mismatch``: issue 20's vehicles that are not the model (the TOML files in
   analysis/scenarios/: half frequency, drag, mass x1.3) on square, experiment and
-  passby, with the velocity channel in both sensing modes.
+  passby, with the velocity channel in both sensing modes;
+- ``detectability``: the cascade at half its modelled frequency on the square
+  against the velocity sensor's error (0.01 down to 0.00001 m/s): how accurate the
+  velocity channel must be for the monitor to prove the fault inside the first
+  interval.
 
 Latency counts ticks from the first sample outside the tube (a tick sample of the
 true state outside its reach set, or a point between ticks outside the
@@ -40,7 +44,9 @@ import drake_reach
 from drake_reach.cli_support import mission_status
 from drake_reach.evaluation import between_sample_escapes, certified_windows, sample_escapes
 from drake_reach.experiments import apply_overrides
-from drake_reach.mission import _velocity_sensor_seed
+from drake_reach.evaluation import held_values, model_acceleration, step_input_noise
+from drake_reach.mission import (_state_log, _velocity_sensor_seed, build_mission_diagram,
+                                 configure_simulator)
 from drake_reach.two_rate import velocity_set
 from drake_reach.velocity_loop import velocity_contradicts
 from drake_reach.velocity_sensor import VelocitySensor
@@ -304,7 +310,104 @@ def mismatch_study(seeds, cache) -> list[str]:
     return lines
 
 
-STUDIES = {"checks": checks_study, "latency": latency_study, "mismatch": mismatch_study}
+def first_interval_excess(name: str, seed: int, overrides: dict) -> dict:
+    """What the true flight's eta_u leaves beyond U in the first plan's certified
+    interval (``evaluation.input_bound_violations``'s step means, read from the
+    logged state): the largest ``|eta|`` relative to U's boundary, the steps
+    outside U, and the sum over the steps of ``dt`` times the radial distance of
+    the step mean outside U, in m/s. With no velocity damping a window's velocity
+    residual exceeds its bound without the sensor's part by at most that sum
+    (triangle inequality), so a sensor whose errors may reach r_V hides it
+    whenever it is under 2 r_V, and a window is sure to flag it only above 4 r_V."""
+    from pydrake.systems.analysis import Simulator
+
+    scenario = apply_overrides(_scenario(name), overrides)
+    diagram, parts = build_mission_diagram(scenario, MODE, seed)
+    simulator = Simulator(diagram)
+    configure_simulator(simulator, parts)
+    simulator.Initialize()
+    simulator.AdvanceTo(parts.time_limit(simulator.get_context()))
+    context = simulator.get_context()
+    records = parts.scheduler.records(parts.scheduler.GetMyContextFromRoot(context))
+    times, states = _state_log(parts, context)
+    player, wind_log = parts.player_log.FindLog(context), parts.wind_log.FindLog(context)
+    record, start, end = certified_windows(records)[0]
+    dt = scenario.dt
+    grid = start + dt * np.arange(int(math.floor((end - start) / dt + 1e-6)))
+    wind = held_values(grid, dt, wind_log.sample_times(), wind_log.data().T)
+    noise, _ = step_input_noise(grid, dt, times, states, player.sample_times(),
+                                player.data().T,
+                                model_acceleration(scenario, grid, dt, times, states, wind))
+    if record.predicted_lag is not None:
+        noise = noise + record.predicted_lag.step_means[:len(grid)]
+    ratio = np.sqrt(np.einsum("ki,ij,kj->k", noise, np.linalg.inv(record.input_shape), noise))
+    outside = ratio > 1.0
+    radial = np.linalg.norm(noise[outside], axis=1) * (1.0 - 1.0 / ratio[outside])
+    return dict(end=end, ratio=float(ratio.max()), steps=int(outside.sum()),
+                excess=float(dt * radial.sum()))
+
+
+#: Velocity sensor radii (m/s) of the detectability study, coarsest first.
+DETECTABILITY_RADII = (0.01, 0.003, 0.001, 0.0003, 0.0001, 0.00001)
+
+
+def detectability_study(seeds, cache) -> list[str]:
+    lines = ["## How accurate a velocity channel must be to see the half-frequency cascade",
+             "", f"Square, seeds 0-{len(seeds) - 1}, the cascade at half its modelled "
+             "frequency (analysis/scenarios/square_half_frequency.toml). The monitor's "
+             "window test (``tick_monitor``) flags a window only when the measured "
+             "velocities prove eta_u, the wind or the sensor out of their bounds; the "
+             "sensor's part of every window's bound is about 2 r_V, so a fault whose "
+             "velocity effect over the window stays under it is consistent with the "
+             "bounds and no sound test on these measurements can flag it. *in the first "
+             "interval*: flights whose first alarm came before the first plan's "
+             "certified interval ended. *input bound violations*: steps whose true "
+             "eta_u (from the logged state, post-flight) left U.", "",
+             "| sensing | V radius (m/s) | flagged in flight | in the first interval | "
+             "first alarm (s, median / max) | first interval (s, median) | escapes / "
+             "samples | collisions | promise broken | checks | input bound violations "
+             "(post-flight, mean) |", "|---|---:|---:|---:|---|---:|---|---:|---:|---:|---:|"]
+    overrides = mismatch_overrides("half_frequency")
+    for sensing, extra in (("position + monitor", {}),
+                           ("two-rate", {"schedule.sensing": "two-rate"})):
+        for radius in DETECTABILITY_RADII:
+            variant = {**overrides, **extra, "uncertainty.velocity_sensor": radius**2}
+            rows = _flights([("square", s, variant) for s in seeds], cache)
+            alarms = [r["first_alarm"] for r in rows if math.isfinite(r["first_alarm"])]
+            early = sum(r["first_alarm"] < r["first_interval"] - 1e-9 for r in rows)
+            lines.append(
+                f"| {sensing} | {radius:g} | {len(alarms)} / {len(rows)} | "
+                f"{early} / {len(rows)} | "
+                + (f"{np.median(alarms):.3f} / {max(alarms):.3f}" if alarms else "-")
+                + f" | {np.median([r['first_interval'] for r in rows]):.3f} | "
+                f"{sum(r['escapes'] for r in rows)} / {sum(r['samples'] for r in rows)} | "
+                f"{sum(r['collided'] for r in rows)} | "
+                f"{sum(r['promise_broken'] for r in rows)} | "
+                f"{_mean([r['checks'] for r in rows])} | "
+                f"{_mean([r['input_bound'] for r in rows])} |")
+            print(lines[-1], flush=True)
+    excess = [first_interval_excess("square", s, overrides) for s in seeds]
+    values = np.array([e["excess"] for e in excess]) * 1e3
+    lines += ["", "What the fault leaves beyond U inside the first interval (the first "
+              "plan as position sensing flies it: the velocity channel changes nothing "
+              "before its first alarm; the interval ends at "
+              f"{np.median([e['end'] for e in excess]):.3f} s; "
+              "``first_interval_excess``): the largest step mean of eta_u is "
+              f"{min(e['ratio'] for e in excess):.3f}-{max(e['ratio'] for e in excess):.3f} "
+              f"times U's boundary, on {min(e['steps'] for e in excess)}-"
+              f"{max(e['steps'] for e in excess)} steps, and the velocity it adds beyond U "
+              f"over the interval is {values.min():.2f}-{values.max():.2f} mm/s (median "
+              f"{np.median(values):.2f}). A sensor of radius r_V hides up to 2 r_V of it "
+              "from every window and a window is sure to see it only above 4 r_V: at "
+              "r_V = 0.01 m/s no velocity measurement can prove this fault inside the "
+              "first interval, at 0.001 m/s it is proven in the flights whose excess "
+              "beats the noise drawn."]
+    print(lines[-1], flush=True)
+    return lines
+
+
+STUDIES = {"checks": checks_study, "latency": latency_study, "mismatch": mismatch_study,
+           "detectability": detectability_study}
 
 
 def main(argv=None) -> int:
