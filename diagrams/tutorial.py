@@ -198,7 +198,7 @@ save(figure, "01_three_schedules.png")
 # The blue lines are the distance from the plan (the Diagram's flights: true
 # position; the event-triggered loop: the measured one, with its 1 cm noise). The
 # periodic loop acts on every one of its 627 measurements and stays within 3.0 cm.
-# The event-triggered loop makes only 11 plans, but it needed all of its 832
+# The event-triggered loop makes only 12 plans, but it needed all of its 864
 # sensor readings to know when. The self-triggered flight checks 10 times and
 # reads its sensor only then: each check's reach tube told it when the next one
 # must come. It drifts further (5.6 cm) because what it promises is lambda_d =
