@@ -75,7 +75,7 @@ def braking_trajectory(path, position, velocity, start_time: float, *, dt: float
     steps = max(1, math.ceil(duration / dt - 1e-9))
     knot_times = start_time + dt * np.arange(steps + 1)
     sigma, rate = _retiming(knot_times - start_time, steps * dt)
-    points, tangents = along.derivatives(start_time + sigma)[:2]
+    points, tangents = along.derivatives(start_time + sigma)
     positions, velocities = points, tangents * rate[:, None]
     velocities[-1] = 0.0
     return _trajectory(knot_times, positions, velocities, speed_limit,
@@ -84,7 +84,7 @@ def braking_trajectory(path, position, velocity, start_time: float, *, dt: float
 
 
 class _Path:
-    """p, p', p'', p''' of the path at given times (the straight line without one)."""
+    """p and p' of the path at given times (the straight line without one)."""
 
     def __init__(self, path, position, velocity, start_time):
         usable = path is not None and path.start_time <= start_time + 1e-9
@@ -93,19 +93,12 @@ class _Path:
         self._velocity = np.asarray(velocity, dtype=float)
         self._time = float(start_time)
 
-    def derivatives(self, times):
+    def derivatives(self, times) -> tuple[np.ndarray, np.ndarray]:
+        """(positions, velocities), each (len(times), 2)."""
         if self._path is None:
-            count = len(times)
             return (self._start + np.outer(times - self._time, self._velocity),
-                    np.tile(self._velocity, (count, 1)), np.zeros((count, 2)),
-                    np.zeros((count, 2)))
-        p, v, a = self._path.evaluate(times)
-        breaks = self._path.knot_times
-        segment = np.clip(np.searchsorted(breaks, times, side="right") - 1, 0,
-                          len(breaks) - 2)
-        jerk = 6.0 * self._path.coefficients[segment, 3]
-        jerk[times >= breaks[-1]] = 0.0
-        return p, v, a, jerk
+                    np.tile(self._velocity, (len(times), 1)))
+        return self._path.evaluate(times)[:2]
 
 
 def _retiming(tau, duration):

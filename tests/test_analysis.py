@@ -481,3 +481,17 @@ def test_bench_mission_decomposition_adds_cost_not_physics():
         assert f"| {name} |" in text
     assert "| the mission |" in text and "| plant + cascade at RK3 1e-4 |" in text
     assert "issue 23's goals" in text
+
+
+def test_the_first_intervals_excess_beyond_U_is_zero_for_the_model_and_not_for_the_fault():
+    # analysis/two_rate.py's first_interval_excess reads eta_u's step means from the
+    # log: a vehicle that is the model keeps them inside U (0 steps out, 0 m/s), the
+    # cascade at half its frequency leaves U in its first interval (issue 22).
+    import two_rate
+
+    nominal = two_rate.first_interval_excess("square", 2, {})
+    assert nominal["steps"] == 0 and nominal["excess"] == 0.0 and nominal["ratio"] <= 1.0
+    fault = two_rate.first_interval_excess(
+        "square", 2, two_rate.mismatch_overrides("half_frequency"))
+    assert fault["steps"] > 0 and 1e-4 < fault["excess"] < 2e-2 and fault["ratio"] > 1.0
+    assert fault["end"] == pytest.approx(nominal["end"])
