@@ -25,7 +25,7 @@ within the limits, and on a curve the path's ``p''`` adds its own. The limits
 are the planner's and soft, as there: what certifies a stop is its reach tube.
 Measured on square, experiment, crossing and line (seeds 0-2, 63 plans): 41
 stops certified to rest, as many as the spline stops this replaced (planned to a
-point 1.5 braking distances ahead, along the path and straight ahead), in 3.1
+point 1.5 braking distances ahead, along the path and straight ahead), in 3.3
 against 5.4 ms per stop (median); a T that also leaves room for the path's
 curvature terms (the added jerk ``5.625 |p''| / T`` more) certified 32.
 
