@@ -30,9 +30,9 @@ against 5.4 ms per stop (median); a T that also leaves room for the path's
 curvature terms (the added jerk ``5.625 |p''| / T`` more) certified 32.
 
 The reference is a ``PlannedTrajectory``: the C1 cubic Hermite through ``p_b`` and
-``p_b'`` at the controller ticks (the online simulation reads it only there), with
-its speed, acceleration and jerk bounds and its clearance certified on those
-cubics as ``planning`` certifies its splines. Plain numpy; no optimisation.
+``p_b'`` at the controller ticks (the online simulation reads it only there), its
+speed, acceleration and jerk bounds and its clearance certified and the trajectory
+assembled by ``splines`` as the planner's are. Plain numpy; no optimisation.
 """
 
 from __future__ import annotations
@@ -40,11 +40,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.trajectories import PiecewisePolynomial
 
-from drake_reach.routes import segment_distances
-from drake_reach.splines import hermite_coefficients
-from drake_reach.trajectory import HOVER_DURATION, PlannedTrajectory
+from drake_reach.splines import assemble, certified_distance, hermite_spline
+from drake_reach.trajectory import PlannedTrajectory
 
 #: max S'(x) = 15/8 and max |S''(x)| = 10/sqrt(3) on [0, 1].
 _PEAK_RATE, _PEAK_CURVATURE = 15.0 / 8.0, 10.0 / math.sqrt(3.0)
@@ -73,14 +71,17 @@ def braking_trajectory(path, position, velocity, start_time: float, *, dt: float
     speed = max(speed, float(np.linalg.norm(along.derivatives(ahead)[1], axis=1).max()))
     duration = _duration(speed, acceleration_limit, jerk_limit, dt)
     steps = max(1, math.ceil(duration / dt - 1e-9))
-    knot_times = start_time + dt * np.arange(steps + 1)
-    sigma, rate = _retiming(knot_times - start_time, steps * dt)
-    points, tangents = along.derivatives(start_time + sigma)
-    positions, velocities = points, tangents * rate[:, None]
+    breaks = dt * np.arange(steps + 1)
+    sigma, rate = _retiming(breaks, steps * dt)
+    positions, tangents = along.derivatives(start_time + sigma)
+    velocities = tangents * rate[:, None]
     velocities[-1] = 0.0
-    return _trajectory(knot_times, positions, velocities, speed_limit,
-                       np.asarray(obstacles, dtype=float).reshape(-1, 3),
-                       np.asarray(required, dtype=float))
+    # The planner's own certificates and assembly (``splines``), every tick a knot.
+    spline = hermite_spline(breaks, positions, velocities)
+    discs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    required = np.asarray(required, dtype=float)
+    return assemble(spline, certified_distance(spline, discs, required), start_time,
+                    positions[-1:], np.array([steps]), speed_limit, discs, required)
 
 
 class _Path:
@@ -118,40 +119,3 @@ def _duration(speed: float, acceleration_limit: float, jerk_limit: float,
     ``p'' (sigma'^2 - 1)`` and ``3 p'' sigma' sigma''`` on top."""
     return max(_PEAK_RATE * speed / acceleration_limit,
                math.sqrt(_PEAK_CURVATURE * speed / jerk_limit), 2.0 * dt)
-
-
-def _trajectory(knot_times, positions, velocities, speed_limit, discs, required):
-    """The ``PlannedTrajectory`` of the Hermite cubics, with their bounds."""
-    durations = np.diff(knot_times)
-    coefficients = hermite_coefficients(positions, velocities, durations)
-    h = durations[:, None]
-    starts = 2.0 * coefficients[:, 2]
-    ends = starts + 6.0 * coefficients[:, 3] * h
-    # The velocity is quadratic on a cubic: its Bezier control points bound it.
-    middle = velocities[:-1] + 0.5 * h * starts
-    max_speed = float(max(np.linalg.norm(velocities, axis=1).max(),
-                          np.linalg.norm(middle, axis=1).max()))
-    accelerations = np.maximum(np.linalg.norm(starts, axis=1), np.linalg.norm(ends, axis=1))
-    margin = math.inf
-    if len(discs):
-        # A chord is within max|p''| h^2 / 8 of its cubic.
-        gaps = segment_distances(positions[:-1], positions[1:], discs[:, :2])
-        gaps = gaps - (accelerations * durations**2 / 8.0)[:, None] - required[None, :]
-        margin = float(gaps.min())
-    breaks = np.append(knot_times, knot_times[-1] + HOVER_DURATION)
-    trajectory = PiecewisePolynomial.CubicHermite(
-        breaks, np.vstack([positions, positions[-1]]).T,
-        np.vstack([velocities, np.zeros(2)]).T)
-    arrays = dict(goals=positions[-1:].copy(), goal_times=knot_times[-1:].copy(),
-                  goal_knots=np.array([len(knot_times) - 1]), knot_times=knot_times,
-                  knot_positions=positions, knot_velocities=velocities,
-                  free_knots=np.zeros(len(knot_times), dtype=bool),
-                  coefficients=coefficients, obstacles=discs.copy(),
-                  required_distances=required.copy())
-    for value in arrays.values():
-        value.setflags(write=False)
-    return PlannedTrajectory(
-        trajectory=trajectory, max_speed=max_speed,
-        max_acceleration=float(accelerations.max()),
-        max_jerk=float(6.0 * np.linalg.norm(coefficients[:, 3], axis=1).max()),
-        speed_limit=float(speed_limit), clearance_margin=margin, **arrays)

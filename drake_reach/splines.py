@@ -201,6 +201,25 @@ def make_spline(points, durations, free, start_velocity, start_acceleration):
     knot_durations = breaks[1:] - breaks[:-1]
     positions, velocities = spline_knots(breaks, knot_durations, positions, free_knots,
                                           start_velocity, start_acceleration)
+    return _certified_spline(points, durations, free, breaks, knot_durations, free_knots,
+                             _route_index(len(breaks), free[0] is not None), positions,
+                             velocities)
+
+
+def hermite_spline(breaks, positions, velocities):
+    """The C1 cubic Hermite spline through ``positions`` and ``velocities`` (K+1, 2)
+    at ``breaks`` (K+1,) from 0, every knot a route point, with the speed,
+    acceleration and jerk certificates of ``make_spline`` (for
+    ``certified_distance`` and ``assemble``)."""
+    durations = breaks[1:] - breaks[:-1]
+    return _certified_spline(positions, durations, (None, None), breaks, durations,
+                             np.zeros(len(breaks), dtype=bool), np.arange(len(breaks)),
+                             positions, velocities)
+
+
+def _certified_spline(points, durations, free, breaks, knot_durations, free_knots,
+                      route_index, positions, velocities) -> _Spline:
+    # The Hermite cubics through the knots and their certificates.
     coefficients = hermite_coefficients(positions, velocities, knot_durations)
     # Velocity and acceleration (K, S+1, 2) on the certificate grid.
     tau = (knot_durations[:, None] * _UNIT_GRID[None, :])[:, :, None]
@@ -218,9 +237,8 @@ def make_spline(points, durations, free, start_velocity, start_acceleration):
     acceleration_bounds = np.sqrt(np.einsum("kec,kec->ke", ends, ends).max(axis=1))
     # The jerk 6 c_3 is constant on each cubic.
     jerk_bounds = 6.0 * np.sqrt(np.einsum("kc,kc->k", coefficients[:, 3], coefficients[:, 3]))
-    return _Spline(points, durations, free, breaks, free_knots,
-                   _route_index(len(breaks), free[0] is not None), positions, velocities,
-                   coefficients, speed_bounds, acceleration_bounds, jerk_bounds)
+    return _Spline(points, durations, free, breaks, free_knots, route_index, positions,
+                   velocities, coefficients, speed_bounds, acceleration_bounds, jerk_bounds)
 
 
 def time_scaled_spline(points, start_velocity, start_acceleration, free, speed_cap,
