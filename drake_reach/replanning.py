@@ -22,16 +22,11 @@ import numpy as np
 from drake_reach.braking import braking_trajectory
 from drake_reach.online_simulation import OpenLoopPlan, replan, simulate_tracking
 from drake_reach.planning import (DEFAULT_ACCELERATION_LIMIT, DEFAULT_JERK_LIMIT,
-                                  NoFeasibleTrajectoryError, plan_trajectory, swept_discs)
+                                  NoFeasibleTrajectoryError, as_obstacles, plan_trajectory,
+                                  swept_discs)
 
 # Plan start times and tube samples lie on the controller grid (round-off only).
 _GRID_TOLERANCE = 1e-9
-
-
-def _body_distances(obstacles, vehicle_radius: float) -> np.ndarray:
-    """radius_j + vehicle_radius: what a stop's reference keeps clear of."""
-    discs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
-    return discs[:, 2] + vehicle_radius
 
 
 def rungs_by_clearance(ladder) -> list[tuple]:
@@ -113,10 +108,12 @@ class Replanner:
         s = self._settings
         state = np.asarray(state, dtype=float)
         jerk = jerk_scale * (s.planner.jerk_limit or DEFAULT_JERK_LIMIT)
+        discs = as_obstacles(s.task.obstacles)
         trajectory = braking_trajectory(
             path, state[:2], state[2:], start_time, dt=s.tube.dt,
-            acceleration_limit=DEFAULT_ACCELERATION_LIMIT, jerk_limit=jerk, speed_limit=s.planner.max_speed, obstacles=s.task.obstacles,
-            required=_body_distances(s.task.obstacles, s.task.vehicle_radius))
+            acceleration_limit=DEFAULT_ACCELERATION_LIMIT, jerk_limit=jerk,
+            speed_limit=s.planner.max_speed, obstacles=discs,
+            required=discs[:, 2] + s.task.vehicle_radius)
         dt = s.tube.dt
         steps = math.ceil((trajectory.end_time - start_time) / dt - 1e-9) + round(0.5 / dt)
         return simulate_tracking(trajectory, state, start_time=start_time,
