@@ -31,8 +31,8 @@ curvature terms (the added jerk ``5.625 |p''| / T`` more) certified 32.
 
 The reference is a ``PlannedTrajectory``: the C1 cubic Hermite through ``p_b`` and
 ``p_b'`` at the controller ticks (the online simulation reads it only there), its
-speed, acceleration and jerk bounds and its clearance certified and the trajectory
-assembled by ``splines`` as the planner's are. Plain numpy; no optimisation.
+speed, acceleration and jerk bounds, its clearance (one chord per tick) and the
+trajectory made by ``splines`` as the planner's are. Plain numpy; no optimisation.
 """
 
 from __future__ import annotations
@@ -80,7 +80,7 @@ def braking_trajectory(path, position, velocity, start_time: float, *, dt: float
     spline = hermite_spline(breaks, positions, velocities)
     discs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
     required = np.asarray(required, dtype=float)
-    return assemble(spline, certified_distance(spline, discs, required), start_time,
+    return assemble(spline, certified_distance(spline, discs, required, pieces=1), start_time,
                     positions[-1:], np.array([steps]), speed_limit, discs, required)
 
 

@@ -283,18 +283,21 @@ def time_scaled_spline(points, start_velocity, start_acceleration, free, speed_c
     return best.durations, best
 
 
-def certified_distance(spline, discs, required):
-    """(K, n) certified min over each knot segment of |p(t) - c_j| - R_j."""
+def certified_distance(spline, discs, required, pieces: int = PIECES):
+    """(K, n) certified min over each knot segment of |p(t) - c_j| - R_j: the
+    distance of the chords of ``pieces`` equal pieces of each cubic, less the
+    chord's deviation bound max|p''| h^2 / 8 (a spline whose knots are a tick
+    apart, ``braking``'s, needs no pieces finer than its knots: 1)."""
     count = len(spline.coefficients)
     if len(discs) == 0:
         return np.zeros((count, 0))
-    h = np.diff(spline.breaks) / PIECES
+    h = np.diff(spline.breaks) / pieces
     # Positions (K, S+1, 2) on the certificate grid.
     samples = polynomial_values(
-        spline.coefficients[:, None], (h[:, None] * np.arange(PIECES + 1))[:, :, None])[0]
+        spline.coefficients[:, None], (h[:, None] * np.arange(pieces + 1))[:, :, None])[0]
     a = samples[:, :-1].reshape(-1, 2)
     b = samples[:, 1:].reshape(-1, 2)
-    distance = segment_distances(a, b, discs[:, :2]).reshape(count, PIECES, -1)
+    distance = segment_distances(a, b, discs[:, :2]).reshape(count, pieces, -1)
     interpolation_error = spline.acceleration_bounds * h**2 / 8.0
     return distance.min(axis=1) - interpolation_error[:, None] - required[None, :]
 
