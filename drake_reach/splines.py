@@ -192,7 +192,15 @@ def hermite_coefficients(points, velocities, durations):
     return coefficients
 
 
+#: v on piece grid u = s / PIECES of a cubic, v(u) = c_1 + 2 c_2 T u + 3 c_3 T^2 u^2,
+#: and the middle Bezier control point of each piece, v(u) + v'(u) / (2 PIECES):
+#: rows of coefficients of (c_1, 2 c_2 T, 3 c_3 T^2).
 _UNIT_GRID = np.linspace(0.0, 1.0, PIECES + 1)
+_VELOCITY_BASIS = np.vstack([
+    np.stack([np.ones(PIECES + 1), _UNIT_GRID, _UNIT_GRID**2], axis=1),
+    np.stack([np.ones(PIECES), _UNIT_GRID[:-1] + 0.5 / PIECES,
+              _UNIT_GRID[:-1]**2 + _UNIT_GRID[:-1] / PIECES], axis=1)])
+_VELOCITY_BASIS.setflags(write=False)
 _clip = np._core.umath.clip
 
 
@@ -221,22 +229,23 @@ def _certified_spline(points, durations, free, breaks, knot_durations, free_knot
                       route_index, positions, velocities) -> _Spline:
     # The Hermite cubics through the knots and their certificates.
     coefficients = hermite_coefficients(positions, velocities, knot_durations)
-    # Velocity and acceleration (K, S+1, 2) on the certificate grid.
-    tau = (knot_durations[:, None] * _UNIT_GRID[None, :])[:, :, None]
-    c1, c2, c3 = (coefficients[:, None, i] for i in (1, 2, 3))
-    twice_c2 = 2.0 * c2
-    acceleration = twice_c2 + 6.0 * tau * c3
-    velocity = c1 + tau * (twice_c2 + 3.0 * tau * c3)
-    h = (knot_durations / PIECES)[:, None, None]
-    # Quadratic Bezier control points of v on each piece (convex-hull bound).
-    middle = velocity[:, :-1] + 0.5 * h * acceleration[:, :-1]
-    speed_bounds = np.sqrt(np.maximum(
-        np.einsum("ksc,ksc->ks", velocity, velocity).max(axis=1),
-        np.einsum("ksc,ksc->ks", middle, middle).max(axis=1)))
-    ends = acceleration[:, [0, -1]]
-    acceleration_bounds = np.sqrt(np.einsum("kec,kec->ke", ends, ends).max(axis=1))
-    # The jerk 6 c_3 is constant on each cubic.
-    jerk_bounds = 6.0 * np.sqrt(np.einsum("kc,kc->k", coefficients[:, 3], coefficients[:, 3]))
+    c2, c3 = coefficients[:, 2], coefficients[:, 3]
+    T = knot_durations[:, None]
+    # v at the certificate grid and the quadratic Bezier control points of v on
+    # each piece (convex-hull bound), (K, 2 S + 1, 2).
+    scaled = np.empty((len(knot_durations), 3, 2))
+    scaled[:, 0] = coefficients[:, 1]
+    np.multiply(2.0 * c2, T, out=scaled[:, 1])
+    np.multiply(3.0 * c3, T * T, out=scaled[:, 2])
+    velocity = _VELOCITY_BASIS @ scaled
+    speed_bounds = np.sqrt(np.einsum("ksc,ksc->ks", velocity, velocity).max(axis=1))
+    # |p''| is largest at a cubic's ends (it is linear there); the jerk 6 c_3 is
+    # constant on each cubic.
+    start = 2.0 * c2
+    end = start + 6.0 * c3 * T
+    acceleration_bounds = np.sqrt(np.maximum(np.einsum("kc,kc->k", start, start),
+                                             np.einsum("kc,kc->k", end, end)))
+    jerk_bounds = 6.0 * np.sqrt(np.einsum("kc,kc->k", c3, c3))
     return _Spline(points, durations, free, breaks, free_knots, route_index, positions,
                    velocities, coefficients, speed_bounds, acceleration_bounds, jerk_bounds)
 
