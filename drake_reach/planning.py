@@ -106,8 +106,8 @@ import numpy as np
 
 from drake_reach.routes import MERGE_DISTANCE, check_outside, legs_clear, route
 from drake_reach.splines import (MAX_TIMING_ITERATIONS, MIN_DURATION, assemble,
-                                 certified_distance, free_fractions, split_legs,
-                                 time_scaled_spline)
+                                 certified_distance, free_fractions, ramp_limited,
+                                 split_legs, time_scaled_spline)
 # The trajectory and the ladder are planning's public names too.
 from drake_reach.trajectory import (CATCH_UP_DELAY, CATCH_UP_JERK_SCALE,  # noqa: F401
                                     FALLBACK_LADDER, FULL_CLEARANCE_LADDER, HOVER_DURATION,
@@ -123,8 +123,6 @@ DEFAULT_ACCELERATION_LIMIT = 2.0
 DEFAULT_JERK_LIMIT = 2.0
 #: Default ``detour_margin``: the octagon around a disc is grown by this much, m.
 DEFAULT_DETOUR_MARGIN = 0.05
-#: Time scaling aims for speed bounds in [_LOW, 1] * v_max on every segment.
-_LOW, _AIM = 0.85, 0.97
 #: Factors by which the start ramp is shortened when no timing works with it.
 _RAMP_SHORTENING = (1.0, 0.4, 0.16, 0.064)
 _MAX_REPAIRS = 12
@@ -441,15 +439,24 @@ def _tier_candidates(r: _Request, tier, margin, limit, required, routes, previou
 def _ramped(plan_route, kept, acceleration, points, previous, fresh) -> PlannedTrajectory:
     """``plan_route(kept, repairs)``; when that places a new start ramp (a start
     acceleration, no old ramp kept) in a first route segment that is not the last,
-    also ``plan_route`` with the ramp at ``_LONG_RAMP_FRACTION``, and the earlier
-    of the two. A fresh plan (``fresh``) always tries both (its timing is redone
-    anyway); a continued one only when the first fails or arrives more than
-    ``CATCH_UP_DELAY`` later than ``previous`` (on time, it keeps the timing)."""
+    and fails or is timed by that ramp (``splines.ramp_limited``: a first segment
+    timed by its speed cap seldom gains from a longer ramp), also ``plan_route`` with the
+    ramp at ``_LONG_RAMP_FRACTION``, and the earlier of the two. A fresh plan
+    (``fresh``) then always tries both (its timing is redone anyway); a continued
+    one only when the first fails or arrives more than ``CATCH_UP_DELAY`` later
+    than ``previous`` (on time, it keeps the timing). Measured on square,
+    experiment and crossing (seeds 0-2, both tube modes), trying both ramps: of 66
+    first segments timed by their speed, the long ramp arrived later in 63 (by
+    0.45 s on average) and earlier in 3 (by 1.8 s in all); of 51 timed by their
+    ramp's jerk, it arrived earlier in 25. Trying it only for the second cuts the
+    replans of square's safety-liveness flights (seeds 0-2) from 491 spline solves
+    to 445."""
     try:
         planned, error = plan_route(kept, _MAX_REPAIRS), None
     except NoFeasibleTrajectoryError as failure:
         planned, error = None, failure
     if (kept[0] is None and acceleration is not None and len(points) > 2
+            and (planned is None or planned.ramp_limited)
             and (fresh or planned is None or _late(planned, previous))):
         try:
             # Without clearance repairs or ramp shortening: the long ramp is a
@@ -505,9 +512,11 @@ class _Candidate:
     arrival (``end_time``, the float ``assemble`` gives the trajectory) and
     assembles only the one it flies."""
 
-    def __init__(self, spline, *args):
+    def __init__(self, spline, ramp_limited, *args):
         self._spline, self._args = spline, args
         self.end_time = float((args[1] + spline.breaks)[-1])
+        #: Whether the first route segment is timed by its start ramp (``_ramped``).
+        self.ramp_limited = ramp_limited
 
     def assemble(self) -> PlannedTrajectory:
         return assemble(self._spline, *self._args)
@@ -549,7 +558,9 @@ def _plan_route(points, goal_index, durations, kept, velocity, acceleration, cap
         violating = np.logical_or.reduceat(np.any(certified < 0.0, axis=1),
                                            spline.route_index[:-1])
         if not np.any(violating):
-            return _Candidate(spline, certified, start_time, goals, goal_index,
+            return _Candidate(spline, ramp_limited(spline, first_speed_cap,
+                                                   first_acceleration_cap, jerk_limit),
+                              certified, start_time, goals, goal_index,
                               speed_limit, discs, required)
         if repair == repairs or len(points) + np.count_nonzero(violating) > _MAX_KNOTS:
             break

@@ -839,3 +839,123 @@ def test_a_new_start_ramp_may_be_long_enough_to_keep_the_arrival(square_at_missi
     first_route_segment = new.knot_times[2] - new.knot_times[0]
     assert new.free_knots[1]
     assert new.knot_times[1] - t == pytest.approx(0.5 * first_route_segment)
+
+
+# ----- time scaling: how many spline solves, and which start ramps are tried -----
+
+def _timing(monkeypatch, points, velocity, acceleration, durations, shrink, plain=False):
+    """``time_scaled_spline`` at the square's caps: (durations, spline or None,
+    spline solves); ``plain`` moves every segment by ratio / aim (no measured
+    responses)."""
+    from drake_reach import splines
+    solves = []
+    make = splines.make_spline
+    monkeypatch.setattr(splines, "make_spline", lambda *a: solves.append(1) or make(*a))
+    if plain:
+        monkeypatch.setattr(splines, "_responses", lambda *a: 1.0)
+    n = len(points) - 1
+    try:
+        durations, spline = splines.time_scaled_spline(
+            np.asarray(points, dtype=float), np.asarray(velocity, dtype=float),
+            np.asarray(acceleration, dtype=float), splines.free_fractions(n, True),
+            np.full(n, 0.75), np.full(n, DEFAULT_ACCELERATION_LIMIT), MISSION_JERK,
+            np.asarray(durations, dtype=float), shrink=shrink)
+    except NoFeasibleTrajectoryError:
+        durations, spline = None, None
+    finally:
+        monkeypatch.undo()
+    return durations, spline, len(solves)
+
+
+def _ratios(spline):
+    # Each route segment's largest share of its caps, in time-scale terms.
+    n = len(spline.durations)
+    return np.maximum.reduce([
+        spline.per_route_segment(spline.speed_bounds) / np.full(n, 0.75),
+        np.sqrt(spline.per_route_segment(spline.acceleration_bounds)
+                / DEFAULT_ACCELERATION_LIMIT),
+        np.cbrt(spline.per_route_segment(spline.jerk_bounds) / MISSION_JERK)])
+
+
+def test_a_stretch_whose_start_ramp_responds_slowly_takes_few_solves(monkeypatch):
+    # A short first segment whose start ramp must take up a sideways start
+    # acceleration: its jerk falls only as T^-1/3 when it is stretched, so the
+    # plain move (by the ratio) creeps up on the limit in 15 solves. The measured
+    # response gets there in 6, to the same timing (4 ms later at most).
+    points = [[0.0, 0.0], [0.6, 0.0], [2.0, 0.0], [2.0, 2.0]]
+    start = dict(points=points, velocity=[0.3, 0.0], acceleration=[0.0, 0.4],
+                 durations=np.linalg.norm(np.diff(points, axis=0), axis=1) / 0.75,
+                 shrink=False)
+    plain, plain_spline, plain_solves = _timing(monkeypatch, plain=True, **start)
+    durations, spline, solves = _timing(monkeypatch, **start)
+    assert plain_solves >= 15 and solves <= 6
+    assert np.all(_ratios(spline) <= 1.0)
+    assert np.all(durations >= plain - 1e-12)
+    assert durations.sum() - plain.sum() < 0.005
+    # Stretched just past the limit: the binding ratio ends within 0.5 % of it.
+    assert _ratios(spline)[0] > 0.995
+
+
+def test_measured_responses_keep_the_caps_and_the_arrival_on_random_starts(monkeypatch):
+    # 100 random routes, starts and initial timings, stretch-only and shrinking:
+    # every timing that succeeds keeps its caps; against the plain move it
+    # arrives at the median within 0.5 % and at worst 8 % later (an overshoot
+    # where the response changes fast: 7.0 % at worst over 1,000 such starts,
+    # 1.4 % at the 99th percentile), and it takes fewer spline solves.
+    rng = np.random.default_rng(7)
+    solves = {False: [0, 0], True: [0, 0]}
+    later = []
+    for _ in range(100):
+        n = int(rng.integers(1, 6))
+        points = np.cumsum(np.vstack([[0.0, 0.0], rng.uniform(-1.5, 1.5, (n, 2))]), axis=0)
+        start = dict(points=points, velocity=rng.uniform(-0.5, 0.5, 2),
+                     acceleration=rng.uniform(-0.8, 0.8, 2),
+                     durations=np.maximum(np.linalg.norm(np.diff(points, axis=0), axis=1)
+                                          / 0.75 * rng.uniform(0.5, 1.2, n), 1e-3))
+        for shrink in (False, True):
+            plain, _, plain_solves = _timing(monkeypatch, shrink=shrink, plain=True, **start)
+            durations, spline, measured_solves = _timing(monkeypatch, shrink=shrink, **start)
+            solves[shrink][0] += plain_solves
+            solves[shrink][1] += measured_solves
+            if spline is None:
+                continue
+            assert np.all(_ratios(spline) <= 1.0)
+            if plain is not None:
+                later.append(durations.sum() / plain.sum() - 1.0)
+    assert len(later) > 150
+    assert np.median(later) < 0.005 and max(later) < 0.08
+    assert solves[False][1] < 0.85 * solves[False][0]
+    assert solves[True][1] < solves[True][0]
+
+
+def test_only_a_first_segment_timed_by_its_ramp_tries_the_long_ramp(monkeypatch):
+    # From hover the square's first segment is timed by its speed: one timing. A
+    # start accelerating sideways is timed by its ramp's jerk: the default ramp,
+    # then the long one (``_LONG_RAMP_FRACTION``).
+    from drake_reach import planning
+    ramps = []
+    plan_route = planning._plan_route
+    monkeypatch.setattr(planning, "_plan_route",
+                        lambda *a, **k: ramps.append(a[3]) or plan_route(*a, **k))
+    plan(SQUARE, start_acceleration=(0.0, 0.0), jerk_limit=MISSION_JERK)
+    assert ramps == [(None, None)]
+    ramps.clear()
+    sideways = plan(dict(SQUARE, start=(0.5, 0.0)), velocity=(0.3, 0.0),
+                    start_acceleration=(0.0, 0.6), jerk_limit=MISSION_JERK)
+    assert ramps == [(None, None), (0.5, None)]
+    assert sideways.clearance_margin >= 0.0
+
+
+def test_ramp_limited_names_what_times_the_first_segment(square_at_mission_jerk):
+    from drake_reach import splines
+    points = np.array([[0.0, 0.0], [0.6, 0.0], [2.0, 0.0], [2.0, 2.0]])
+    durations = np.array([4.0, 3.0, 4.0])
+    free = splines.free_fractions(3, True)
+    at_rest = splines.make_spline(points, durations, free, np.zeros(2), np.zeros(2))
+    sideways = splines.make_spline(points, durations, free, np.array([0.3, 0.0]),
+                                   np.array([0.0, 0.8]))
+    # Slow enough for any speed cap above its bound, jerk-bound below its jerk.
+    assert not splines.ramp_limited(at_rest, 1.1 * at_rest.speed_bounds[:2].max(),
+                                    DEFAULT_ACCELERATION_LIMIT, np.inf)
+    assert splines.ramp_limited(sideways, 10.0, DEFAULT_ACCELERATION_LIMIT,
+                                0.5 * sideways.jerk_bounds[:2].max())
