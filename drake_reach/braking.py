@@ -77,7 +77,7 @@ def braking_trajectory(path, position, velocity, start_time: float, *, dt: float
     velocities = tangents * rate[:, None]
     velocities[-1] = 0.0
     # The planner's own certificates and assembly (``splines``), every tick a knot.
-    spline = hermite_spline(breaks, positions, velocities)
+    spline = hermite_spline(breaks, positions, velocities, pieces=1)
     discs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
     required = np.asarray(required, dtype=float)
     return assemble(spline, certified_distance(spline, discs, required, pieces=1), start_time,

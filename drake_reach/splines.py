@@ -196,15 +196,19 @@ def hermite_coefficients(points, velocities, durations):
     return coefficients
 
 
-#: v on piece grid u = s / PIECES of a cubic, v(u) = c_1 + 2 c_2 T u + 3 c_3 T^2 u^2,
-#: and the middle Bezier control point of each piece, v(u) + v'(u) / (2 PIECES):
-#: rows of coefficients of (c_1, 2 c_2 T, 3 c_3 T^2).
-_UNIT_GRID = np.linspace(0.0, 1.0, PIECES + 1)
-_VELOCITY_BASIS = np.vstack([
-    np.stack([np.ones(PIECES + 1), _UNIT_GRID, _UNIT_GRID**2], axis=1),
-    np.stack([np.ones(PIECES), _UNIT_GRID[:-1] + 0.5 / PIECES,
-              _UNIT_GRID[:-1]**2 + _UNIT_GRID[:-1] / PIECES], axis=1)])
-_VELOCITY_BASIS.setflags(write=False)
+@lru_cache(maxsize=8)
+def _velocity_basis(pieces: int) -> np.ndarray:
+    """v on the grid u = s / pieces of a cubic, v(u) = c_1 + 2 c_2 T u + 3 c_3 T^2
+    u^2, then the middle Bezier control point of each piece, v(u) + v'(u) / (2
+    pieces): (2 pieces + 1, 3) rows of coefficients of (c_1, 2 c_2 T, 3 c_3 T^2)."""
+    grid = np.linspace(0.0, 1.0, pieces + 1)
+    basis = np.vstack([np.stack([np.ones(pieces + 1), grid, grid**2], axis=1),
+                       np.stack([np.ones(pieces), grid[:-1] + 0.5 / pieces,
+                                 grid[:-1]**2 + grid[:-1] / pieces], axis=1)])
+    basis.setflags(write=False)
+    return basis
+
+
 _clip = np._core.umath.clip
 
 
@@ -218,19 +222,20 @@ def make_spline(points, durations, free, start_velocity, start_acceleration):
                              velocities)
 
 
-def hermite_spline(breaks, positions, velocities):
+def hermite_spline(breaks, positions, velocities, pieces: int = PIECES):
     """The C1 cubic Hermite spline through ``positions`` and ``velocities`` (K+1, 2)
     at ``breaks`` (K+1,) from 0, every knot a route point, with the speed,
     acceleration and jerk certificates of ``make_spline`` (for
-    ``certified_distance`` and ``assemble``)."""
+    ``certified_distance`` and ``assemble``), the speed's on ``pieces`` pieces per
+    cubic (a spline knotted every tick, ``braking``'s, needs no finer one: 1)."""
     durations = breaks[1:] - breaks[:-1]
     return _certified_spline(positions, durations, (None, None), breaks, durations,
                              np.zeros(len(breaks), dtype=bool), np.arange(len(breaks)),
-                             positions, velocities)
+                             positions, velocities, pieces)
 
 
 def _certified_spline(points, durations, free, breaks, knot_durations, free_knots,
-                      route_index, positions, velocities) -> _Spline:
+                      route_index, positions, velocities, pieces=PIECES) -> _Spline:
     # The Hermite cubics through the knots and their certificates.
     coefficients = hermite_coefficients(positions, velocities, knot_durations)
     c2, c3 = coefficients[:, 2], coefficients[:, 3]
@@ -241,7 +246,7 @@ def _certified_spline(points, durations, free, breaks, knot_durations, free_knot
     scaled[:, 0] = coefficients[:, 1]
     np.multiply(2.0 * c2, T, out=scaled[:, 1])
     np.multiply(3.0 * c3, T * T, out=scaled[:, 2])
-    velocity = _VELOCITY_BASIS @ scaled
+    velocity = _velocity_basis(pieces) @ scaled
     speed_bounds = np.sqrt(np.einsum("ksc,ksc->ks", velocity, velocity).max(axis=1))
     # |p''| is largest at a cubic's ends (it is linear there); the jerk 6 c_3 is
     # constant on each cubic.
