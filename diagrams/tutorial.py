@@ -198,7 +198,7 @@ save(figure, "01_three_schedules.png")
 # The blue lines are the distance from the plan (the Diagram's flights: true
 # position; the event-triggered loop: the measured one, with its 1 cm noise). The
 # periodic loop acts on every one of its 627 measurements and stays within 3.0 cm.
-# The event-triggered loop makes only 12 plans, but it needed all of its 864
+# The event-triggered loop makes only 13 plans, but it needed all of its 955
 # sensor readings to know when. The self-triggered flight checks 10 times and
 # reads its sensor only then: each check's reach tube told it when the next one
 # must come. It drifts further (5.6 cm) because what it promises is lambda_d =
@@ -467,7 +467,7 @@ save(figure, "05_decision.png")
 # be ruled out grows like r(t) = r_0 + (v_0 + |d|) t + (eta_u + k|d|) t^2 / 2: the
 # noise bounds, integrated twice. With eta_u = 0.055 m/s^2 for this plan, r(t)
 # reaches lambda_d = 25 cm after about 2.5 s (the tube agrees), so one check buys
-# about 2.5 s of blind flight. A 18.7 s mission then needs about 18.7 / 2.5 = 7.4
+# about 2.5 s of blind flight. A 18.8 s mission then needs about 18.8 / 2.5 = 7.4
 # checks, plus the first one and a couple the scheduler adds before the goals:
 # about 10, as flown. The periodic loop checks 40 times a second whether or not
 # it needs to: 15.7 s x 40 Hz = 627. Near an obstacle t_c can come first (here it
@@ -644,10 +644,10 @@ save(figure, "08_sweep.png")
 # %% [markdown]
 # More wind means faster-growing sets, so more checks: 7.5 without wind, 9.5 in
 # the square's 0.014 m/s. At twice that it is still 9.5: more checks made at t_d
-# (12 against 11, both seeds together), fewer before the goals. A wider corridor means fewer checks made at t_d: 17 (both
-# seeds together) at lambda_d = 0.15 m, 11 at 0.25 m and 8 at 0.4 m. But the
-# flight's checks go from 11.5 to 9.5 and then to 10.0: at 0.4 m the collision
-# checks rise from 1 to 7, as t_c near the obstacles now comes before t_d. So
+# (12 against 11, both seeds together), fewer before the goals. A wider corridor means fewer checks made at t_d: 19 (both
+# seeds together) at lambda_d = 0.15 m, 11 at 0.25 m and 6 at 0.4 m. But the
+# flight's checks go from 12.5 to 9.5 and then to 11.0: at 0.4 m the collision
+# checks rise from 1 to 9, as t_c near the obstacles now comes before t_d. So
 # step 5's "1.49 times as long" holds for one check in open space, not for a
 # flight: once the corridor is wide, the obstacles and the checks before the
 # goals set the pace. A short horizon adds "horizon" checks that the tube did not
@@ -709,12 +709,12 @@ save(figure, "09_sensing.png")
 # sensing makes 10: the closed velocity loop keeps the tube narrow, so t_d comes
 # later (its first check is at 4.725 s against 2.525 s). The drag is the kind of
 # model error the tubes cannot see coming. With position sensing only, nothing is
-# measured before the first check at 2.525 s; the flight leaves its tube (327 tube
+# measured before the first check at 2.525 s; the flight leaves its tube (330 tube
 # escapes, seen after the flight) and its corridor once (1 excursion beyond
 # lambda_d: `drake-reach simulate` exits 3). The monitor alone sees the drag at the
 # tick (the first alarm at 1.250 s), and the checks it asks for, with U and the
 # wind bound enlarged, keep the flight in its tube and its corridor (0 escapes, 0
-# excursions), at a price of 32 checks. Two-rate sensing measures the same
+# excursions), at a price of 30 checks. Two-rate sensing measures the same
 # velocities and also feeds them back: 0 escapes and 10 checks, the first at
 # 1.700 s, where the monitor found the drag.
 #
@@ -827,8 +827,8 @@ save(figure, "09_lag_bounded.png")
 # With the lag bounded the sets are more than twice as wide (0.755 m against
 # 0.328 m after 3 s, with U = 0.15 against 0.055 m/s^2), t_d comes after about
 # 1.65 s instead of 2.5 s, and the bounded flight made 12 checks where the
-# predicted one made 10, but in 15.5 s against 18.7 s: its plans are not slowed
-# down to keep the lag small, and it drifted 12.3 cm against 5.6. The prediction is
+# predicted one made 10, but in 15.4 s against 18.8 s: its plans are not slowed
+# down to keep the lag small, and it drifted 11.9 cm against 5.6. The prediction is
 # sound because it is checked: the tube's U keeps a margin for what the linear
 # prediction may miss on the nonlinear vehicle, every plan's lag is certified
 # (`record.lag_bound`), and the post-flight audit reads the realized eta_u off the
