@@ -46,22 +46,8 @@ guarantee that the tests check on a fine grid:
    repeat. With ``previous`` (the plan in force) the remaining route, knot times
    and free knots of that plan are the starting point, so a replan continues it.
 
-Certificates (all hold at every instant, not only on the grid). Each cubic
-segment is cut into ``_PIECES`` pieces of length ``h``:
-
-- speed: on a piece the velocity is a quadratic Bezier curve with control points
-  ``v_j, v_j + a_j h / 2, v_{j+1}``; by the convex-hull property ``|v|`` is at most
-  the largest of their norms. ``max_speed`` is the largest over all pieces.
-- clearance: linear interpolation of a C2 curve between two samples errs by at most
-  ``h^2 / 8 max |p''|``; so the distance of ``p(t)`` to a disc center is at least the
-  distance to the chord between samples minus that. ``clearance_margin`` is the
-  smallest certified ``distance - R_j`` over all discs.
-- acceleration: ``p''`` is linear on each cubic segment, so ``max_acceleration`` is
-  the exact maximum of ``|p''|`` (at the knots).
-- jerk: ``p'''`` is constant on each cubic segment; ``max_jerk`` is its exact
-  maximum. The ZOH inputs of the online simulation are step averages of p'', so
-  consecutive inputs differ by at most ``max_jerk * dt`` (plus the PD term's
-  share of the discretization error).
+Certificates: speed, clearance, acceleration and jerk hold at every instant, not
+only on a grid (``splines``' module docstring says how).
 
 After the final goal the trajectory holds the final goal at zero velocity and
 acceleration (hover): the Drake ``PiecewisePolynomial`` ends with a constant

@@ -3,6 +3,23 @@ and clearance repair (``planning``, steps 2 and 3 of its docstring): the knot
 layout with free knots, the banded linear system of the knot velocities, the
 Hermite coefficients, and the certificates of speed, acceleration, jerk and
 clearance on every piece.
+
+Certificates (all hold at every instant, not only on the grid). Each cubic
+segment is cut into ``PIECES`` pieces of length ``h``:
+
+- speed: on a piece the velocity is a quadratic Bezier curve with control points
+  ``v_j, v_j + a_j h / 2, v_{j+1}``; by the convex-hull property ``|v|`` is at most
+  the largest of their norms. ``max_speed`` is the largest over all pieces.
+- clearance: linear interpolation of a C2 curve between two samples errs by at most
+  ``h^2 / 8 max |p''|``; so the distance of ``p(t)`` to a disc center is at least the
+  distance to the chord between samples minus that. ``clearance_margin`` is the
+  smallest certified ``distance - R_j`` over all discs.
+- acceleration: ``p''`` is linear on each cubic segment, so ``max_acceleration`` is
+  the exact maximum of ``|p''|`` (at the knots).
+- jerk: ``p'''`` is constant on each cubic segment; ``max_jerk`` is its exact
+  maximum. The ZOH inputs of the online simulation are step averages of p'', so
+  consecutive inputs differ by at most ``max_jerk * dt`` (plus the PD term's
+  share of the discretization error).
 """
 
 from __future__ import annotations
