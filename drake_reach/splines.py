@@ -24,7 +24,6 @@ segment is cut into ``PIECES`` pieces of length ``h``:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -291,10 +290,8 @@ def time_scaled_spline(points, start_velocity, start_acceleration, free, speed_c
     best, last = None, None
     for iteration in range(iterations):
         spline = make_spline(points, durations, free, start_velocity, start_acceleration)
-        ratio = np.maximum(np.maximum(
-            spline.per_route_segment(spline.speed_bounds) / speed_cap,
-            np.sqrt(spline.per_route_segment(spline.acceleration_bounds) / acceleration_cap)),
-            np.cbrt(spline.per_route_segment(spline.jerk_bounds) / jerk_cap))
+        speed, acceleration, jerk = cap_shares(spline, speed_cap, acceleration_cap, jerk_cap)
+        ratio = np.maximum(np.maximum(speed, acceleration), jerk)
         over = ratio > 1.0
         feasible = not over.any()
         if feasible:
@@ -320,14 +317,22 @@ def time_scaled_spline(points, start_velocity, start_acceleration, free, speed_c
     return best.durations, best
 
 
+def cap_shares(spline, speed_cap, acceleration_cap, jerk_cap) -> tuple:
+    """Each route segment's certified speed, acceleration and jerk as shares of
+    their caps, in time-scale terms (speed scales as 1/T, acceleration as 1/T^2,
+    jerk as 1/T^3): ``(speed / cap, sqrt(acceleration / cap), cbrt(jerk / cap))``,
+    each (R-1,); the timing's ratio is their maximum."""
+    return (spline.per_route_segment(spline.speed_bounds) / speed_cap,
+            np.sqrt(spline.per_route_segment(spline.acceleration_bounds) / acceleration_cap),
+            np.cbrt(spline.per_route_segment(spline.jerk_bounds) / jerk_cap))
+
+
 def ramp_limited(spline, speed_cap: float, acceleration_cap: float, jerk_cap: float) -> bool:
     """Whether the first route segment of ``spline`` is timed by its acceleration
-    or jerk (the start ramp) rather than its speed: its speed bound is the smaller
-    share of the caps in time-scale terms (as ``time_scaled_spline`` compares them)."""
-    end = spline.route_index[1]
-    speed = spline.speed_bounds[:end].max() / speed_cap
-    return bool(speed < max(math.sqrt(spline.acceleration_bounds[:end].max() / acceleration_cap),
-                            math.cbrt(spline.jerk_bounds[:end].max() / jerk_cap)))
+    or jerk (the start ramp) rather than its speed: its speed is the smaller of its
+    ``cap_shares``."""
+    speed, acceleration, jerk = cap_shares(spline, speed_cap, acceleration_cap, jerk_cap)
+    return bool(speed[0] < max(acceleration[0], jerk[0]))
 
 
 def _moves(durations, ratio, last, over, aim):
